@@ -1,0 +1,62 @@
+"""The `mavplan` command line: parse, dispatch, map errors to exit codes.
+
+Each subcommand lives in its own module of this package with two functions:
+``register(subparsers)`` adds its parser (and sets ``func``), and the
+function it sets runs it and returns the exit code.  Everything real is in
+the library; these modules only parse, call and print.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from ..errors import MavplanError
+
+# subcommand modules, in the order `mavplan --help` lists them
+COMMAND_MODULES = (
+    "plan_cmd",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mavplan",
+        description="Plan, export, upload and verify MAVLink missions a fixed-wing UAV can fly without GPS.",
+        epilog="Example: mavplan plan missions/two_towns.yaml -o out/two_towns.waypoints",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    from .. import __version__
+
+    parser.add_argument("--version", action="version", version=f"mavplan {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name in COMMAND_MODULES:
+        importlib.import_module(f"{__name__}.{name}").register(sub)
+    return parser
+
+
+def add_common_options(parser: argparse.ArgumentParser) -> None:
+    """-q/-v and --json, the options every subcommand has."""
+    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout instead of the summary")
+    parser.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors (and --json output)")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="say more (repeat for debug detail)")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except MavplanError as exc:
+        print(f"mavplan: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("mavplan: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # a bug: one line, traceback only with -vv
+        if getattr(args, "verbose", 0) >= 2:
+            raise
+        print(f"mavplan: internal error: {type(exc).__name__}: {exc} (run with -vv for the traceback)", file=sys.stderr)
+        return 1

@@ -1,0 +1,96 @@
+"""The one exception tree of mavplan, and the exit code of each branch.
+
+The core raises these and never prints; the CLI catches `MavplanError`,
+prints ``mavplan: error: <message>`` on one line and exits with
+``exc.exit_code``.  The README's table of exit codes is this file.
+
+    0   success
+    1   unexpected internal error (a bug: please report it)
+    2   bad input: scenario file, command-line usage
+    3   malformed mission file (.waypoints, .plan, ...)
+    4   no feasible path: the planner could not meet the bound
+    5   file system error (cannot read or write a file)
+    10  no heartbeat from the vehicle within the timeout
+    11  the link timed out in the middle of a mission transfer
+    12  the vehicle rejected the mission (MAV_MISSION_RESULT named)
+    13  read-back mismatch: the vehicle holds something else than was sent
+    14  verification failed: Monte Carlo or live flight broke the promise
+"""
+
+from __future__ import annotations
+
+
+class MavplanError(Exception):
+    """Base of every error mavplan raises on purpose."""
+
+    exit_code = 1
+
+
+class ScenarioError(MavplanError):
+    """A scenario file (or a command-line value) is invalid.
+
+    The message names the file and the key: ``missions/x.yaml:
+    towers[2].range_m must be > 0, got -5``.
+    """
+
+    exit_code = 2
+
+
+class UsageError(MavplanError):
+    """The command line asks for something that cannot be done."""
+
+    exit_code = 2
+
+
+class MissionFormatError(MavplanError):
+    """A mission file is malformed; the message names file and line."""
+
+    exit_code = 3
+
+
+class InfeasibleError(MavplanError):
+    """No path meets the covariance bound."""
+
+    exit_code = 4
+
+
+class FileError(MavplanError):
+    """A file could not be read or written."""
+
+    exit_code = 5
+
+
+class LinkError(MavplanError):
+    """Base of the MAVLink link errors."""
+
+    exit_code = 11
+
+
+class NoHeartbeatError(LinkError):
+    """No HEARTBEAT from a vehicle within the timeout."""
+
+    exit_code = 10
+
+
+class TransferTimeoutError(LinkError):
+    """The vehicle stopped answering in the middle of a transfer."""
+
+    exit_code = 11
+
+
+class MissionRejectedError(LinkError):
+    """The vehicle answered MISSION_ACK with an error result."""
+
+    exit_code = 12
+
+
+class ReadbackMismatchError(LinkError):
+    """The mission read back from the vehicle differs from the one sent."""
+
+    exit_code = 13
+
+
+class VerificationError(MavplanError):
+    """A flight (live or Monte Carlo) broke what the plan promised."""
+
+    exit_code = 14

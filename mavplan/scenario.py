@@ -1,0 +1,457 @@
+"""Scenario files: YAML in, a validated, frozen `Scenario` out.
+
+Every input check lives here.  The schema is MODEL.md's, plus the
+`mission:` section (how the plan becomes MAVLink items) and a few optional
+keys that MODEL.md leaves to the implementation; README.md documents them
+all.  Errors are raised as `ScenarioError` with one line naming the file
+and the key: ``missions/x.yaml: towers[2].range_m must be > 0, got -5``.
+
+Points are ``{east_m, north_m}`` or ``{lat, lon}``; geodetic points are
+converted to the local frame here, so the rest of mavplan sees metres only.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+import yaml
+
+from .errors import ScenarioError
+from .geo import LocalFrame
+
+MAX_FILE_BYTES = 2_000_000
+MAX_TOWERS = 10_000
+MAX_PLANNER_WAYPOINTS = 200
+
+OBJECTIVES = ("time", "covariance", "weighted")
+PLANNER_METHODS = ("pso", "graph", "hybrid")
+AUTOPILOTS = ("ardupilot", "px4")
+MISSION_ENDS = ("waypoint", "loiter", "land")
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    speed_mps: float
+    min_turn_radius_m: float
+    altitude_m: float = 120.0
+
+    @property
+    def max_turn_rate_rad_s(self) -> float:
+        """u_max = v / R_min."""
+        return self.speed_mps / self.min_turn_radius_m
+
+
+@dataclass(frozen=True)
+class Navigation:
+    dt_s: float = 1.0
+    initial_sigma_m: float = 5.0
+    initial_heading_sigma_deg: float = 2.0
+    speed_noise_m_per_sqrt_s: float = 0.5
+    gyro_noise_deg_per_sqrt_s: float = 0.05
+    max_position_sigma_m: float = 60.0
+    fix_interval_s: float | None = None  # None: one fix per tower per step
+
+    @property
+    def fix_interval_steps(self) -> int:
+        """Fixes from one tower are taken at most every this many steps."""
+        if self.fix_interval_s is None:
+            return 1
+        return max(1, round(self.fix_interval_s / self.dt_s))
+
+
+@dataclass(frozen=True)
+class Tower:
+    id: str
+    east_m: float
+    north_m: float
+    range_m: float
+    range_sigma_m: float = 15.0
+    bearing_sigma_deg: float = 3.0
+
+
+@dataclass(frozen=True)
+class Guidance:
+    carrot_distance_m: float
+    heading_gain_per_s: float
+    switch_radius_m: float
+
+
+@dataclass(frozen=True)
+class Planner:
+    objective: str = "time"
+    method: str = "pso"
+    waypoints: int = 6
+    particles: int = 64
+    iterations: int = 200
+    seed: int = 1
+    sigma_weight: float = 0.5  # objective "weighted": 0 = pure time, 1 = pure sigma
+    max_time_s: float | None = None  # None: 4 x straight-line time
+
+
+@dataclass(frozen=True)
+class MissionOptions:
+    """How a plan becomes MAVLink mission items (see mavplan.mission)."""
+
+    autopilot: str = "ardupilot"  # ardupilot: home at seq 0; px4: no home item
+    takeoff: bool = True
+    takeoff_altitude_m: float | None = None  # None: vehicle.altitude_m
+    takeoff_pitch_deg: float = 15.0
+    end: str = "loiter"  # waypoint | loiter | land
+    loiter_radius_m: float | None = None  # None: vehicle.min_turn_radius_m
+    home_altitude_m: float | None = None  # AMSL; None: origin.alt_m
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    origin: LocalFrame
+    start_east_m: float
+    start_north_m: float
+    start_heading_deg: float
+    goal_east_m: float
+    goal_north_m: float
+    goal_radius_m: float
+    vehicle: Vehicle
+    navigation: Navigation
+    towers: tuple[Tower, ...]
+    guidance: Guidance
+    planner: Planner
+    mission: MissionOptions = field(default_factory=MissionOptions)
+    source: str = "<scenario>"
+
+    @property
+    def straight_line_m(self) -> float:
+        return math.hypot(self.goal_east_m - self.start_east_m, self.goal_north_m - self.start_north_m)
+
+    @property
+    def straight_line_time_s(self) -> float:
+        """Time to fly the straight line S -> G at cruise speed, minus the goal radius."""
+        return max(0.0, self.straight_line_m - self.goal_radius_m) / self.vehicle.speed_mps
+
+    @property
+    def max_time_s(self) -> float:
+        if self.planner.max_time_s is not None:
+            return self.planner.max_time_s
+        return 4.0 * max(self.straight_line_time_s, self.navigation.dt_s)
+
+
+# ----------------------------------------------------------------- loading
+
+
+def load_scenario(path: str | os.PathLike) -> Scenario:
+    """Read and validate a scenario file."""
+    path = os.fspath(path)
+    try:
+        size = os.path.getsize(path)
+        if size > MAX_FILE_BYTES:
+            raise ScenarioError(f"{path}: file is {size} bytes, more than the {MAX_FILE_BYTES} allowed")
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read scenario: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    return parse_scenario(text, source=path)
+
+
+def parse_scenario(text: str, source: str = "<scenario>") -> Scenario:
+    """Validate scenario YAML text; `source` names it in error messages."""
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f":{mark.line + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ScenarioError(f"{source}{where}: invalid YAML: {problem}") from None
+    return scenario_from_dict(data, source=source)
+
+
+def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
+    top = _Section(data, source, "")
+    name = top.string("name", default=os.path.splitext(os.path.basename(source))[0] or "scenario")
+
+    o = top.section("origin")
+    origin = LocalFrame(
+        lat_deg=o.number("lat", ge=-90.0, le=90.0),
+        lon_deg=o.number("lon", ge=-180.0, le=180.0),
+        alt_m=o.number("alt_m", default=0.0, ge=-500.0, le=10_000.0),
+    )
+    o.finish()
+
+    s = top.section("start")
+    start_e, start_n = s.point(origin)
+    start_heading = s.number("heading_deg", default=None)
+    s.finish()
+
+    g = top.section("goal")
+    goal_e, goal_n = g.point(origin)
+    goal_radius = g.number("radius_m", default=150.0, gt=0.0, le=100_000.0)
+    g.finish()
+
+    v = top.section("vehicle")
+    vehicle = Vehicle(
+        speed_mps=v.number("speed_mps", gt=0.0, le=400.0),
+        min_turn_radius_m=v.number("min_turn_radius_m", gt=0.0, le=100_000.0),
+        altitude_m=v.number("altitude_m", default=120.0, gt=0.0, le=20_000.0),
+    )
+    v.finish()
+
+    n = top.section("navigation", optional=True)
+    navigation = Navigation(
+        dt_s=n.number("dt_s", default=1.0, gt=0.0, le=60.0),
+        initial_sigma_m=n.number("initial_sigma_m", default=5.0, gt=0.0),
+        initial_heading_sigma_deg=n.number("initial_heading_sigma_deg", default=2.0, gt=0.0, le=180.0),
+        speed_noise_m_per_sqrt_s=n.number("speed_noise_m_per_sqrt_s", default=0.5, ge=0.0),
+        gyro_noise_deg_per_sqrt_s=n.number("gyro_noise_deg_per_sqrt_s", default=0.05, ge=0.0),
+        max_position_sigma_m=n.number("max_position_sigma_m", default=60.0, gt=0.0),
+        fix_interval_s=n.number("fix_interval_s", default=None, gt=0.0),
+    )
+    n.finish()
+    if navigation.fix_interval_s is not None and navigation.fix_interval_s < navigation.dt_s:
+        raise ScenarioError(
+            f"{source}: navigation.fix_interval_s must be >= navigation.dt_s "
+            f"({navigation.dt_s:g}), got {navigation.fix_interval_s:g}"
+        )
+
+    towers = _towers(top, origin, source)
+
+    gd = top.section("guidance", optional=True)
+    r_min = vehicle.min_turn_radius_m
+    guidance = Guidance(
+        carrot_distance_m=gd.number("carrot_distance_m", default=2.0 * r_min, gt=0.0),
+        heading_gain_per_s=gd.number("heading_gain_per_s", default=1.0, gt=0.0, le=100.0),
+        switch_radius_m=gd.number("switch_radius_m", default=r_min, gt=0.0),
+    )
+    gd.finish()
+
+    p = top.section("planner", optional=True)
+    planner = Planner(
+        objective=p.choice("objective", OBJECTIVES, default="time"),
+        method=p.choice("method", PLANNER_METHODS, default="pso"),
+        waypoints=p.integer("waypoints", default=6, ge=0, le=MAX_PLANNER_WAYPOINTS),
+        particles=p.integer("particles", default=64, ge=2, le=100_000),
+        iterations=p.integer("iterations", default=200, ge=0, le=1_000_000),
+        seed=p.integer("seed", default=1, ge=0, le=2**63 - 1),
+        sigma_weight=p.number("sigma_weight", default=0.5, ge=0.0, le=1.0),
+        max_time_s=p.number("max_time_s", default=None, gt=0.0, le=10 * 86_400.0),
+    )
+    p.finish()
+
+    m = top.section("mission", optional=True)
+    mission = MissionOptions(
+        autopilot=m.choice("autopilot", AUTOPILOTS, default="ardupilot"),
+        takeoff=m.boolean("takeoff", default=True),
+        takeoff_altitude_m=m.number("takeoff_altitude_m", default=None, gt=0.0, le=20_000.0),
+        takeoff_pitch_deg=m.number("takeoff_pitch_deg", default=15.0, ge=0.0, le=90.0),
+        end=m.choice("end", MISSION_ENDS, default="loiter"),
+        loiter_radius_m=m.number("loiter_radius_m", default=None, gt=0.0, le=100_000.0),
+        home_altitude_m=m.number("home_altitude_m", default=None, ge=-500.0, le=10_000.0),
+    )
+    m.finish()
+    top.finish()
+
+    if start_heading is None:
+        start_heading = math.degrees(math.atan2(goal_e - start_e, goal_n - start_n)) % 360.0
+    if math.hypot(goal_e - start_e, goal_n - start_n) <= goal_radius:
+        raise ScenarioError(f"{source}: goal must lie outside goal.radius_m of start (start is inside the goal ball)")
+
+    return Scenario(
+        name=name,
+        origin=origin,
+        start_east_m=start_e,
+        start_north_m=start_n,
+        start_heading_deg=start_heading % 360.0,
+        goal_east_m=goal_e,
+        goal_north_m=goal_n,
+        goal_radius_m=goal_radius,
+        vehicle=vehicle,
+        navigation=navigation,
+        towers=towers,
+        guidance=guidance,
+        planner=planner,
+        mission=mission,
+        source=source,
+    )
+
+
+def _towers(top: _Section, origin: LocalFrame, source: str) -> tuple[Tower, ...]:
+    raw = top.raw("towers", default=[])
+    if raw is None:
+        raw = []
+    if not isinstance(raw, list):
+        raise ScenarioError(f"{source}: towers must be a list, got {_kind(raw)}")
+    if len(raw) > MAX_TOWERS:
+        raise ScenarioError(f"{source}: towers has {len(raw)} entries, more than the {MAX_TOWERS} allowed")
+    towers = []
+    seen: dict[str, int] = {}
+    for i, item in enumerate(raw):
+        t = _Section(item, source, f"towers[{i}]")
+        east, north = t.point(origin)
+        tower_id = t.string("id", default=f"T{i + 1}")
+        tower = Tower(
+            id=tower_id,
+            east_m=east,
+            north_m=north,
+            range_m=t.number("range_m", gt=0.0, le=1_000_000.0),
+            range_sigma_m=t.number("range_sigma_m", default=15.0, gt=0.0),
+            bearing_sigma_deg=t.number("bearing_sigma_deg", default=3.0, gt=0.0, le=180.0),
+        )
+        t.finish()
+        if tower_id in seen:
+            raise ScenarioError(f"{source}: towers[{i}].id {tower_id!r} repeats towers[{seen[tower_id]}].id")
+        seen[tower_id] = i
+        towers.append(tower)
+    return tuple(towers)
+
+
+# ------------------------------------------------------------- validation
+
+
+def _kind(value: Any) -> str:
+    if value is None:
+        return "nothing"
+    if isinstance(value, bool):
+        return f"boolean {value}"
+    if isinstance(value, dict):
+        return "a mapping"
+    if isinstance(value, list):
+        return "a list"
+    if isinstance(value, str):
+        return f"text {value!r}"
+    return f"{type(value).__name__} {value!r}"
+
+
+class _Section:
+    """One mapping of the scenario, read key by key; `finish` rejects leftovers."""
+
+    def __init__(self, data: Any, source: str, prefix: str):
+        self.source = source
+        self.prefix = prefix
+        if data is None and prefix:
+            data = {}
+        if not isinstance(data, dict):
+            where = prefix or "the file"
+            raise ScenarioError(f"{source}: {where} must be a mapping of keys, got {_kind(data)}")
+        for key in data:
+            if not isinstance(key, str):
+                raise ScenarioError(f"{source}: {self._name(str(key))} is not a valid key (keys are text)")
+        self.data = data
+        self.used: set[str] = set()
+
+    def _name(self, key: str) -> str:
+        return f"{self.prefix}.{key}" if self.prefix else key
+
+    def _fail(self, key: str, message: str) -> ScenarioError:
+        return ScenarioError(f"{self.source}: {self._name(key)} {message}")
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def raw(self, key: str, default: Any = ...) -> Any:
+        self.used.add(key)
+        if key not in self.data:
+            if default is ...:
+                raise self._fail(key, "is required")
+            return default
+        return self.data[key]
+
+    def section(self, key: str, optional: bool = False) -> _Section:
+        value = self.raw(key, default={} if optional else ...)
+        return _Section(value, self.source, self._name(key))
+
+    def number(self, key: str, default: Any = ..., gt=None, ge=None, le=None, lt=None):
+        value = self.raw(key, default)
+        if key not in self.data:
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self._fail(key, f"must be a number, got {_kind(value)}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise self._fail(key, f"must be a finite number, got {value}")
+        for bound, ok, word in (
+            (gt, lambda b: value > b, ">"),
+            (ge, lambda b: value >= b, ">="),
+            (lt, lambda b: value < b, "<"),
+            (le, lambda b: value <= b, "<="),
+        ):
+            if bound is not None and not ok(bound):
+                raise self._fail(key, f"must be {word} {bound:g}, got {value:g}")
+        return value
+
+    def integer(self, key: str, default: Any = ..., ge=None, le=None) -> int:
+        value = self.raw(key, default)
+        if key not in self.data:
+            return value
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self._fail(key, f"must be a whole number, got {_kind(value)}")
+        if ge is not None and value < ge:
+            raise self._fail(key, f"must be >= {ge}, got {value}")
+        if le is not None and value > le:
+            raise self._fail(key, f"must be <= {le}, got {value}")
+        return value
+
+    def string(self, key: str, default: Any = ...) -> str:
+        value = self.raw(key, default)
+        if key not in self.data:
+            return value
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            value = str(value)
+        if not isinstance(value, str) or not value.strip():
+            raise self._fail(key, f"must be non-empty text, got {_kind(value)}")
+        if len(value) > 200:
+            raise self._fail(key, f"must be at most 200 characters, got {len(value)}")
+        return value
+
+    def boolean(self, key: str, default: Any = ...) -> bool:
+        value = self.raw(key, default)
+        if key not in self.data:
+            return value
+        if not isinstance(value, bool):
+            raise self._fail(key, f"must be true or false, got {_kind(value)}")
+        return value
+
+    def choice(self, key: str, allowed: tuple[str, ...], default: Any = ...) -> str:
+        value = self.raw(key, default)
+        if key not in self.data:
+            return value
+        if value not in allowed:
+            raise self._fail(key, f"must be one of {', '.join(allowed)}; got {_kind(value)}")
+        return value
+
+    def point(self, origin: LocalFrame) -> tuple[float, float]:
+        """Read ``east_m, north_m`` or ``lat, lon`` (not both) -> local metres."""
+        metric = self.has("east_m") or self.has("north_m")
+        geodetic = self.has("lat") or self.has("lon")
+        where = self.prefix or "point"
+        self.used.update(("east_m", "north_m", "lat", "lon"))
+        if metric and geodetic:
+            raise ScenarioError(f"{self.source}: {where} gives both east_m/north_m and lat/lon; give one pair")
+        if geodetic:
+            lat = self.number("lat", ge=-90.0, le=90.0)
+            lon = self.number("lon", ge=-180.0, le=180.0)
+            east, north = origin.en_from_latlon(lat, lon)
+            if math.hypot(east, north) > 2_000_000.0:
+                raise ScenarioError(
+                    f"{self.source}: {where} is {math.hypot(east, north) / 1000:.0f} km from origin; "
+                    "at most 2000 km is supported"
+                )
+            return float(east), float(north)
+        if not metric:
+            raise ScenarioError(f"{self.source}: {where} needs east_m and north_m, or lat and lon")
+        east = self.number("east_m", ge=-2_000_000.0, le=2_000_000.0)
+        north = self.number("north_m", ge=-2_000_000.0, le=2_000_000.0)
+        return east, north
+
+    def finish(self) -> None:
+        unknown = [k for k in self.data if k not in self.used]
+        if unknown:
+            key = unknown[0]
+            allowed = ", ".join(sorted(self.used))
+            raise self._fail(key, f"is not a known key (allowed here: {allowed})")
