@@ -1,0 +1,166 @@
+"""`ModelParams`: every number the model kernels need, in SI units and radians.
+
+Built from a validated `Scenario` with `ModelParams.from_scenario`; any field
+can be overridden with `dataclasses.replace` (the checks run again).  The
+arrays are copied and made read-only, so a `ModelParams` is a value.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..errors import ScenarioError
+from ..geo import psi_from_heading_deg
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..scenario import Scenario
+
+# columns of ModelParams.towers
+TOWER_EAST = 0
+TOWER_NORTH = 1
+TOWER_RANGE = 2
+TOWER_RANGE_SIGMA = 3
+TOWER_BEARING_SIGMA = 4
+TOWER_COLUMNS = ("east_m", "north_m", "range_m", "range_sigma_m", "bearing_sigma_rad")
+
+MAX_STEPS_LIMIT = 50_000_000  # a bound on every rollout loop
+
+
+@dataclass(frozen=True, eq=False)
+class ModelParams:
+    """The reference model of MODEL.md, in kernel units.
+
+    speed_mps               v, constant airspeed [m/s]
+    max_turn_rate_rad_s     u_max = v / R_min [rad/s]
+    dt_s                    Euler step [s]
+    heading_gain_per_s      u = gain * wrap(psi_d - psi) before the clip [1/s]
+    carrot_distance_m       carrot lead along the path [m]
+    switch_radius_m         waypoint acceptance radius [m]
+    speed_psd_m2_per_s      q_v = speed_noise_m_per_sqrt_s^2 [m^2/s]
+    gyro_psd_rad2_per_s     q_w = radians(gyro_noise_deg_per_sqrt_s)^2 [rad^2/s]
+    initial_sigma_m         P0 position sigma, isotropic [m]
+    initial_heading_sigma_rad  P0 heading sigma [rad]
+    towers                  (T, 5): east_m, north_m, range_m, range_sigma_m, bearing_sigma_rad
+    fix_interval_steps      a tower gives at most one fix every this many steps
+    start                   (3,): east_m, north_m, psi_rad
+    goal                    (2,): east_m, north_m
+    goal_radius_m           arrival ball radius [m]
+    max_steps               steps simulated at most: ceil(max_time_s / dt_s)
+    sigma_bound_m           feasibility bound on sigma(t) [m]
+    """
+
+    speed_mps: float
+    max_turn_rate_rad_s: float
+    dt_s: float
+    heading_gain_per_s: float
+    carrot_distance_m: float
+    switch_radius_m: float
+    speed_psd_m2_per_s: float
+    gyro_psd_rad2_per_s: float
+    initial_sigma_m: float
+    initial_heading_sigma_rad: float
+    towers: np.ndarray
+    fix_interval_steps: int
+    start: np.ndarray
+    goal: np.ndarray
+    goal_radius_m: float
+    max_steps: int
+    sigma_bound_m: float
+
+    def __post_init__(self) -> None:
+        positive = (
+            "speed_mps",
+            "max_turn_rate_rad_s",
+            "dt_s",
+            "heading_gain_per_s",
+            "carrot_distance_m",
+            "switch_radius_m",
+            "initial_sigma_m",
+            "initial_heading_sigma_rad",
+            "goal_radius_m",
+            "sigma_bound_m",
+        )
+        non_negative = ("speed_psd_m2_per_s", "gyro_psd_rad2_per_s")
+        for f in fields(self):
+            name = f.name
+            if name in positive or name in non_negative:
+                value = getattr(self, name)
+                if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+                    raise ScenarioError(f"ModelParams.{name} must be a number, got {value!r}")
+                value = float(value)
+                if not math.isfinite(value) or value < 0.0 or (name in positive and value == 0.0):
+                    word = "> 0" if name in positive else ">= 0"
+                    raise ScenarioError(f"ModelParams.{name} must be a finite number {word}, got {value!r}")
+                object.__setattr__(self, name, value)
+        for name, low in (("fix_interval_steps", 1), ("max_steps", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise ScenarioError(f"ModelParams.{name} must be a whole number, got {value!r}")
+            if not low <= int(value) <= MAX_STEPS_LIMIT:
+                raise ScenarioError(f"ModelParams.{name} must be in [{low}, {MAX_STEPS_LIMIT}], got {value}")
+            object.__setattr__(self, name, int(value))
+        object.__setattr__(self, "start", _frozen_array("start", self.start, (3,)))
+        object.__setattr__(self, "goal", _frozen_array("goal", self.goal, (2,)))
+        towers = _frozen_array("towers", np.reshape(self.towers, (-1, 5)) if np.size(self.towers) == 0 else self.towers, (None, 5))
+        if towers.shape[0] and (np.any(towers[:, TOWER_RANGE] <= 0.0) or np.any(towers[:, TOWER_RANGE_SIGMA] <= 0.0)
+                                or np.any(towers[:, TOWER_BEARING_SIGMA] <= 0.0)):
+            raise ScenarioError("ModelParams.towers: range_m, range_sigma_m and bearing_sigma_rad must be > 0")
+        object.__setattr__(self, "towers", towers)
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario) -> ModelParams:
+        """Convert a validated scenario (degrees, per-sqrt-second noise) to kernel units."""
+        nav = scenario.navigation
+        towers = np.array(
+            [
+                (t.east_m, t.north_m, t.range_m, t.range_sigma_m, math.radians(t.bearing_sigma_deg))
+                for t in scenario.towers
+            ],
+            dtype=np.float64,
+        ).reshape(-1, 5)
+        # ceil, but 400.0000000001 steps (float noise in max_time / dt) is 400
+        max_steps = math.ceil(round(scenario.max_time_s / nav.dt_s, 9))
+        return cls(
+            speed_mps=scenario.vehicle.speed_mps,
+            max_turn_rate_rad_s=scenario.vehicle.max_turn_rate_rad_s,
+            dt_s=nav.dt_s,
+            heading_gain_per_s=scenario.guidance.heading_gain_per_s,
+            carrot_distance_m=scenario.guidance.carrot_distance_m,
+            switch_radius_m=scenario.guidance.switch_radius_m,
+            speed_psd_m2_per_s=nav.speed_noise_m_per_sqrt_s**2,
+            gyro_psd_rad2_per_s=math.radians(nav.gyro_noise_deg_per_sqrt_s) ** 2,
+            initial_sigma_m=nav.initial_sigma_m,
+            initial_heading_sigma_rad=math.radians(nav.initial_heading_sigma_deg),
+            towers=towers,
+            fix_interval_steps=nav.fix_interval_steps,
+            start=np.array(
+                [scenario.start_east_m, scenario.start_north_m, psi_from_heading_deg(scenario.start_heading_deg)]
+            ),
+            goal=np.array([scenario.goal_east_m, scenario.goal_north_m]),
+            goal_radius_m=scenario.goal_radius_m,
+            max_steps=max_steps,
+            sigma_bound_m=nav.max_position_sigma_m,
+        )
+
+    @property
+    def n_towers(self) -> int:
+        return int(self.towers.shape[0])
+
+
+def _frozen_array(name: str, value, shape: tuple) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=np.float64, copy=True)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"ModelParams.{name} must be an array of numbers, got {type(value).__name__}") from None
+    if arr.ndim != len(shape) or any(want is not None and got != want for got, want in zip(arr.shape, shape)):
+        want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + (",)" if len(shape) == 1 else ")")
+        raise ScenarioError(f"ModelParams.{name} must have shape {want}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ScenarioError(f"ModelParams.{name} must be finite, got {arr.tolist()}")
+    arr = np.ascontiguousarray(arr)
+    arr.setflags(write=False)
+    return arr

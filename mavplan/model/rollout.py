@@ -1,0 +1,291 @@
+"""Batched, compiled rollout of the reference model: `rollout_batch`, `rollout_trajectory`.
+
+Both run the same numba kernel `_simulate_path` (one vehicle, one path);
+`rollout_batch` runs it over a `prange` of particles without recording,
+`rollout_trajectory` runs it once and records every row.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+from ..errors import ScenarioError
+from ..geo import heading_deg_from_psi
+from .angles import wrap_pi_scalar
+from .estimation import fix_in_range, fix_update_sym, position_sigma_sym, predict_sym
+from .guidance import carrot_turn_rate, path_arrays
+from .params import ModelParams
+
+MAX_WAYPOINTS = 10_000
+MAX_PARTICLES = 10_000_000
+
+# columns of the float record: east_m, north_m, psi_rad, sigma_m, then the 6 covariance entries
+_REC_E, _REC_N, _REC_PSI, _REC_SIGMA, _REC_COV = 0, 1, 2, 3, 4
+_REC_FLOAT_COLS = 10
+# columns of the int record: fixes, segment
+_REC_INT_COLS = 2
+
+_JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
+
+
+@dataclass(frozen=True, eq=False)
+class BatchResult:
+    """Outcome of P rollouts.
+
+    arrival_time_s  (P,) float: t_f * dt_s, np.inf where not arrived within max_steps
+    max_sigma_m     (P,) float: max sigma(t) over rows 0..t_f (all rows if not arrived)
+    arrived         (P,) bool
+    feasible        (P,) bool: arrived and max_sigma_m <= sigma_bound_m
+    steps           (P,) int: steps simulated (transitions; rows = steps + 1)
+    """
+
+    arrival_time_s: np.ndarray
+    max_sigma_m: np.ndarray
+    arrived: np.ndarray
+    feasible: np.ndarray
+    steps: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """One recorded rollout, one row per step 0..t_f (or 0..max_steps).
+
+    t_s, east_m, north_m, psi_rad, sigma_m: (N,) float; psi in (-pi, pi]
+    fixes: (N,) int, tower fixes applied at that step
+    segment: (N,) int, active segment after the switch test at that row's
+        state (the segment steered along from it); segment i runs W_i -> W_i+1
+    covariance: (N, 3, 3) after that step's fixes
+    """
+
+    t_s: np.ndarray
+    east_m: np.ndarray
+    north_m: np.ndarray
+    psi_rad: np.ndarray
+    sigma_m: np.ndarray
+    fixes: np.ndarray
+    segment: np.ndarray
+    covariance: np.ndarray
+    arrived: bool
+    arrival_time_s: float
+    max_sigma_m: float
+    feasible: bool
+
+    def heading_deg(self) -> np.ndarray:
+        """Compass heading [deg] in [0, 360) of every row."""
+        return np.atleast_1d(heading_deg_from_psi(self.psi_rad))
+
+    @property
+    def n_rows(self) -> int:
+        return int(self.t_s.shape[0])
+
+
+# ------------------------------------------------------------------ kernel
+
+
+@njit(**_JIT)
+def _simulate_path(
+    path_e, path_n, seg_len,
+    start_e, start_n, start_psi, goal_e, goal_n, goal_r,
+    v, u_max, dt, gain, carrot_m, switch_m, qv, qw, sigma0, heading_sigma0,
+    towers, fix_interval, max_steps, last_fix,
+    record, rec_f, rec_i,
+):
+    """One rollout (MODEL.md "One step, in order"); returns (arrival_step or -1, max_sigma, steps).
+
+    last_fix: (T,) int64 scratch.  When `record`, rows go to rec_f (N, 10) and
+    rec_i (N, 2), N >= max_steps + 1; otherwise they are not touched.
+    """
+    n_towers = towers.shape[0]
+    for j in range(n_towers):
+        last_fix[j] = -fix_interval
+    e = start_e
+    n = start_n
+    psi = start_psi
+    p00 = sigma0 * sigma0
+    p01 = 0.0
+    p02 = 0.0
+    p11 = sigma0 * sigma0
+    p12 = 0.0
+    p22 = heading_sigma0 * heading_sigma0
+    goal_r2 = goal_r * goal_r
+    seg = 0
+    max_sigma = 0.0
+    t = 0
+    while True:
+        # fixes available at this step's position
+        n_fix = 0
+        for j in range(n_towers):
+            if t - last_fix[j] >= fix_interval and fix_in_range(e, n, towers[j, 0], towers[j, 1], towers[j, 2]):
+                p00, p01, p02, p11, p12, p22 = fix_update_sym(
+                    p00, p01, p02, p11, p12, p22, e, n, towers[j, 0], towers[j, 1], towers[j, 3], towers[j, 4]
+                )
+                last_fix[j] = t
+                n_fix += 1
+        sigma = position_sigma_sym(p00, p01, p11)
+        if sigma > max_sigma:
+            max_sigma = sigma
+        u, seg = carrot_turn_rate(e, n, psi, path_e, path_n, seg_len, seg, carrot_m, switch_m, gain, u_max)
+        if record:
+            rec_f[t, 0] = e
+            rec_f[t, 1] = n
+            rec_f[t, 2] = psi
+            rec_f[t, 3] = sigma
+            rec_f[t, 4] = p00
+            rec_f[t, 5] = p01
+            rec_f[t, 6] = p02
+            rec_f[t, 7] = p11
+            rec_f[t, 8] = p12
+            rec_f[t, 9] = p22
+            rec_i[t, 0] = n_fix
+            rec_i[t, 1] = seg
+        if (e - goal_e) * (e - goal_e) + (n - goal_n) * (n - goal_n) <= goal_r2:
+            return t, max_sigma, t
+        if t >= max_steps:
+            return -1, max_sigma, t
+        # t -> t+1: predict with F, Q at the state at t, then move
+        p00, p01, p02, p11, p12, p22 = predict_sym(p00, p01, p02, p11, p12, p22, psi, v, dt, qv, qw)
+        e += v * dt * math.cos(psi)
+        n += v * dt * math.sin(psi)
+        psi = wrap_pi_scalar(psi + u * dt)
+        t += 1
+
+
+@njit(parallel=True, **_JIT)
+def _rollout_batch_kernel(
+    path_e, path_n, seg_len,
+    start_e, start_n, start_psi, goal_e, goal_n, goal_r,
+    v, u_max, dt, gain, carrot_m, switch_m, qv, qw, sigma0, heading_sigma0,
+    towers, fix_interval, max_steps,
+    out_arrival_step, out_max_sigma, out_steps,
+):
+    n_particles = path_e.shape[0]
+    rec_f = np.empty((0, _REC_FLOAT_COLS))
+    rec_i = np.empty((0, _REC_INT_COLS), dtype=np.int64)
+    for p in prange(n_particles):
+        last_fix = np.empty(towers.shape[0], dtype=np.int64)
+        arrival, max_sigma, steps = _simulate_path(
+            path_e[p], path_n[p], seg_len[p],
+            start_e, start_n, start_psi, goal_e, goal_n, goal_r,
+            v, u_max, dt, gain, carrot_m, switch_m, qv, qw, sigma0, heading_sigma0,
+            towers, fix_interval, max_steps, last_fix,
+            False, rec_f, rec_i,
+        )
+        out_arrival_step[p] = arrival
+        out_max_sigma[p] = max_sigma
+        out_steps[p] = steps
+
+
+@njit(**_JIT)
+def _trajectory_kernel(
+    path_e, path_n, seg_len,
+    start_e, start_n, start_psi, goal_e, goal_n, goal_r,
+    v, u_max, dt, gain, carrot_m, switch_m, qv, qw, sigma0, heading_sigma0,
+    towers, fix_interval, max_steps, rec_f, rec_i,
+):
+    last_fix = np.empty(towers.shape[0], dtype=np.int64)
+    return _simulate_path(
+        path_e, path_n, seg_len,
+        start_e, start_n, start_psi, goal_e, goal_n, goal_r,
+        v, u_max, dt, gain, carrot_m, switch_m, qv, qw, sigma0, heading_sigma0,
+        towers, fix_interval, max_steps, last_fix,
+        True, rec_f, rec_i,
+    )
+
+
+# ------------------------------------------------------------- public API
+
+
+def _model_args(params: ModelParams) -> tuple:
+    """The scalar/array arguments of the kernels, in their order (after the path)."""
+    return (
+        float(params.start[0]), float(params.start[1]), float(params.start[2]),
+        float(params.goal[0]), float(params.goal[1]), params.goal_radius_m,
+        params.speed_mps, params.max_turn_rate_rad_s, params.dt_s, params.heading_gain_per_s,
+        params.carrot_distance_m, params.switch_radius_m,
+        params.speed_psd_m2_per_s, params.gyro_psd_rad2_per_s,
+        params.initial_sigma_m, params.initial_heading_sigma_rad,
+        params.towers, np.int64(params.fix_interval_steps), np.int64(params.max_steps),
+    )
+
+
+def _check_waypoints(waypoints_en, ndim: int) -> np.ndarray:
+    shape_text = "(P, K, 2)" if ndim == 3 else "(K, 2)"
+    try:
+        w = np.asarray(waypoints_en, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"waypoints_en must be an array of numbers {shape_text}") from None
+    if ndim == 2 and w.size == 0 and w.ndim <= 2:
+        w = w.reshape(0, 2)
+    if w.ndim != ndim or w.shape[-1] != 2:
+        raise ScenarioError(f"waypoints_en must have shape {shape_text}, got {w.shape}")
+    if w.shape[-2] > MAX_WAYPOINTS:
+        raise ScenarioError(f"waypoints_en has {w.shape[-2]} waypoints, more than the {MAX_WAYPOINTS} allowed")
+    if ndim == 3 and w.shape[0] > MAX_PARTICLES:
+        raise ScenarioError(f"waypoints_en has {w.shape[0]} particles, more than the {MAX_PARTICLES} allowed")
+    if not np.all(np.isfinite(w)):
+        raise ScenarioError("waypoints_en must be finite (found NaN or infinity)")
+    return w
+
+
+def rollout_batch(params: ModelParams, waypoints_en: np.ndarray) -> BatchResult:
+    """Fly P candidate paths S, W1..WK, G through the model, in parallel.
+
+    waypoints_en: (P, K, 2) [m], K may be 0.  Uses numba's thread pool
+    (``numba.set_num_threads`` picks how many).
+    """
+    w = _check_waypoints(waypoints_en, 3)
+    path_e, path_n, seg_len = path_arrays(params.start, w, params.goal)
+    n_particles = w.shape[0]
+    arrival_step = np.empty(n_particles, dtype=np.int64)
+    max_sigma = np.empty(n_particles, dtype=np.float64)
+    steps = np.empty(n_particles, dtype=np.int64)
+    if n_particles:
+        _rollout_batch_kernel(path_e, path_n, seg_len, *_model_args(params), arrival_step, max_sigma, steps)
+    arrived = arrival_step >= 0
+    arrival_time = np.where(arrived, arrival_step * params.dt_s, np.inf)
+    feasible = arrived & (max_sigma <= params.sigma_bound_m)
+    return BatchResult(
+        arrival_time_s=arrival_time, max_sigma_m=max_sigma, arrived=arrived, feasible=feasible, steps=steps
+    )
+
+
+def rollout_trajectory(params: ModelParams, waypoints_en: np.ndarray) -> Trajectory:
+    """Fly one path S, W1..WK, G (waypoints_en (K, 2) [m]) and record every row."""
+    w = _check_waypoints(waypoints_en, 2)
+    path_e, path_n, seg_len = path_arrays(params.start, w, params.goal)
+    rows = params.max_steps + 1
+    rec_f = np.empty((rows, _REC_FLOAT_COLS))
+    rec_i = np.empty((rows, _REC_INT_COLS), dtype=np.int64)
+    arrival, max_sigma, steps = _trajectory_kernel(path_e, path_n, seg_len, *_model_args(params), rec_f, rec_i)
+    return _trajectory_from_record(params, rec_f[: steps + 1], rec_i[: steps + 1], int(arrival), float(max_sigma))
+
+
+def _trajectory_from_record(params, rec_f, rec_i, arrival: int, max_sigma: float) -> Trajectory:
+    n_rows = rec_f.shape[0]
+    cov = np.empty((n_rows, 3, 3))
+    p00, p01, p02, p11, p12, p22 = (rec_f[:, _REC_COV + k] for k in range(6))
+    cov[:, 0, 0] = p00
+    cov[:, 0, 1] = cov[:, 1, 0] = p01
+    cov[:, 0, 2] = cov[:, 2, 0] = p02
+    cov[:, 1, 1] = p11
+    cov[:, 1, 2] = cov[:, 2, 1] = p12
+    cov[:, 2, 2] = p22
+    arrived = arrival >= 0
+    return Trajectory(
+        t_s=np.arange(n_rows) * params.dt_s,
+        east_m=rec_f[:, _REC_E].copy(),
+        north_m=rec_f[:, _REC_N].copy(),
+        psi_rad=rec_f[:, _REC_PSI].copy(),
+        sigma_m=rec_f[:, _REC_SIGMA].copy(),
+        fixes=rec_i[:, 0].copy(),
+        segment=rec_i[:, 1].copy(),
+        covariance=cov,
+        arrived=arrived,
+        arrival_time_s=arrival * params.dt_s if arrived else math.inf,
+        max_sigma_m=max_sigma,
+        feasible=bool(arrived and max_sigma <= params.sigma_bound_m),
+    )
