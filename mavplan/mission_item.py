@@ -30,6 +30,25 @@ MAV_CMD_NAV_TAKEOFF = 22
 
 MAV_MISSION_TYPE_MISSION = 0
 
+# How MISSION_ITEM_INT x/y are scaled in each frame (common.xml: "PARAM5 /
+# local: x position in meters * 1e4, global: latitude in degrees * 10^7").
+# Files (.waypoints, .plan) carry the unscaled float: degrees, metres, or
+# the raw parameter for MAV_FRAME_MISSION.
+GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})  # x/y = degE7
+LOCAL_FRAMES = frozenset({1, 4, 7, 8, 9, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21})  # x/y = m * 1e4
+KNOWN_FRAMES = GLOBAL_FRAMES | LOCAL_FRAMES | {MAV_FRAME_MISSION}  # MAV_FRAME 0..21
+INT32_MIN = -(2**31)
+INT32_MAX = 2**31 - 1
+
+
+def xy_scale(frame: int) -> int:
+    """File value * scale = MISSION_ITEM_INT x/y integer, for `frame`."""
+    if frame in GLOBAL_FRAMES:
+        return 10**7
+    if frame in LOCAL_FRAMES:
+        return 10**4
+    return 1  # MAV_FRAME_MISSION: x/y are plain integer parameters
+
 
 @dataclass(frozen=True)
 class MissionItem:
@@ -60,3 +79,20 @@ def deg_to_e7(value_deg: float) -> int:
     """Degrees -> degE7 integer, rounded half away from zero (never truncated)."""
     scaled = value_deg * 1e7
     return int(scaled + 0.5) if scaled >= 0 else -int(-scaled + 0.5)
+
+
+def same_on_wire(a: MissionItem, b: MissionItem) -> bool:
+    """True when `a` and `b` send the same MISSION_ITEM_INT: params and z equal as
+    float32 (NaN equals NaN, the way the bytes do), all integer fields equal."""
+    import struct
+
+    def f32_bits(v: float) -> bytes:
+        return struct.pack("<f", v) if v == v else b"nan"
+
+    return (
+        (a.seq, a.frame, a.command, a.current, a.autocontinue, a.x, a.y, a.mission_type)
+        == (b.seq, b.frame, b.command, b.current, b.autocontinue, b.x, b.y, b.mission_type)
+        and all(
+            f32_bits(getattr(a, f)) == f32_bits(getattr(b, f)) for f in ("param1", "param2", "param3", "param4", "z")
+        )
+    )

@@ -1,0 +1,114 @@
+"""Mission files: the format follows the file's extension.
+
+    .waypoints  QGC WPL 110 text (Mission Planner, QGroundControl, MAVProxy)  read + write
+    .plan       QGroundControl plan (JSON)                                     read + write
+    .geojson    GeoJSON map: path, items, tower coverage discs, trajectory      write only
+    .kml        KML for Google Earth: path, items, towers, trajectory          write only
+
+Every file is written atomically (`mavplan.atomic.write_atomic`): an error
+never leaves a half-written file.  Malformed input raises
+`MissionFormatError` (exit 3) naming file and line; a file that cannot be
+read or written raises `FileError` (exit 5).
+
+Home.  A ``.waypoints`` file always holds home at line 0 (QGroundControl
+reads line 0 of a QGC WPL 110 file as the planned home; ArduPilot keeps home
+at seq 0).  An ArduPilot mission list already starts with it.  A PX4 list
+(no home item) written with its scenario gets the scenario's home line in
+front, the items following from seq 1; without a scenario the items are
+written as they are.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from dataclasses import replace
+
+from ..atomic import write_atomic
+from ..errors import FileError, MissionFormatError, UsageError
+from ..mission_item import MissionItem
+
+# extension -> (module, can read)
+FORMATS = {
+    ".waypoints": ("waypoints", True),
+    ".plan": ("qgc_plan", True),
+    ".geojson": ("geojson", False),
+    ".kml": ("kml", False),
+}
+MAX_FILE_BYTES = 4_000_000
+
+
+def format_of(path: str | os.PathLike, *, reading: bool = False) -> str:
+    """The extension of `path` if mavplan can write (or with `reading`, read) it."""
+    ext = os.path.splitext(os.fspath(path))[1].lower()
+    allowed = [e for e, (_, can_read) in FORMATS.items() if can_read or not reading]
+    if ext not in allowed:
+        verb = "read" if reading else "write"
+        got = f"'{ext}'" if ext else "no extension"
+        raise UsageError(f"{os.fspath(path)}: cannot {verb} {got}; mission files are {', '.join(allowed)}")
+    return ext
+
+
+def _module(ext: str):
+    return importlib.import_module(f"{__name__}.{FORMATS[ext][0]}")
+
+
+def write_mission(path, items: list[MissionItem], *, scenario=None, trajectory=None) -> None:
+    """Write `items` to `path` in the format its extension names.
+
+    `scenario` (a `mavplan.scenario.Scenario`) adds the towers to the map
+    formats and supplies home and firmware for PX4 missions; `trajectory`
+    (east_m, north_m, t_s, sigma_m arrays, `mavplan.model` Trajectory) adds
+    the predicted path to the map formats.
+    """
+    ext = format_of(path)
+    items = list(items)
+    if ext == ".waypoints":
+        text = _module(ext).dumps_waypoints(waypoints_file_items(items, scenario))
+    elif ext == ".plan":
+        text = _module(ext).dumps_plan(items, scenario=scenario)
+    else:
+        text = _module(ext).dumps(items, scenario=scenario, trajectory=trajectory)
+    write_atomic(path, text)
+
+
+def waypoints_file_items(items: list[MissionItem], scenario=None) -> list[MissionItem]:
+    """The lines of a .waypoints file for `items`: a PX4 list gets its home line in front."""
+    from ..mission import home_item, is_home_item
+
+    if scenario is None or scenario.mission.autopilot != "px4" or (items and is_home_item(items[0])):
+        return items
+    return [home_item(scenario)] + [replace(it, seq=it.seq + 1) for it in items]
+
+
+def read_mission(path, *, renumber: bool = False) -> list[MissionItem]:
+    """Read a .waypoints or .plan file.
+
+    `renumber` takes .waypoints items in file order whatever their seq
+    column says (as MAVProxy's loader does) instead of refusing gaps.
+    """
+    ext = format_of(path, reading=True)
+    text = read_text(path)
+    source = os.fspath(path)
+    if ext == ".waypoints":
+        return _module(ext).loads_waypoints(text, source=source, renumber=renumber)
+    return _module(ext).loads_plan(text, source=source)
+
+
+def read_text(path) -> str:
+    """A mission file's text: size-limited, UTF-8 (a BOM is allowed)."""
+    path = os.fspath(path)
+    try:
+        size = os.path.getsize(path)
+        if size > MAX_FILE_BYTES:
+            raise MissionFormatError(f"{path}: file is {size} bytes, more than the {MAX_FILE_BYTES} allowed")
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        raise FileError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise MissionFormatError(f"{path}: file is more than the {MAX_FILE_BYTES} bytes allowed")
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise MissionFormatError(f"{path}: not UTF-8 text (byte {exc.start})") from None
