@@ -1,0 +1,222 @@
+"""High-level link operations: wait for the vehicle, upload, download, clear, verify.
+
+`MissionClient` drives the state machines of `mavplan.link.protocol` over a
+`MavlinkTransport` on the monotonic clock.  Every wait is bounded: the
+heartbeat wait by ``heartbeat_timeout_s``, every transfer by its retry policy
+and, as a last guard, by a wall-clock cap derived from it.
+
+`upload(..., verify=True)` is the operation users want: upload, then read the
+mission back and compare item by item (`mavplan.link.compare`).  It is safe
+to run again after any failure: every upload starts from MISSION_COUNT and
+replaces the whole mission.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+from ..errors import LinkError, NoHeartbeatError, ReadbackMismatchError, TransferTimeoutError
+from ..mission_item import MAV_MISSION_TYPE_MISSION, MissionItem
+from .compare import describe_differences, mission_differences
+from .messages import MAV_AUTOPILOT_INVALID, MAV_TYPE_GCS, Heartbeat, LinkMessage, result_name
+from .protocol import Clear, Download, RetryPolicy, Upload, UploadPartialError, _Transfer
+from .transport import MavlinkTransport, Received
+
+MAX_POLL_S = 0.25
+
+
+@dataclass(frozen=True)
+class LinkOptions:
+    """Timing and addressing of one ground-side link."""
+
+    heartbeat_timeout_s: float = 10.0
+    retry: RetryPolicy = field(default_factory=RetryPolicy)
+    gcs_heartbeat_interval_s: float = 1.0
+    target_system: int | None = None  # None: the first vehicle heard
+    target_component: int | None = None
+    skip_home: bool = True  # do not compare seq 0 (ArduPilot replaces it by its home)
+
+    def __post_init__(self) -> None:
+        if not self.heartbeat_timeout_s > 0:
+            raise ValueError(f"heartbeat_timeout_s must be > 0, got {self.heartbeat_timeout_s}")
+
+
+@dataclass(frozen=True)
+class UploadReport:
+    """What an upload did, for the CLI summary and --json."""
+
+    items: int
+    verified: bool
+    upload_s: float
+    verify_s: float
+    resends: int
+    legacy_requests: int
+    invalid_sequence_acks: int
+    result: str
+    note: str = ""
+
+    def as_dict(self) -> dict:
+        return {
+            "items": self.items, "verified": self.verified, "upload_s": round(self.upload_s, 4),
+            "verify_s": round(self.verify_s, 4), "resends": self.resends, "legacy_requests": self.legacy_requests,
+            "invalid_sequence_acks": self.invalid_sequence_acks, "result": self.result, "note": self.note,
+        }
+
+
+class MissionClient:
+    """One ground station talking to one vehicle over ``transport``."""
+
+    def __init__(self, transport: MavlinkTransport, options: LinkOptions | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.transport = transport
+        self.options = options or LinkOptions()
+        self._clock = clock
+        self._next_gcs_heartbeat_s = 0.0
+        self.target: tuple[int, int] | None = None
+        self.vehicle_signs = False
+
+    # -- plumbing ---------------------------------------------------------------------------------
+    def _heartbeat_if_due(self, now_s: float) -> None:
+        if now_s >= self._next_gcs_heartbeat_s:
+            self._next_gcs_heartbeat_s = now_s + self.options.gcs_heartbeat_interval_s
+            tsys, tcomp = self.target or (0, 0)
+            self.transport.send(Heartbeat(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID), tsys, tcomp)
+
+    def _for_us(self, r: Received) -> bool:
+        assert self.target is not None
+        return ((r.src_system, r.src_component) == self.target
+                and r.target_system in (0, self.transport.source_system)
+                and r.target_component in (0, self.transport.source_component))
+
+    def _send_all(self, msgs: list[LinkMessage]) -> None:
+        assert self.target is not None
+        for m in msgs:
+            self.transport.send(m, *self.target)
+
+    def wait_heartbeat(self) -> tuple[int, int]:
+        """Wait for a vehicle's HEARTBEAT; lock onto its (system, component)."""
+        opts = self.options
+        start = self._clock()
+        deadline = start + opts.heartbeat_timeout_s
+        heard: set[tuple[int, int]] = set()
+        while True:
+            now = self._clock()
+            if now >= deadline:
+                break
+            self._heartbeat_if_due(now)
+            wait = min(deadline, self._next_gcs_heartbeat_s) - now
+            for r in self.transport.poll(max(0.0, min(wait, MAX_POLL_S))):
+                if not isinstance(r.msg, Heartbeat) or not r.msg.is_vehicle:
+                    continue
+                heard.add((r.src_system, r.src_component))
+                if opts.target_system is not None and r.src_system != opts.target_system:
+                    continue
+                if opts.target_component is not None and r.src_component != opts.target_component:
+                    continue
+                self.target = (r.src_system, r.src_component)
+                self.vehicle_signs = r.signed
+                return self.target
+        hint = ""
+        if self.transport.bad_signature_packets:
+            hint = (f"; {self.transport.bad_signature_packets} packets failed the MAVLink 2 signature check: "
+                    "wrong --signing-key, or the vehicle signs with another key")
+        elif heard:
+            hint = f"; heard vehicles (system, component) {sorted(heard)} but not the --target-system asked for"
+        elif self.transport.packets_received:
+            hint = f"; {self.transport.packets_received} packets arrived but none was a vehicle's HEARTBEAT"
+        else:
+            hint = "; nothing arrived at all (udpin:/udp: listen for a vehicle sending to that port, udpout: sends to it)"
+        raise NoHeartbeatError(f"no HEARTBEAT from a vehicle on {self.transport.connect} within "
+                               f"{opts.heartbeat_timeout_s:g} s{hint}")
+
+    def _ensure_target(self) -> None:
+        if self.target is None:
+            self.wait_heartbeat()
+
+    def _cap_s(self, transfer: _Transfer, items: int) -> float:
+        p = transfer.policy
+        return (items + 2) * (p.max_retries + 1) * p.timeout_s * 2 + 1.0
+
+    def run(self, transfer: _Transfer, items_hint: int = 0) -> None:
+        """Drive ``transfer`` to its end; raise its error, if any."""
+        self._ensure_target()
+        start = self._clock()
+        self._send_all(transfer.start(start))
+        cap_s = self._cap_s(transfer, items_hint)
+        while not transfer.done:
+            now = self._clock()
+            if now - start > cap_s:  # cannot happen with a correct retry policy: a last guard
+                raise TransferTimeoutError(f"{transfer.name}: gave up after {cap_s:.1f} s")
+            self._heartbeat_if_due(now)
+            wait = min(transfer.deadline_s, self._next_gcs_heartbeat_s) - now
+            for r in self.transport.poll(max(0.0, min(wait, MAX_POLL_S))):
+                if self._for_us(r):
+                    self._send_all(transfer.on_message(r.msg, self._clock()))
+                    if transfer.done:
+                        break
+            self._send_all(transfer.on_timer(self._clock()))
+        if transfer.error is not None:
+            raise self._with_signing_hint(transfer.error)
+
+    def _with_signing_hint(self, error: LinkError) -> LinkError:
+        if isinstance(error, TransferTimeoutError) and self.vehicle_signs and not self.transport.signing:
+            return type(error)(f"{error}; the vehicle signs its messages (MAVLink 2 signing) and this link has no "
+                               "--signing-key: a vehicle that requires signing ignores unsigned commands")
+        return error
+
+    # -- operations -------------------------------------------------------------------------------
+    def download(self, mission_type: int = MAV_MISSION_TYPE_MISSION) -> list[MissionItem]:
+        t = Download(mission_type, self.options.retry)
+        self.run(t, items_hint=1000)
+        assert t.result is not None
+        return t.result
+
+    def clear(self, verify: bool = True, mission_type: int = MAV_MISSION_TYPE_MISSION) -> None:
+        t = Clear(mission_type, self.options.retry)
+        self.run(t)
+        if verify:
+            self.verify([], mission_type)
+
+    def verify(self, items: Sequence[MissionItem], mission_type: int = MAV_MISSION_TYPE_MISSION) -> None:
+        """Read the mission back; ReadbackMismatchError unless it equals ``items``."""
+        got = self.download(mission_type)
+        diffs = mission_differences(list(items), got, skip_home=self.options.skip_home)
+        if diffs:
+            raise ReadbackMismatchError(
+                f"read-back differs from the mission sent: {describe_differences(diffs)}; the vehicle holds "
+                "something else than was planned: do not fly it, run the upload again")
+
+    def upload(self, items: Sequence[MissionItem], verify: bool = True,
+               mission_type: int = MAV_MISSION_TYPE_MISSION) -> UploadReport:
+        """Upload ``items``; with ``verify`` read them back and compare."""
+        items = list(items)
+        t = Upload(items, mission_type, self.options.retry)
+        t0 = self._clock()
+        note = ""
+        try:
+            self.run(t, items_hint=len(items))
+        except UploadPartialError as exc:
+            # every item went out but the final ACK never came: the read-back decides
+            if not (verify and t.all_items_sent):
+                raise
+            t1 = self._clock()
+            try:
+                self.verify(items, mission_type)
+            except LinkError as again:
+                raise UploadPartialError(f"{exc}; the read-back that could have confirmed it failed too: {again}") from None
+            return self._report(t, items, True, t1 - t0, self._clock() - t1,
+                                "the final MISSION_ACK was lost; the read-back confirms the mission")
+        t1 = self._clock()
+        if verify:
+            self.verify(items, mission_type)
+        return self._report(t, items, verify, t1 - t0, self._clock() - t1, note)
+
+    @staticmethod
+    def _report(t: Upload, items: list[MissionItem], verified: bool, upload_s: float, verify_s: float,
+                note: str) -> UploadReport:
+        return UploadReport(
+            items=len(items), verified=verified, upload_s=upload_s, verify_s=verify_s, resends=t.total_resends,
+            legacy_requests=t.legacy_requests, invalid_sequence_acks=t.invalid_sequence_acks,
+            result=result_name(t.result) if t.result is not None else "no final ACK", note=note)

@@ -1,0 +1,218 @@
+"""A small adapter between `mavplan.link.messages` values and a pymavlink link.
+
+pymavlink's ``mavutil.mavlink_connection`` opens the link from a connection
+string (``udpin:HOST:PORT`` / ``udp:HOST:PORT`` listen, ``udpout:HOST:PORT``
+sends, ``tcp:HOST:PORT`` connects, ``tcpin:HOST:PORT`` listens, a serial
+device ``/dev/ttyUSB0`` or ``/dev/ttyUSB0,57600``).  Only its byte I/O is
+used: messages are coded by a MAVLink 2 codec of this transport's own, so
+pymavlink's process-wide dialect switch (the ``MAVLINK20`` environment
+variable) is never touched.
+
+Signing (MAVLink 2): with a key, every outgoing message is signed and every
+incoming message must carry a valid signature; the rest are counted in
+``bad_signature_packets`` and dropped.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from ..errors import NoHeartbeatError, UsageError
+from ..mission_item import MissionItem
+from .messages import (
+    Heartbeat,
+    LinkMessage,
+    MissionAck,
+    MissionClearAll,
+    MissionCount,
+    MissionItemInt,
+    MissionRequest,
+    MissionRequestList,
+)
+
+MAV_COMP_ID_MISSIONPLANNER = 190
+MAX_READS_PER_POLL = 256
+
+_CONNECT_RE = re.compile(r"^(udp|udpin|udpout|tcp|tcpin):[^:\s]+:\d{1,5}$")
+_SERIAL_RE = re.compile(r"^(/dev/[^,\s]+|COM\d+)(,\d+)?$")
+
+
+class LinkOpenError(NoHeartbeatError):
+    """The link itself could not be opened (port in use, no such device)."""
+
+
+def check_connect_string(connect: str) -> tuple[str, int | None]:
+    """Validate a connection string; return (device, baud or None)."""
+    if _CONNECT_RE.match(connect):
+        port = int(connect.rsplit(":", 1)[1])
+        if port > 65535:
+            raise UsageError(f"--connect {connect}: port must be 0..65535")
+        return connect, None
+    m = _SERIAL_RE.match(connect)
+    if m:
+        return m.group(1), int(m.group(2)[1:]) if m.group(2) else None
+    raise UsageError(
+        f"--connect {connect!r}: expected udpin:HOST:PORT (listen), udpout:HOST:PORT (send), "
+        "udp:HOST:PORT (listen), tcp:HOST:PORT, tcpin:HOST:PORT or a serial device /dev/ttyX[,BAUD]")
+
+
+@dataclass(frozen=True)
+class Received:
+    """One decoded message with its addressing."""
+
+    msg: LinkMessage
+    src_system: int
+    src_component: int
+    target_system: int  # 0 where the message has no target (HEARTBEAT)
+    target_component: int
+    signed: bool
+
+
+class _Writer:
+    """What pymavlink's codec writes to: the connection's byte output."""
+
+    def __init__(self, conn) -> None:
+        self._conn = conn
+
+    def write(self, buf: bytes) -> None:
+        self._conn.write(buf)
+
+
+def item_from_mavlink(m) -> MissionItem:
+    return MissionItem(
+        seq=m.seq, frame=m.frame, command=m.command, current=m.current, autocontinue=m.autocontinue,
+        param1=m.param1, param2=m.param2, param3=m.param3, param4=m.param4,
+        x=m.x, y=m.y, z=m.z, mission_type=m.mission_type)
+
+
+def decode(m) -> LinkMessage | None:
+    """pymavlink message -> LinkMessage, or None for every other kind."""
+    kind = m.get_type()
+    if kind == "HEARTBEAT":
+        return Heartbeat(m.type, m.autopilot, m.base_mode, m.system_status)
+    if kind == "MISSION_COUNT":
+        return MissionCount(m.count, m.mission_type)
+    if kind == "MISSION_REQUEST_INT":
+        return MissionRequest(m.seq, m.mission_type)
+    if kind == "MISSION_REQUEST":
+        return MissionRequest(m.seq, m.mission_type, legacy=True)
+    if kind == "MISSION_ITEM_INT":
+        return MissionItemInt(item_from_mavlink(m))
+    if kind == "MISSION_ACK":
+        return MissionAck(m.type, m.mission_type)
+    return None
+
+
+class MavlinkTransport:
+    """Send and receive `LinkMessage` values over one pymavlink connection."""
+
+    def __init__(self, connect: str, source_system: int = 255, source_component: int = MAV_COMP_ID_MISSIONPLANNER,
+                 signing_key: bytes | None = None, link_id: int = 1, baud: int = 57600) -> None:
+        device, dev_baud = check_connect_string(connect)
+        if not 1 <= source_system <= 255:
+            raise UsageError(f"--source-system must be 1..255, got {source_system}")
+        self.connect = connect
+        self.source_system = source_system
+        self.source_component = source_component
+        try:
+            self._conn = mavutil.mavlink_connection(
+                device, baud=dev_baud or baud, source_system=source_system, source_component=source_component,
+                autoreconnect=False, retries=1)
+        except (OSError, ValueError) as exc:
+            raise LinkOpenError(f"cannot open link {connect}: {getattr(exc, 'strerror', None) or exc}") from None
+        self._mav = mavlink2.MAVLink(_Writer(self._conn), srcSystem=source_system, srcComponent=source_component)
+        self._mav.robust_parsing = True
+        self._conn.mav = self._mav  # so setup_signing below configures our codec
+        self._conn.first_byte = False  # never let pymavlink switch dialects process-wide
+        self.signing = signing_key is not None
+        if signing_key is not None:
+            if len(signing_key) != 32:
+                raise UsageError(f"signing key must be 32 bytes, got {len(signing_key)}")
+            self._conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=None, link_id=link_id)
+        self.bad_signature_packets = 0
+        self.bad_data_packets = 0
+        self.signed_packets_seen = 0
+        self.packets_received = 0
+
+    # -- addressing -------------------------------------------------------------------------------
+    def local_port(self) -> int:
+        """The local UDP/TCP port (useful after binding port 0)."""
+        sock = getattr(self._conn, "port", None)
+        return sock.getsockname()[1]
+
+    # -- sending ----------------------------------------------------------------------------------
+    def send(self, msg: LinkMessage, target_system: int, target_component: int) -> None:
+        mav, ts, tc = self._mav, target_system, target_component
+        if isinstance(msg, MissionItemInt):
+            it = msg.item
+            mav.mission_item_int_send(ts, tc, it.seq, it.frame, it.command, it.current, it.autocontinue,
+                                      it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, it.mission_type)
+        elif isinstance(msg, MissionCount):
+            mav.mission_count_send(ts, tc, msg.count, msg.mission_type)
+        elif isinstance(msg, MissionRequest):
+            if msg.legacy:
+                mav.mission_request_send(ts, tc, msg.seq, msg.mission_type)
+            else:
+                mav.mission_request_int_send(ts, tc, msg.seq, msg.mission_type)
+        elif isinstance(msg, MissionAck):
+            mav.mission_ack_send(ts, tc, msg.result, msg.mission_type)
+        elif isinstance(msg, MissionRequestList):
+            mav.mission_request_list_send(ts, tc, msg.mission_type)
+        elif isinstance(msg, MissionClearAll):
+            mav.mission_clear_all_send(ts, tc, msg.mission_type)
+        elif isinstance(msg, Heartbeat):
+            mav.heartbeat_send(msg.type, msg.autopilot, msg.base_mode, 0, msg.system_status)
+        else:
+            raise TypeError(f"cannot send {type(msg).__name__}")
+
+    # -- receiving --------------------------------------------------------------------------------
+    def poll(self, timeout_s: float) -> list[Received]:
+        """Wait up to ``timeout_s`` for data; return every message decoded (maybe none)."""
+        out: list[Received] = []
+        if timeout_s > 0 and not self._conn.select(timeout_s):
+            return out
+        for _ in range(MAX_READS_PER_POLL):
+            try:
+                data = self._conn.recv()
+            except OSError:
+                data = b""  # ICMP port unreachable and the like: the peer is not there (yet)
+            if not data:
+                break
+            if isinstance(data, str):
+                data = data.encode("latin-1")
+            for m in self._mav.parse_buffer(data) or []:
+                self._accept(m, out)
+        return out
+
+    def _accept(self, m, out: list[Received]) -> None:
+        if m.get_type() == "BAD_DATA":
+            if "signature" in str(getattr(m, "reason", "")).lower():
+                self.bad_signature_packets += 1
+            else:
+                self.bad_data_packets += 1
+            return
+        self.packets_received += 1
+        if m.get_signed():
+            self.signed_packets_seen += 1
+        value = decode(m)
+        if value is None:
+            return
+        out.append(Received(value, m.get_srcSystem(), m.get_srcComponent(),
+                            getattr(m, "target_system", 0), getattr(m, "target_component", 0), m.get_signed()))
+
+    def close(self) -> None:
+        try:
+            self._conn.close()
+        except OSError:
+            pass
+
+    def __enter__(self) -> "MavlinkTransport":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+

@@ -1,0 +1,14 @@
+"""A small stand-in for an ArduPlane SITL vehicle on a MAVLink link.
+
+``server``  the vehicle side of the mission protocol and the atomic mission store
+``runner``  the socket side: a pymavlink connection, heartbeat, the loop
+``python -m sitl_stub --connect udpout:127.0.0.1:14550`` runs it.
+
+It imports nothing from the ground side (``mavplan.link``, ``mavplan.cli``),
+so the two implementations of the protocol test each other.
+"""
+
+from .server import MissionServer, MissionStore, ParkedVehicle, StubConfig, Vehicle
+from .runner import StubRunner, read_key_file
+
+__all__ = ["MissionServer", "MissionStore", "ParkedVehicle", "StubConfig", "StubRunner", "Vehicle", "read_key_file"]

@@ -1,0 +1,73 @@
+"""``python -m sitl_stub --connect udpout:127.0.0.1:14550``: a mission-serving fake ArduPlane."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .runner import StubKeyError, StubRunner, read_key_file
+from .server import ParkedVehicle, StubConfig
+
+
+def _home(text: str) -> tuple[float, float, float]:
+    try:
+        lat, lon, alt = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT in degrees and metres, got {text!r}") from None
+    if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+        raise argparse.ArgumentTypeError(f"home {text!r} out of range")
+    return lat, lon, alt
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m sitl_stub", description=__doc__)
+    p.add_argument("--connect", default="udpout:127.0.0.1:14550",
+                   help="pymavlink connection string: udpout:HOST:PORT (default, like ArduPilot SITL), udpin:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT")
+    p.add_argument("--sysid", type=int, default=1, help="MAVLink system id (default 1)")
+    p.add_argument("--compid", type=int, default=1, help="MAVLink component id (default 1)")
+    p.add_argument("--max-items", type=int, default=1000, help="largest mission accepted; more gets MAV_MISSION_NO_SPACE")
+    p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key file (64 hex digits); unsigned or wrongly signed messages are ignored")
+    p.add_argument("--duration-s", type=float, default=None, help="stop after this many seconds (default: run until interrupted)")
+    p.add_argument("--heartbeat-hz", type=float, default=1.0)
+    p.add_argument("--request-retry-s", type=float, default=1.0, help="re-request an awaited item after this long (ArduPilot: 1 s)")
+    p.add_argument("--upload-timeout-s", type=float, default=8.0, help="cancel an upload after this long without an item (ArduPilot: 8 s)")
+    p.add_argument("--home", type=_home, default=(-35.363261, 149.165230, 584.0), metavar="LAT,LON,ALT")
+    p.add_argument("--int-requests", action="store_true", help="ask for items with MISSION_REQUEST_INT instead of ArduPilot's legacy MISSION_REQUEST")
+    p.add_argument("--no-home-at-seq0", action="store_true", help="read seq 0 back as uploaded instead of as the vehicle's home")
+    p.add_argument("--int-frames", action="store_true", help="read items back with the frames as uploaded instead of ArduPilot's non-INT numbers")
+    p.add_argument("-q", "--quiet", action="store_true")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        config = StubConfig(sysid=args.sysid, compid=args.compid, max_items=args.max_items,
+                            request_retry_s=args.request_retry_s, upload_timeout_s=args.upload_timeout_s,
+                            legacy_requests=not args.int_requests, home_at_seq0=not args.no_home_at_seq0,
+                            frames_as_float=not args.int_frames)
+        key = read_key_file(args.signing_key) if args.signing_key else None
+        lat, lon, alt = args.home
+        runner = StubRunner(args.connect, config, ParkedVehicle(lat, lon, alt), signing_key=key,
+                            heartbeat_hz=args.heartbeat_hz)
+    except (ValueError, StubKeyError, OSError) as exc:
+        print(f"sitl_stub: error: {exc}", file=sys.stderr)
+        return 2
+    if not args.quiet:
+        print(f"sitl_stub: system {config.sysid} component {config.compid} on {args.connect}"
+              + (" (signed)" if key else ""), file=sys.stderr)
+    try:
+        runner.run(args.duration_s)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        runner.close()
+    if not args.quiet:
+        s, st = runner.stats, runner.server.stats
+        print(f"sitl_stub: stopped; {st.uploads_completed} uploads stored, {st.uploads_failed} failed, "
+              f"{st.downloads} downloads, {s.bad_data} bad packets, {s.bad_signature} bad signatures", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
