@@ -105,9 +105,9 @@ class ModelParams:
             object.__setattr__(self, name, int(value))
         object.__setattr__(self, "start", _frozen_array("start", self.start, (3,)))
         object.__setattr__(self, "goal", _frozen_array("goal", self.goal, (2,)))
-        towers = _frozen_array("towers", np.reshape(self.towers, (-1, 5)) if np.size(self.towers) == 0 else self.towers, (None, 5))
-        if towers.shape[0] and (np.any(towers[:, TOWER_RANGE] <= 0.0) or np.any(towers[:, TOWER_RANGE_SIGMA] <= 0.0)
-                                or np.any(towers[:, TOWER_BEARING_SIGMA] <= 0.0)):
+        raw_towers = np.zeros((0, 5)) if np.size(self.towers) == 0 else self.towers  # [] means no towers
+        towers = _frozen_array("towers", raw_towers, (None, 5))
+        if np.any(towers[:, TOWER_RANGE:] <= 0.0):
             raise ScenarioError("ModelParams.towers: range_m, range_sigma_m and bearing_sigma_rad must be > 0")
         object.__setattr__(self, "towers", towers)
 
