@@ -17,6 +17,7 @@ from ..errors import MavplanError
 # subcommand modules, in the order `mavplan --help` lists them
 COMMAND_MODULES = (
     "plan_cmd",
+    "link_cmd",
 )
 
 

@@ -17,7 +17,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-from ..errors import LinkError, NoHeartbeatError, ReadbackMismatchError, TransferTimeoutError
+from ..errors import LinkError, MissionFormatError, NoHeartbeatError, ReadbackMismatchError, TransferTimeoutError
 from ..mission_item import MAV_MISSION_TYPE_MISSION, MissionItem
 from .compare import describe_differences, mission_differences
 from .messages import MAV_AUTOPILOT_INVALID, MAV_TYPE_GCS, Heartbeat, LinkMessage, result_name
@@ -36,7 +36,7 @@ class LinkOptions:
     gcs_heartbeat_interval_s: float = 1.0
     target_system: int | None = None  # None: the first vehicle heard
     target_component: int | None = None
-    skip_home: bool = True  # do not compare seq 0 (ArduPilot replaces it by its home)
+    skip_home: bool | None = None  # seq 0 on read-back: None skips it when it is home (see compare)
 
     def __post_init__(self) -> None:
         if not self.heartbeat_timeout_s > 0:
@@ -192,7 +192,10 @@ class MissionClient:
                mission_type: int = MAV_MISSION_TYPE_MISSION) -> UploadReport:
         """Upload ``items``; with ``verify`` read them back and compare."""
         items = list(items)
-        t = Upload(items, mission_type, self.options.retry)
+        try:
+            t = Upload(items, mission_type, self.options.retry)
+        except ValueError as exc:
+            raise MissionFormatError(f"cannot upload: {exc}") from None
         t0 = self._clock()
         note = ""
         try:

@@ -64,9 +64,21 @@ def item_differences(sent: MissionItem, got: MissionItem, z_tolerance_m: float =
     return diffs
 
 
-def mission_differences(sent: Sequence[MissionItem], got: Sequence[MissionItem], skip_home: bool = True,
+def looks_like_home(item: MissionItem) -> bool:
+    """seq 0 as ArduPilot keeps home: a NAV_WAYPOINT in an absolute global frame."""
+    return item.seq == 0 and item.command == 16 and item.frame in (0, 5)
+
+
+def mission_differences(sent: Sequence[MissionItem], got: Sequence[MissionItem], skip_home: bool | None = None,
                         z_tolerance_m: float = Z_TOLERANCE_M) -> list[str]:
-    """Every way ``got`` (read back) differs from ``sent``; empty when they agree."""
+    """Every way ``got`` (read back) differs from ``sent``; empty when they agree.
+
+    ``skip_home``: True never compares seq 0, False always does, None (the
+    default) skips it when the item sent there looks like home (a PX4
+    mission has a real waypoint at seq 0 and it is compared).
+    """
+    if skip_home is None:
+        skip_home = len(sent) == 0 or looks_like_home(sent[0])
     if len(sent) == 0 and skip_home and len(got) <= 1:
         return []  # cleared: nothing, or the vehicle's home alone
     if len(sent) != len(got):

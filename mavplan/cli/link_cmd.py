@@ -1,0 +1,208 @@
+"""`mavplan upload` / `download` / `clear`: the mission on the vehicle over MAVLink."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+EPILOG_UPLOAD = """\
+examples:
+  mavplan upload out/two_towns.waypoints --connect udpin:127.0.0.1:14550
+  mavplan upload missions/two_towns.yaml --connect tcp:127.0.0.1:5760 --json
+  mavplan upload mission.plan --connect /dev/ttyUSB0,57600 --signing-key vehicle.key
+
+Connection strings (pymavlink): udpin:HOST:PORT and udp:HOST:PORT listen
+(ArduPilot SITL sends to 127.0.0.1:14550), udpout:HOST:PORT sends,
+tcp:HOST:PORT connects (SITL's 5760), tcpin:HOST:PORT listens, a serial
+device /dev/ttyUSB0[,BAUD].  After the upload the mission is read back and
+compared item by item (--no-verify skips that).  A failed upload says
+whether the vehicle may hold a mix of old and new items; running the same
+upload again is always safe.
+
+exit codes: 0 uploaded (and verified), 2 bad usage, 3 bad mission file,
+4 scenario infeasible (nothing uploaded), 10 no heartbeat, 11 link timed out
+mid-transfer, 12 vehicle rejected the mission (result named), 13 read-back
+differs from what was sent.
+"""
+
+DEFAULT_CONNECT = "udpin:127.0.0.1:14550"
+SCENARIO_EXTENSIONS = (".yaml", ".yml")
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not 0 < value <= 3600:
+        raise argparse.ArgumentTypeError(f"must be in (0, 3600] s, got {text}")
+    return value
+
+
+def _retries(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if not 0 <= value <= 100:
+        raise argparse.ArgumentTypeError(f"must be 0..100, got {value}")
+    return value
+
+
+def _id(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if not 1 <= value <= 255:
+        raise argparse.ArgumentTypeError(f"must be 1..255, got {value}")
+    return value
+
+
+def _link_options(p: argparse.ArgumentParser) -> None:
+    from . import add_common_options
+
+    g = p.add_argument_group("link")
+    g.add_argument("--connect", default=DEFAULT_CONNECT, metavar="CONN",
+                   help=f"pymavlink connection string (default {DEFAULT_CONNECT})")
+    g.add_argument("--timeout-s", type=_positive, default=10.0, metavar="S",
+                   help="how long to wait for the vehicle's HEARTBEAT (default 10)")
+    g.add_argument("--target-system", type=_id, default=None, metavar="N",
+                   help="vehicle system id (default: the first vehicle heard)")
+    g.add_argument("--target-component", type=_id, default=None, metavar="N",
+                   help="vehicle component id (default: the one whose heartbeat was heard)")
+    g.add_argument("--source-system", type=_id, default=255, metavar="N", help="our system id (default 255)")
+    g.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key file (64 hex digits)")
+    g.add_argument("--item-timeout-s", type=_positive, default=1.0, metavar="S",
+                   help="resend after this long without an answer (default 1)")
+    g.add_argument("--retries", type=_retries, default=5, metavar="N",
+                   help="resends without progress before giving up (default 5)")
+    g.add_argument("--baud", type=int, default=57600, help="serial baud rate (default 57600)")
+    add_common_options(p)
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "upload", help="upload a mission (file or scenario) to the vehicle and verify it",
+        description="Upload a .waypoints / .plan mission, or a scenario planned on the fly, then read it back "
+                    "and compare item by item.",
+        epilog=EPILOG_UPLOAD, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("mission", metavar="MISSION", help="MISSION.waypoints, MISSION.plan or SCENARIO.yaml")
+    p.add_argument("--no-verify", action="store_true", help="do not read the mission back")
+    p.add_argument("--compare-home", action="store_true",
+                   help="compare seq 0 on read-back too (by default it is skipped when it is home: ArduPilot "
+                        "replaces it with its own)")
+    p.add_argument("--seed", type=int, default=None, help="override planner.seed when MISSION is a scenario")
+    _link_options(p)
+    p.set_defaults(func=run_upload)
+
+    p = subparsers.add_parser(
+        "download", help="read the vehicle's mission into a file",
+        description="Read the mission from the vehicle and write it (.waypoints or .plan, by extension).")
+    p.add_argument("-o", "--output", required=True, metavar="FILE", help="mission file to write")
+    _link_options(p)
+    p.set_defaults(func=run_download)
+
+    p = subparsers.add_parser(
+        "clear", help="clear the vehicle's mission",
+        description="Clear the vehicle's mission (MISSION_CLEAR_ALL), then read back that it is empty.")
+    p.add_argument("--no-verify", action="store_true", help="do not read the mission back")
+    _link_options(p)
+    p.set_defaults(func=run_clear)
+
+
+def _client(args, skip_home=None):
+    from ..link.client import LinkOptions, MissionClient
+    from ..link.protocol import RetryPolicy
+    from ..link.signing import read_key_file
+    from ..link.transport import MavlinkTransport
+
+    key = read_key_file(args.signing_key) if args.signing_key else None
+    options = LinkOptions(heartbeat_timeout_s=args.timeout_s,
+                          retry=RetryPolicy(args.item_timeout_s, args.retries),
+                          target_system=args.target_system, target_component=args.target_component,
+                          skip_home=skip_home)
+    transport = MavlinkTransport(args.connect, source_system=args.source_system, signing_key=key, baud=args.baud)
+    return MissionClient(transport, options)
+
+
+def _say(args, text: str) -> None:
+    if not args.quiet and not args.json:
+        print(text)
+
+
+def load_mission_items(path: str, seed: int | None = None):
+    """Items of a mission file, or of a scenario planned now; InfeasibleError if it cannot be."""
+    if os.path.splitext(path)[1].lower() in SCENARIO_EXTENSIONS:
+        from ..errors import InfeasibleError
+        from ..mission import mission_items
+        from ..planners import plan_scenario
+        from ..scenario import load_scenario
+
+        scenario = load_scenario(path)
+        result = plan_scenario(scenario, seed=seed)
+        if not result.feasible:
+            raise InfeasibleError(f"{path}: no feasible path (best max sigma {result.max_sigma_m:.2f} m, bound "
+                                  f"{result.bound_m:.2f} m): nothing uploaded")
+        return mission_items(scenario, result.waypoints_en)
+    from ..formats import read_mission
+
+    return read_mission(path)
+
+
+def run_upload(args) -> int:
+    items = load_mission_items(args.mission, args.seed)
+    client = _client(args, skip_home=False if args.compare_home else None)
+    try:
+        sysid, compid = client.wait_heartbeat()
+        _say(args, f"vehicle {sysid}/{compid} on {args.connect}; uploading {len(items)} items")
+        report = client.upload(items, verify=not args.no_verify)
+    finally:
+        client.transport.close()
+    if args.json:
+        print(json.dumps({"mission": args.mission, "connect": args.connect, "target_system": sysid,
+                          "target_component": compid, **report.as_dict()}, indent=2))
+    else:
+        state = "verified by read-back" if report.verified else "NOT verified (--no-verify)"
+        _say(args, f"uploaded {report.items} items: {report.result}, {state} "
+                   f"(upload {report.upload_s:.2f} s, read-back {report.verify_s:.2f} s, {report.resends} resends)")
+        if report.note:
+            _say(args, f"note: {report.note}")
+    sys.stdout.flush()
+    return 0
+
+
+def run_download(args) -> int:
+    from ..formats import format_of, write_mission
+
+    format_of(args.output)  # refuse an unknown extension before talking to the vehicle
+    client = _client(args)
+    try:
+        sysid, compid = client.wait_heartbeat()
+        items = client.download()
+    finally:
+        client.transport.close()
+    write_mission(args.output, items)
+    if args.json:
+        print(json.dumps({"connect": args.connect, "target_system": sysid, "target_component": compid,
+                          "items": len(items), "output": args.output}, indent=2))
+    else:
+        _say(args, f"vehicle {sysid}/{compid}: downloaded {len(items)} items to {args.output}")
+    return 0
+
+
+def run_clear(args) -> int:
+    client = _client(args)
+    try:
+        sysid, compid = client.wait_heartbeat()
+        client.clear(verify=not args.no_verify)
+    finally:
+        client.transport.close()
+    if args.json:
+        print(json.dumps({"connect": args.connect, "target_system": sysid, "target_component": compid,
+                          "cleared": True, "verified": not args.no_verify}, indent=2))
+    else:
+        _say(args, f"vehicle {sysid}/{compid}: mission cleared" + ("" if args.no_verify else " (read-back empty)"))
+    return 0
