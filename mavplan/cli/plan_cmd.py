@@ -1,0 +1,154 @@
+"""`mavplan plan`: scenario in, mission file(s) and trajectory CSV out."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+from ..errors import InfeasibleError
+
+EPILOG = """\
+examples:
+  mavplan plan missions/two_towns.yaml -o two_towns.waypoints --trajectory two_towns.csv
+  mavplan plan missions/two_towns.yaml -o out.waypoints -o out.plan -o out.geojson --json
+  mavplan plan missions/infeasible.yaml --allow-infeasible -o best_effort.waypoints
+
+The mission format follows each output's extension (.waypoints, .plan,
+.geojson, .kml).  When no path meets the scenario's covariance bound the
+command says so, with the best sigma reached, writes no file and exits 4;
+--allow-infeasible writes the best path found anyway (still exit 4).
+"""
+
+
+def register(subparsers) -> None:
+    from . import add_common_options
+
+    p = subparsers.add_parser(
+        "plan",
+        help="plan the fastest path under the covariance bound and write the mission",
+        description="Plan the fastest path from start to goal whose predicted position sigma stays "
+        "under the scenario's bound, and write it as a MAVLink mission.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("scenario", metavar="SCENARIO.yaml", help="scenario file (see missions/)")
+    p.add_argument("-o", "--output", action="append", default=[], metavar="OUT",
+                   help="mission file to write; repeat for several formats")
+    p.add_argument("--trajectory", metavar="OUT.csv", help="write the predicted trajectory as CSV")
+    p.add_argument("--seed", type=int, default=None, metavar="N", help="override planner.seed")
+    p.add_argument("--allow-infeasible", action="store_true",
+                   help="write the files even when no path meets the bound (exit code stays 4)")
+    add_common_options(p)
+    p.set_defaults(func=run)
+
+
+def _seconds(value: float) -> str:
+    if not math.isfinite(value):
+        return "never"
+    return f"{value:.1f} s ({value / 60.0:.1f} min)"
+
+
+def summary_dict(scenario, result, outputs: list[str], trajectory_path: str | None) -> dict:
+    """The --json object (also the source of every number the human summary prints)."""
+    wp = result.waypoints_en
+    lat, lon = scenario.origin.latlon_from_en(wp[:, 0], wp[:, 1]) if len(wp) else ([], [])
+    arrival = result.arrival_time_s if math.isfinite(result.arrival_time_s) else None
+    ratio = result.time_ratio if arrival is not None and math.isfinite(result.time_ratio) else None
+    return {
+        "scenario": scenario.source,
+        "name": scenario.name,
+        "method": result.method,
+        "objective": result.objective,
+        "seed": result.seed,
+        "feasible": result.feasible,
+        "arrived": arrival is not None,
+        "arrival_time_s": arrival,
+        "straight_line_time_s": result.straight_line_time_s,
+        "time_ratio": ratio,
+        "max_sigma_m": result.max_sigma_m,
+        "bound_m": result.bound_m,
+        "evaluations": result.evaluations,
+        "iterations": result.iterations,
+        "particles": result.particles,
+        "wall_s": result.wall_s,
+        "waypoints": [
+            {"east_m": float(e), "north_m": float(n), "lat_deg": float(la), "lon_deg": float(lo)}
+            for (e, n), la, lo in zip(wp, lat, lon)
+        ],
+        "outputs": list(outputs),
+        "trajectory_csv": trajectory_path,
+    }
+
+
+def format_summary(d: dict, verbose: int = 0) -> str:
+    verdict = "feasible" if d["feasible"] else "INFEASIBLE"
+    lines = [
+        f"{d['name']}: {verdict} path with {len(d['waypoints'])} waypoints "
+        f"({d['method']}, objective {d['objective']}, seed {d['seed']})",
+    ]
+    arrival = d["arrival_time_s"]
+    extra = f" ({(d['time_ratio'] - 1.0) * 100.0:+.1f}%)" if d["time_ratio"] is not None else ""
+    lines.append(f"  arrival time        {_seconds(arrival if arrival is not None else math.inf)}{extra}")
+    lines.append(f"  straight-line time  {_seconds(d['straight_line_time_s'])}")
+    relation = "<=" if d["max_sigma_m"] <= d["bound_m"] else ">"
+    lines.append(f"  max sigma           {d['max_sigma_m']:.2f} m {relation} bound {d['bound_m']:.2f} m")
+    lines.append(f"  feasible            {'yes' if d['feasible'] else 'no'}")
+    lines.append(f"  evaluations         {d['evaluations']} ({d['iterations']} iterations, {d['particles']} particles)")
+    lines.append(f"  wall time           {d['wall_s']:.3f} s")
+    if verbose:
+        for i, w in enumerate(d["waypoints"], start=1):
+            lines.append(
+                f"  W{i:<3d} east {w['east_m']:10.1f} m  north {w['north_m']:10.1f} m  "
+                f"lat {w['lat_deg']:.7f}  lon {w['lon_deg']:.7f}"
+            )
+    for path in d["outputs"]:
+        lines.append(f"  wrote               {path}")
+    if d["trajectory_csv"]:
+        lines.append(f"  wrote               {d['trajectory_csv']} (trajectory)")
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    from ..formats import format_of, write_mission
+    from ..mission import mission_items
+    from ..planners import plan_scenario
+    from ..progress import progress_for
+    from ..scenario import load_scenario
+    from ..trajectory_csv import write_trajectory_csv
+
+    for path in args.output:  # refuse an unknown extension before planning, not after
+        format_of(path)
+    scenario = load_scenario(args.scenario)
+    with progress_for(args, "plan") as bar:
+        result = plan_scenario(scenario, seed=args.seed, progress=bar.update)
+
+    write = result.feasible or args.allow_infeasible
+    written: list[str] = []
+    trajectory_path = None
+    if write:
+        items = mission_items(scenario, result.waypoints_en)
+        for path in args.output:
+            write_mission(path, items, scenario=scenario, trajectory=result.trajectory)
+            written.append(path)
+        if args.trajectory:
+            write_trajectory_csv(args.trajectory, result.trajectory, scenario.origin)
+            trajectory_path = args.trajectory
+
+    d = summary_dict(scenario, result, written, trajectory_path)
+    if args.json:
+        print(json.dumps(d, indent=2, allow_nan=False))
+    elif not args.quiet:
+        print(format_summary(d, args.verbose))
+    sys.stdout.flush()
+
+    if not result.feasible:
+        if not result.trajectory.arrived:
+            why = "the best path found never reaches the goal ball"
+        else:
+            why = f"best max sigma reached {result.max_sigma_m:.2f} m > bound {result.bound_m:.2f} m"
+        files = "files written anyway (--allow-infeasible)" if write else \
+            "no file written (--allow-infeasible writes the best path anyway)"
+        raise InfeasibleError(f"{scenario.source}: no feasible path: {why}; {files}")
+    return 0

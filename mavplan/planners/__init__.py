@@ -1,0 +1,61 @@
+"""Planners: a validated `Scenario` in, a `PlanResult` out.
+
+`plan_scenario` dispatches on ``scenario.planner.method``:
+
+    pso      the paper's particle swarm over waypoint positions (`waypoint_pso`)
+    graph    (not available yet)
+    hybrid   (not available yet)
+
+Every planner is seeded: ``planner.seed`` from the scenario unless the
+caller overrides it with `seed`, or passes its own `rng`.  The same seed
+gives the same plan bit for bit.  `progress(done, total)`, if given, is
+called as the work advances (the CLI draws a bar from it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from ..errors import UsageError
+from .result import PlanResult
+
+ProgressFn = Callable[[int, int], None]
+
+
+def _plan_pso(scenario, *, rng, seed, progress):
+    from .waypoint_pso import plan_pso
+
+    return plan_pso(scenario, rng=rng, seed=seed, progress=progress)
+
+
+PLANNERS: dict[str, Callable[..., PlanResult]] = {
+    "pso": _plan_pso,
+}
+
+
+def plan_scenario(
+    scenario,
+    *,
+    seed: int | None = None,
+    rng: np.random.Generator | None = None,
+    progress: ProgressFn | None = None,
+) -> PlanResult:
+    """Plan `scenario` with the method its ``planner.method`` names."""
+    method = scenario.planner.method
+    try:
+        planner = PLANNERS[method]
+    except KeyError:
+        raise UsageError(
+            f"{scenario.source}: planner.method {method!r} is not available yet (available: {', '.join(PLANNERS)})"
+        ) from None
+    if rng is not None and seed is not None:
+        raise ValueError("give seed or rng, not both")
+    if rng is None:
+        seed = scenario.planner.seed if seed is None else int(seed)
+        rng = np.random.default_rng(seed)
+    return planner(scenario, rng=rng, seed=seed, progress=progress)
+
+
+__all__ = ["PlanResult", "PLANNERS", "plan_scenario"]

@@ -1,0 +1,54 @@
+"""`PlanResult`: what every planner returns, whatever its method."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A planned path and its predicted performance.
+
+    `waypoints_en` is the ``(K, 2)`` array of planned waypoints (east, north,
+    metres) between start and goal, in flying order; `trajectory` is the
+    model's full rollout of that path (a ``mavplan.model.Trajectory``).
+    `arrival_time_s` is ``inf`` when the path never reaches the goal ball.
+    `feasible` means: arrives, and sigma stays <= `bound_m` all the way.
+    `evaluations` counts candidate paths rolled out; `wall_s` the planner's
+    wall time.
+    """
+
+    waypoints_en: np.ndarray
+    trajectory: Any
+    arrival_time_s: float
+    straight_line_time_s: float
+    max_sigma_m: float
+    bound_m: float
+    feasible: bool
+    evaluations: int
+    wall_s: float
+    method: str
+    objective: str
+    seed: int | None  # None when the caller passed its own Generator
+    cost: float
+    iterations: int = 0
+    particles: int = 0
+    history: np.ndarray = field(default_factory=lambda: np.zeros(0))  # best cost after each round
+
+    def __post_init__(self) -> None:
+        wp = np.asarray(self.waypoints_en, dtype=float)
+        if wp.ndim != 2 or wp.shape[1] != 2:
+            raise ValueError(f"waypoints_en must have shape (K, 2), got {wp.shape}")
+        wp = wp.copy()
+        wp.flags.writeable = False
+        object.__setattr__(self, "waypoints_en", wp)
+
+    @property
+    def time_ratio(self) -> float:
+        """Arrival time over straight-line time (1.0 = as fast as the straight line)."""
+        if self.straight_line_time_s <= 0.0:
+            return float("nan")
+        return self.arrival_time_s / self.straight_line_time_s

@@ -1,0 +1,306 @@
+"""The paper's planner: PSO over the positions of K waypoints between S and G.
+
+Decision vector.  Each particle holds K waypoints in *corridor coordinates*
+about the straight line S -> G (length L): ``a`` along-track [m] and ``c``
+cross-track [m] (positive to the left of S -> G).  The box is::
+
+    -m <= a <= L + m            m = 2 R_min, widened to towers just behind S / past G
+    -W <= c <= W                W = max(2 R_min, 0.05 L, |c_j| + R_min over corridor towers), <= L
+
+so the swarm can reach the centre of every tower disc near the corridor
+and nothing far beyond.  A particle is decoded by sorting its waypoints by
+``a`` (flying order) and mapping them to east/north; the swarm's velocity
+update sees the raw vector, the model always sees an ordered path.
+
+Seeding.  Detours through coverage are needle-in-a-haystack for a swarm
+that starts at random, so part of the swarm starts on informed paths:
+
+* the straight line S -> G;
+* *tower chains*: shortest chains S -> towers -> G in which no step
+  leaves coverage for more than a gap ``g`` (the edge gap between discs
+  ``|T_i - T_j| - r_i - r_j``), for a ladder of ``g`` from the smallest
+  achievable (bottleneck) gap upward; each chain is flown through the tower
+  centres and through points pulled toward the S -> G line (half way to
+  the disc edge), resampled to K waypoints;
+* jittered copies of those;
+* the rest uniformly at random in the box (drawn by the PSO).
+
+Every iteration rolls the whole swarm out with one `rollout_batch` call.
+After the swarm, a short shrinking-radius local search (`pso.refine`)
+polishes the best path.  All randomness comes from one seeded Generator.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..model import ModelParams, rollout_batch, rollout_trajectory
+from .objectives import objective_cost
+from .pso import PsoOptions, minimise, refine
+from .result import PlanResult
+
+# fraction of the swarm started on seeds (straight line, chains, jittered chains)
+SEED_FRACTION = 0.5
+MAX_CHAINS = 24
+REFINE_ROUNDS = 30
+STALL_ITERATIONS = 60
+PSO_OPTIONS = PsoOptions(
+    inertia_start=0.9, inertia_end=0.4, cognitive=1.5, social=1.5,
+    max_velocity_fraction=0.2, stall_iterations=STALL_ITERATIONS,
+)
+
+
+@dataclass(frozen=True)
+class Corridor:
+    """The straight line S -> G as a frame: along-track `u`, cross-track `n` (left)."""
+
+    start: np.ndarray  # (2,) [m]
+    goal: np.ndarray  # (2,) [m]
+    length_m: float
+    along: np.ndarray  # (2,) unit vector S -> G
+    left: np.ndarray  # (2,) unit vector, `along` turned +90 deg
+
+    @classmethod
+    def between(cls, start, goal) -> Corridor:
+        start = np.asarray(start, dtype=float)
+        goal = np.asarray(goal, dtype=float)
+        d = goal - start
+        length = float(np.hypot(d[0], d[1]))
+        if length <= 0.0:
+            raise ValueError("start and goal coincide")
+        along = d / length
+        return cls(start, goal, length, along, np.array([-along[1], along[0]]))
+
+    def to_corridor(self, en: np.ndarray) -> np.ndarray:
+        """(..., 2) east/north -> (..., 2) along/cross [m]."""
+        rel = np.asarray(en, dtype=float) - self.start
+        return np.stack([rel @ self.along, rel @ self.left], axis=-1)
+
+    def to_en(self, ac: np.ndarray) -> np.ndarray:
+        """(..., 2) along/cross -> (..., 2) east/north [m]."""
+        ac = np.asarray(ac, dtype=float)
+        return self.start + ac[..., 0:1] * self.along + ac[..., 1:2] * self.left
+
+
+def search_box(corridor: Corridor, towers: np.ndarray, r_min_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Box of one waypoint in corridor coordinates, and the mask of corridor towers.
+
+    towers: (T, >=3) east, north, range [m].  A tower belongs to the corridor
+    when its disc reaches within L/2 of the S -> G segment.
+    """
+    L = corridor.length_m
+    margin = 2.0 * r_min_m
+    if towers.shape[0]:
+        ac = corridor.to_corridor(towers[:, :2])
+        r = towers[:, 2]
+        a_gap = np.maximum(0.0, np.maximum(-ac[:, 0], ac[:, 0] - L))
+        dist = np.hypot(a_gap, np.abs(ac[:, 1])) - r
+        mask = dist <= 0.5 * L
+    else:
+        ac = np.zeros((0, 2))
+        mask = np.zeros(0, dtype=bool)
+    a_lo, a_hi = -margin, L + margin
+    width = max(2.0 * r_min_m, 0.05 * L)
+    if np.any(mask):
+        a_lo = min(a_lo, float(np.min(ac[mask, 0])) - r_min_m)
+        a_hi = max(a_hi, float(np.max(ac[mask, 0])) + r_min_m)
+        width = max(width, float(np.max(np.abs(ac[mask, 1]))) + r_min_m)
+    width = min(width, L)
+    a_lo = max(a_lo, -0.5 * L)
+    a_hi = min(a_hi, 1.5 * L)
+    return np.array([a_lo, -width]), np.array([a_hi, width]), mask
+
+
+def _resample(polyline: np.ndarray, k: int) -> np.ndarray:
+    """K points spread along a polyline (M, 2): its inner vertices when they fit, else even arc length."""
+    inner = polyline[1:-1]
+    if k == 0:
+        return np.zeros((0, 2))
+    if 0 < inner.shape[0] <= k:
+        pts = list(polyline)
+        # split the longest leg until there are k inner points
+        while len(pts) - 2 < k:
+            legs = [math.dist(pts[i], pts[i + 1]) for i in range(len(pts) - 1)]
+            i = int(np.argmax(legs))
+            pts.insert(i + 1, 0.5 * (np.asarray(pts[i]) + np.asarray(pts[i + 1])))
+        return np.asarray(pts[1:-1], dtype=float)
+    seg = np.hypot(*np.diff(polyline, axis=0).T)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    s = cum[-1] * np.arange(1, k + 1) / (k + 1)
+    return np.stack([np.interp(s, cum, polyline[:, 0]), np.interp(s, cum, polyline[:, 1])], axis=-1)
+
+
+def _shortest_chain(nodes: np.ndarray, radii: np.ndarray, max_gap_m: float) -> list[int] | None:
+    """Dijkstra from node 0 (S) to node 1 (G) over edges whose coverage gap <= max_gap_m."""
+    n = nodes.shape[0]
+    d = np.hypot(nodes[:, None, 0] - nodes[None, :, 0], nodes[:, None, 1] - nodes[None, :, 1])
+    gap = d - radii[:, None] - radii[None, :]
+    dist = np.full(n, np.inf)
+    prev = np.full(n, -1)
+    dist[0] = 0.0
+    heap = [(0.0, 0)]
+    while heap:
+        du, u = heapq.heappop(heap)
+        if du > dist[u]:
+            continue
+        if u == 1:
+            break
+        for v in range(n):
+            if v != u and gap[u, v] <= max_gap_m and du + d[u, v] < dist[v]:
+                dist[v] = du + d[u, v]
+                prev[v] = u
+                heapq.heappush(heap, (dist[v], v))
+    if not np.isfinite(dist[1]):
+        return None
+    chain = [1]
+    while chain[-1] != 0:
+        chain.append(int(prev[chain[-1]]))
+    return chain[::-1]
+
+
+def _bottleneck_gap(nodes: np.ndarray, radii: np.ndarray) -> float:
+    """Smallest g such that S and G are connected by edges of coverage gap <= g (minimax path)."""
+    n = nodes.shape[0]
+    d = np.hypot(nodes[:, None, 0] - nodes[None, :, 0], nodes[:, None, 1] - nodes[None, :, 1])
+    gap = np.maximum(0.0, d - radii[:, None] - radii[None, :])
+    best = np.full(n, np.inf)
+    best[0] = 0.0
+    done = np.zeros(n, dtype=bool)
+    for _ in range(n):
+        u = int(np.argmin(np.where(done, np.inf, best)))
+        if done[u] or not np.isfinite(best[u]):
+            break
+        done[u] = True
+        best = np.minimum(best, np.where(done, best, np.maximum(best[u], gap[u])))
+    return float(best[1])
+
+
+def chain_seeds(corridor: Corridor, towers: np.ndarray, mask: np.ndarray, k: int) -> list[np.ndarray]:
+    """Seed paths (each (K, 2) east/north) through chains of corridor towers."""
+    if k == 0 or not np.any(mask):
+        return []
+    t = towers[mask]
+    nodes = np.vstack([corridor.start, corridor.goal, t[:, :2]])
+    radii = np.concatenate([[0.0, 0.0], t[:, 2]])
+    g0 = _bottleneck_gap(nodes, radii)
+    chains: list[tuple[int, ...]] = []
+    for factor in (1.0, 1.1, 1.25, 1.5, 2.0, 3.0):
+        chain = _shortest_chain(nodes, radii, max(g0, 1.0) * factor)
+        if chain is not None and len(chain) > 2 and tuple(chain) not in chains:
+            chains.append(tuple(chain))
+    seeds = []
+    for chain in chains:
+        centres = nodes[list(chain)]
+        for pull in (0.0, 0.5):
+            pts = centres.copy()
+            if pull > 0.0:
+                ac = corridor.to_corridor(pts[1:-1])
+                shift = np.minimum(np.abs(ac[:, 1]), pull * radii[list(chain)][1:-1])
+                ac[:, 1] -= np.sign(ac[:, 1]) * shift
+                pts[1:-1] = corridor.to_en(ac)
+            seeds.append(_resample(pts, k))
+    return seeds[: 2 * MAX_CHAINS]
+
+
+def _encode(corridor: Corridor, waypoints_en: np.ndarray) -> np.ndarray:
+    return corridor.to_corridor(waypoints_en).reshape(-1)
+
+
+def decode(corridor: Corridor, x: np.ndarray, k: int) -> np.ndarray:
+    """(P, 2K) decision vectors -> (P, K, 2) east/north waypoints in flying (along-track) order."""
+    ac = x.reshape(x.shape[0], k, 2)
+    order = np.argsort(ac[:, :, 0], axis=1, kind="stable")
+    ac = np.take_along_axis(ac, order[:, :, None], axis=1)
+    return corridor.to_en(ac)
+
+
+def plan_pso(scenario, *, rng: np.random.Generator, seed: int | None, progress=None) -> PlanResult:
+    """Plan `scenario` with the waypoint PSO; see the module docstring."""
+    t0 = time.perf_counter()
+    params = ModelParams.from_scenario(scenario)
+    planner = scenario.planner
+    k = planner.waypoints
+    corridor = Corridor.between(params.start[:2], params.goal)
+    bound = params.sigma_bound_m
+    t_ref = max(scenario.straight_line_time_s, params.dt_s)
+    max_time = params.max_steps * params.dt_s
+    evaluations = 0
+
+    def cost_of_paths(wp: np.ndarray) -> np.ndarray:
+        nonlocal evaluations
+        batch = rollout_batch(params, wp)
+        evaluations += wp.shape[0]
+        return objective_cost(
+            planner.objective, batch, bound_m=bound, reference_time_s=t_ref,
+            max_time_s=max_time, sigma_weight=planner.sigma_weight,
+        )
+
+    if k == 0:
+        best_wp = np.zeros((0, 2))
+        best_cost = float(cost_of_paths(best_wp[None])[0])
+        history = np.array([best_cost])
+        iterations = 0
+    else:
+        lo1, hi1, mask = search_box(corridor, params.towers, scenario.vehicle.min_turn_radius_m)
+        lower = np.tile(lo1, k)
+        upper = np.tile(hi1, k)
+        straight = corridor.length_m * np.arange(1, k + 1) / (k + 1)
+        straight_x = np.stack([straight, np.zeros(k)], axis=-1).reshape(-1)
+        seeds = [straight_x] + [_encode(corridor, s) for s in chain_seeds(corridor, params.towers, mask, k)]
+        n_seed = max(1, int(SEED_FRACTION * planner.particles))
+        seeds = seeds[:n_seed]
+        base = np.array(seeds)
+        n_jitter = n_seed - base.shape[0]
+        if n_jitter > 0 and base.shape[0] > 1:
+            pick = base[1 + rng.integers(0, base.shape[0] - 1, n_jitter)]
+            jitter = rng.standard_normal(pick.shape) * (0.05 * (upper - lower))
+            base = np.vstack([base, pick + jitter])
+
+        def cost(x: np.ndarray) -> np.ndarray:
+            return cost_of_paths(decode(corridor, x, k))
+
+        total = planner.iterations + REFINE_ROUNDS
+
+        def swarm_progress(done: int, _total: int) -> None:
+            if progress is not None:
+                progress(done, total)
+
+        res = minimise(
+            cost, lower, upper, particles=planner.particles, iterations=planner.iterations,
+            rng=rng, initial=base, options=PSO_OPTIONS, progress=swarm_progress,
+        )
+        ref = refine(
+            cost, res.best_x, res.best_cost, lower, upper, radius=0.01 * (upper - lower),
+            rounds=REFINE_ROUNDS, batch=max(8, planner.particles // 2), rng=rng,
+        )
+        if progress is not None:
+            progress(total, total)
+        best_x, best_cost = ref.best_x, ref.best_cost
+        history = np.concatenate([res.history, ref.history[1:]])
+        iterations = res.iterations + ref.iterations
+        best_wp = decode(corridor, best_x[None], k)[0]
+
+    traj = rollout_trajectory(params, best_wp)
+    return PlanResult(
+        waypoints_en=best_wp,
+        trajectory=traj,
+        arrival_time_s=float(traj.arrival_time_s),
+        straight_line_time_s=float(scenario.straight_line_time_s),
+        max_sigma_m=float(traj.max_sigma_m),
+        bound_m=bound,
+        feasible=bool(traj.feasible),
+        evaluations=evaluations,
+        wall_s=time.perf_counter() - t0,
+        method="pso",
+        objective=planner.objective,
+        seed=seed,
+        cost=best_cost,
+        iterations=iterations,
+        particles=planner.particles,
+        history=history,
+    )

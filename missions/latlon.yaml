@@ -1,0 +1,34 @@
+# latlon: the same kind of problem given entirely in WGS84 latitude and
+# longitude, as a ground-station user would copy points off a map:
+# a night-time medical delivery from Tumakuru (Karnataka) to Gubbi, ~19 km
+# west.  Tower positions are illustrative (village macro cells north and
+# south of the route), not a survey of real sites.
+#
+# The straight line has ~11 km without coverage and breaks the 60 m bound;
+# the two villages north of it are close enough for a small detour.
+# Vehicle and navigation numbers as in two_towns.yaml (18 m/s, 120 m turn
+# radius = 15 deg bank; 2 deg compass heading; MEMS gyro lumped as
+# 0.02 deg/sqrt(s); LTE towers: 15 m range, 3 deg bearing, 3.5-4 km usable
+# range at 120 m AGL).
+name: tumakuru-gubbi
+origin: {lat: 13.3392, lon: 77.1140, alt_m: 822}
+start: {lat: 13.3392, lon: 77.1140, heading_deg: 280}
+goal: {lat: 13.3120, lon: 76.9410, radius_m: 150}
+vehicle:
+  speed_mps: 18
+  min_turn_radius_m: 120
+  altitude_m: 120
+navigation:
+  initial_heading_sigma_deg: 2
+  gyro_noise_deg_per_sqrt_s: 0.02
+  speed_noise_m_per_sqrt_s: 0.5
+  max_position_sigma_m: 60
+towers:
+  - {id: TUMAKURU, lat: 13.33649, lon: 77.11769, range_m: 4000}
+  - {id: NORTH-1, lat: 13.37173, lon: 77.06600, range_m: 3500}
+  - {id: NORTH-2, lat: 13.36268, lon: 77.01247, range_m: 3500}
+  - {id: SOUTH-1, lat: 13.28496, lon: 77.03095, range_m: 3500}
+  - {id: GUBBI, lat: 13.31381, lon: 76.94377, range_m: 4000}
+planner:
+  waypoints: 6
+  seed: 1
