@@ -173,5 +173,5 @@ def is_home_item(item: MissionItem) -> bool:
         and item.command == MAV_CMD_NAV_WAYPOINT
         and item.frame == MAV_FRAME_GLOBAL
         and item.autocontinue == 1
-        and all(p == 0.0 for p in (item.param1, item.param2, item.param3, item.param4))
+        and all(p == 0.0 and math.copysign(1.0, p) > 0 for p in (item.param1, item.param2, item.param3, item.param4))
     )

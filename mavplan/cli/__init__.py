@@ -18,6 +18,7 @@ from ..errors import MavplanError
 COMMAND_MODULES = (
     "plan_cmd",
     "link_cmd",
+    "convert_cmd",
 )
 
 

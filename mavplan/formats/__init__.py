@@ -1,6 +1,7 @@
 """Mission files: the format follows the file's extension.
 
     .waypoints  QGC WPL 110 text (Mission Planner, QGroundControl, MAVProxy)  read + write
+    .txt        the same QGC WPL 110 text (MAVProxy's and ArduPilot's name)  read + write
     .plan       QGroundControl plan (JSON)                                     read + write
     .geojson    GeoJSON map: path, items, tower coverage discs, trajectory      write only
     .kml        KML for Google Earth: path, items, towers, trajectory          write only
@@ -14,15 +15,15 @@ Home.  A ``.waypoints`` file always holds home at line 0 (QGroundControl
 reads line 0 of a QGC WPL 110 file as the planned home; ArduPilot keeps home
 at seq 0).  An ArduPilot mission list already starts with it.  A PX4 list
 (no home item) written with its scenario gets the scenario's home line in
-front, the items following from seq 1; without a scenario the items are
-written as they are.
+front, the items following from seq 1; without a scenario (or a
+`planned_home`) the items are written as they are.
 """
 
 from __future__ import annotations
 
 import importlib
 import os
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 from ..atomic import write_atomic
 from ..errors import FileError, MissionFormatError, UsageError
@@ -31,6 +32,7 @@ from ..mission_item import MissionItem
 # extension -> (module, can read)
 FORMATS = {
     ".waypoints": ("waypoints", True),
+    ".txt": ("waypoints", True),
     ".plan": ("qgc_plan", True),
     ".geojson": ("geojson", False),
     ".kml": ("kml", False),
@@ -53,32 +55,57 @@ def _module(ext: str):
     return importlib.import_module(f"{__name__}.{FORMATS[ext][0]}")
 
 
-def write_mission(path, items: list[MissionItem], *, scenario=None, trajectory=None) -> None:
+def write_mission(
+    path,
+    items: list[MissionItem],
+    *,
+    scenario=None,
+    trajectory=None,
+    planned_home: MissionItem | None = None,
+    autopilot: str | None = None,
+) -> None:
     """Write `items` to `path` in the format its extension names.
 
-    `scenario` (a `mavplan.scenario.Scenario`) adds the towers to the map
-    formats and supplies home and firmware for PX4 missions; `trajectory`
-    (east_m, north_m, t_s, sigma_m arrays, `mavplan.model` Trajectory) adds
-    the predicted path to the map formats.
+    `scenario` (a `mavplan.scenario.Scenario`) adds the towers and the goal
+    to the map formats and supplies home and autopilot for a list without a
+    home item (PX4); `trajectory` (east_m, north_m, t_s, sigma_m arrays, as
+    `mavplan.model` Trajectory) adds the predicted path to the map formats.
+    `planned_home` and `autopilot` ("ardupilot"/"px4") override what the
+    scenario says (`convert` passes what it read).
     """
     ext = format_of(path)
     items = list(items)
-    if ext == ".waypoints":
-        text = _module(ext).dumps_waypoints(waypoints_file_items(items, scenario))
+    if autopilot is None and scenario is not None:
+        autopilot = scenario.mission.autopilot
+    if planned_home is None and scenario is not None:
+        from ..mission import home_item
+
+        planned_home = home_item(scenario)
+    if ext in (".waypoints", ".txt"):
+        text = _module(ext).dumps_waypoints(waypoints_file_items(items, planned_home))
     elif ext == ".plan":
-        text = _module(ext).dumps_plan(items, scenario=scenario)
+        text = _module(ext).dumps_plan(items, scenario=scenario, planned_home=planned_home, autopilot=autopilot)
     else:
-        text = _module(ext).dumps(items, scenario=scenario, trajectory=trajectory)
+        text = _module(ext).dumps(items, scenario=scenario, trajectory=trajectory, planned_home=planned_home)
     write_atomic(path, text)
 
 
-def waypoints_file_items(items: list[MissionItem], scenario=None) -> list[MissionItem]:
-    """The lines of a .waypoints file for `items`: a PX4 list gets its home line in front."""
-    from ..mission import home_item, is_home_item
+def waypoints_file_items(items: list[MissionItem], planned_home: MissionItem | None) -> list[MissionItem]:
+    """The lines of a .waypoints file: a list without home (PX4) gets `planned_home` as line 0."""
+    from ..mission import is_home_item
 
-    if scenario is None or scenario.mission.autopilot != "px4" or (items and is_home_item(items[0])):
+    if planned_home is None or (items and is_home_item(items[0])):
         return items
-    return [home_item(scenario)] + [replace(it, seq=it.seq + 1) for it in items]
+    return [replace(planned_home, seq=0)] + [replace(it, seq=it.seq + 1) for it in items]
+
+
+@dataclass(frozen=True)
+class MissionFile:
+    """A mission file as read: its items and what the file says besides."""
+
+    items: list[MissionItem]  # as `read_mission` returns them
+    planned_home: MissionItem | None = None  # a .plan's plannedHomePosition
+    autopilot: str | None = None  # from a .plan's firmwareType: "ardupilot", "px4" or None
 
 
 def read_mission(path, *, renumber: bool = False) -> list[MissionItem]:
@@ -87,12 +114,18 @@ def read_mission(path, *, renumber: bool = False) -> list[MissionItem]:
     `renumber` takes .waypoints items in file order whatever their seq
     column says (as MAVProxy's loader does) instead of refusing gaps.
     """
+    return read_mission_file(path, renumber=renumber).items
+
+
+def read_mission_file(path, *, renumber: bool = False) -> MissionFile:
     ext = format_of(path, reading=True)
     text = read_text(path)
     source = os.fspath(path)
-    if ext == ".waypoints":
-        return _module(ext).loads_waypoints(text, source=source, renumber=renumber)
-    return _module(ext).loads_plan(text, source=source)
+    if ext in (".waypoints", ".txt"):
+        return MissionFile(_module(ext).loads_waypoints(text, source=source, renumber=renumber))
+    plan = _module(ext).loads_plan_file(text, source=source)
+    autopilot = {3: "ardupilot", 12: "px4"}.get(plan.firmware_type)
+    return MissionFile(plan.items, planned_home=plan.planned_home, autopilot=autopilot)
 
 
 def read_text(path) -> str:

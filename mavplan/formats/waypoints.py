@@ -92,14 +92,25 @@ def format_float32(value: float) -> str:
 
 
 def format_xy(value: int, frame: int) -> str:
-    """A MISSION_ITEM_INT x/y integer as the file's decimal, exactly."""
+    """A MISSION_ITEM_INT x/y integer as the file's decimal.
+
+    Normally the exact decimal (``-35.3632620``).  Readers that truncate
+    instead of rounding (MAVProxy's ``int(x * 1e7)``, QGroundControl's
+    double -> int32) get one less for about 6% of such numbers, because the
+    nearest double lies just below; for those the text gets ``000001``
+    appended (1e-6 of the integer unit further from zero), which every
+    reader, rounding or truncating, maps back to `value`.
+    """
     scale = xy_scale(frame)
     if scale == 1:
         return str(value)
     digits = len(str(scale)) - 1
     whole, frac = divmod(abs(value), scale)
     sign = "-" if value < 0 else ""
-    return f"{sign}{whole}.{frac:0{digits}d}"
+    text = f"{sign}{whole}.{frac:0{digits}d}"
+    if int(float(text) * scale) != value:
+        text += "000001"
+    return text
 
 
 def check_items(items: list[MissionItem], where: str = "item") -> None:
