@@ -69,7 +69,7 @@ class Received:
     src_component: int
     target_system: int  # 0 where the message has no target (HEARTBEAT)
     target_component: int
-    signed: bool
+    signed: bool  # the packet carries a MAVLink 2 signature
 
 
 class _Writer:
@@ -196,13 +196,15 @@ class MavlinkTransport:
                 self.bad_data_packets += 1
             return
         self.packets_received += 1
-        if m.get_signed():
+        # carries a signature (checked when we have a key; pymavlink's get_signed() is False without one)
+        signed = bool(m.get_header().incompat_flags & mavlink2.MAVLINK_IFLAG_SIGNED)
+        if signed:
             self.signed_packets_seen += 1
         value = decode(m)
         if value is None:
             return
         out.append(Received(value, m.get_srcSystem(), m.get_srcComponent(),
-                            getattr(m, "target_system", 0), getattr(m, "target_component", 0), m.get_signed()))
+                            getattr(m, "target_system", 0), getattr(m, "target_component", 0), signed))
 
     def close(self) -> None:
         try:
