@@ -61,7 +61,7 @@ from ..mission_item import (
     MissionItem,
     xy_scale,
 )
-from .waypoints import MAX_ITEMS, MAX_TEXT_CHARS, check_items, format_xy
+from .waypoints import MAX_ITEMS, MAX_TEXT_CHARS, check_items, format_xy, to_float32
 
 MAV_AUTOPILOT_GENERIC = 0
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
@@ -69,7 +69,6 @@ MAV_AUTOPILOT_PX4 = 12
 MAV_TYPE_FIXED_WING = 1
 DEFAULT_CRUISE_SPEED_MPS = 15.0
 DEFAULT_HOVER_SPEED_MPS = 5.0
-_FLOAT32_MAX = float(np.finfo(np.float32).max)
 MAV_CMD_DO_JUMP = 177
 
 
@@ -357,10 +356,10 @@ def _number(value: Any, source: str, where: str, allow_null: bool) -> Decimal | 
 def _float32(value: Decimal | None, source: str, where: str) -> float:
     if value is None:
         return math.nan
-    f = float(value)
-    if not abs(f) <= _FLOAT32_MAX:
+    f = to_float32(float(value))
+    if f is None:
         raise MissionFormatError(f"{source}: {where} {value} does not fit float32")
-    return float(np.float32(f))
+    return f
 
 
 def _scaled(value: Decimal, frame: int, source: str, where: str) -> int:

@@ -50,7 +50,13 @@ _INT_RE = re.compile(r"[+-]?[0-9]+\Z")
 _FLOAT_RE = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?\Z")
 _NAN_RE = re.compile(r"[+-]?nan\Z", re.IGNORECASE)
 _INF_RE = re.compile(r"[+-]?inf(?:inity)?\Z", re.IGNORECASE)
-_FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
+def to_float32(value: float) -> float | None:
+    """`value` rounded to float32 (NaN stays NaN), or None when that overflows."""
+    with np.errstate(over="ignore"):
+        f = np.float32(value)
+    return None if math.isinf(f) else float(f)
 
 
 # ----------------------------------------------------------------- writing
@@ -140,7 +146,7 @@ def check_items(items: list[MissionItem], where: str = "item") -> None:
             value = getattr(it, field)
             if not isinstance(value, (int, float)) or isinstance(value, bool):
                 raise MissionFormatError(f"{name}: {field} must be a number, got {value!r}")
-            if math.isinf(value) or (not math.isnan(value) and abs(value) > _FLOAT32_MAX):
+            if to_float32(value) is None:
                 raise MissionFormatError(f"{name}: {field} = {value!r} does not fit float32")
             if field == "z" and math.isnan(value):
                 raise MissionFormatError(f"{name}: z is NaN (an altitude must be a number)")
@@ -213,16 +219,14 @@ def _parse_line(line: str, index: int, renumber: bool, where: str) -> MissionIte
     autocontinue = whole(11, 0, 1, "autocontinue must be 0 or 1")
 
     params = []
-    for i in range(4, 8):
-        value = number(i)
-        if not math.isnan(value) and abs(value) > _FLOAT32_MAX:
+    for i in (4, 5, 6, 7, 10):
+        value = to_float32(number(i))
+        if value is None:
             raise MissionFormatError(f"{where}: {COLUMNS[i]} {cols[i]} does not fit float32")
-        params.append(float(np.float32(value)))
-    z = number(10)
+        params.append(value)
+    z = params.pop()
     if math.isnan(z):
         raise MissionFormatError(f"{where}: z is NaN (an altitude must be a number)")
-    if abs(z) > _FLOAT32_MAX:
-        raise MissionFormatError(f"{where}: z {cols[10]} does not fit float32")
 
     xy = []
     for i in (8, 9):
@@ -243,7 +247,7 @@ def _parse_line(line: str, index: int, renumber: bool, where: str) -> MissionIte
         param4=params[3],
         x=xy[0],
         y=xy[1],
-        z=float(np.float32(z)),
+        z=z,
     )
 
 
