@@ -60,6 +60,8 @@ def same_lists(a, b) -> bool:
 @settings(max_examples=300, deadline=None)
 @given(plan_items(), st.sampled_from([None, "ardupilot", "px4"]))
 def test_items_plan_items_exact(items, autopilot):
+    # DO_JUMP targets are renumbered in plans without home: tested on their own below
+    items = [dataclasses.replace(it, command=178) if it.command == 177 else it for it in items]
     text = dumps_plan(items, autopilot=autopilot)
     back = loads_plan(text)
     if items and is_home_item(items[0]) and autopilot == "px4":
@@ -104,6 +106,28 @@ def test_px4_plan_has_no_home_item_and_keeps_jump_targets(tmp_path):
     wp = read_mission(out)
     assert same_on_wire(wp[0], home) and same_lists(wp[1:], [dataclasses.replace(it, seq=it.seq + 1)
                                                              for it in (takeoff, jump)])
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_do_jump_targets(autopilot):
+    items = [MissionItem(seq=i, frame=3, command=16, x=i, y=i, z=50.0) for i in range(3)]
+    items.append(MissionItem(seq=3, frame=2, command=177, param1=1.0, param2=2.0))  # jump to seq 1
+    if autopilot == "ardupilot":
+        items[0] = MissionItem(seq=0, frame=0, command=16, x=5, y=5, z=500.0)  # home at seq 0
+    doc = json.loads(dumps_plan(items, autopilot=autopilot))
+    simple = doc["mission"]["items"]
+    assert doc["mission"]["firmwareType"] == {"ardupilot": 3, "px4": 12}[autopilot]
+    # in the file the target is the doJumpId of the item at seq 1 (QGroundControl numbering)
+    target_item = simple[0] if autopilot == "ardupilot" else simple[1]
+    assert simple[-1]["params"][0] == target_item["doJumpId"] == {"ardupilot": 1, "px4": 2}[autopilot]
+    assert same_lists(loads_plan(json.dumps(doc)), items)
+    bad = items[:3] + [dataclasses.replace(items[3], param1=2.5)]
+    if autopilot == "px4":
+        with pytest.raises(MissionFormatError, match=r"item 3: DO_JUMP param1 2.5 is not a mission seq"):
+            dumps_plan(bad, autopilot="px4")
+        simple[-1]["params"][0] = 0
+        with pytest.raises(MissionFormatError, match=r"mission.items\[3\].params\[0\] 0.0 is not a DO_JUMP target"):
+            loads_plan(json.dumps(doc), source="m.plan")
 
 
 def test_corpus_waypoints_plan_waypoints_like_mavwp(tmp_path):

@@ -18,16 +18,22 @@ first SimpleItem is seq 1 (its doJumpId); other firmware gets no home item.
 mavplan maps it the same way both ways:
 
 - writing: if ``items[0]`` is a home item (seq 0, NAV_WAYPOINT, frame
-  GLOBAL, params 0, autocontinue 1, as ArduPilot keeps it) it becomes
-  ``plannedHomePosition`` and firmwareType is 3 (ArduPilot); the other
-  items are the SimpleItems.  A list without one (PX4) is written whole
-  with firmwareType 12 for a PX4 scenario, else 0 (generic), and
-  ``plannedHomePosition`` from the `planned_home` given (the scenario's S)
-  or, failing that, the first item's position.
+  GLOBAL, params +0, autocontinue 1, as ArduPilot keeps it) it becomes
+  ``plannedHomePosition`` and the other items the SimpleItems; firmwareType
+  is 3 (ArduPilot), or 12 when the autopilot is said to be PX4 (a PX4
+  mission read from a .waypoints file, whose line 0 is the planned home).
+  A list without one (PX4's own) is written whole, firmwareType 12 for
+  PX4, else 0 (generic), ``plannedHomePosition`` from `planned_home` (the
+  scenario's S) or, failing that, the first item's position at altitude 0.
 - reading: firmwareType 3 puts the home item (from
   ``plannedHomePosition``) back at seq 0, items from seq 1; any other
   firmware gives the items from seq 0 and the home separately
   (`PlanFile.planned_home`).
+- DO_JUMP targets: QGroundControl numbers SimpleItems from 1 (doJumpId; its
+  seq 0 is the home/settings item) and for firmware without a home item
+  subtracts 1 from each DO_JUMP param1 on upload.  So in plans that are not
+  ArduPilot's, param1 is written as seq + 1 and read back as param1 - 1; a
+  DO_JUMP whose param1 is not a whole seq number is refused there.
 
 The ``.plan`` has no ``current`` flag: items read from it have current = 0
 (QGroundControl sets it on upload; autopilots ignore it in a mission).
@@ -124,7 +130,11 @@ def dumps_plan(
 
     plan_items = []
     for offset, it in enumerate(simple):
-        p1 = it.param1 + jump_shift if it.command == MAV_CMD_DO_JUMP else it.param1
+        p1 = it.param1
+        if it.command == MAV_CMD_DO_JUMP and jump_shift:
+            if not (p1 == int(p1) if math.isfinite(p1) else False) or not 0 <= p1 <= 65535:
+                raise MissionFormatError(f"item {it.seq}: DO_JUMP param1 {p1!r} is not a mission seq (0..65535)")
+            p1 = float(int(p1) + 1)
         plan_items.append(
             {
                 "autoContinue": bool(it.autocontinue),
@@ -229,8 +239,13 @@ def loads_plan_file(text: str, source: str = "<text>") -> PlanFile:
     items = [home] if ardupilot else []
     for i, raw in enumerate(raw_items):
         item = _item(raw, len(items), source, f"mission.items[{i}]")
-        if item.command == MAV_CMD_DO_JUMP and not ardupilot:
-            item = replace(item, param1=float(np.float32(item.param1 - 1)))  # QGroundControl numbers from 1
+        if item.command == MAV_CMD_DO_JUMP and not ardupilot:  # QGroundControl numbers items from 1
+            target = item.param1
+            if not (math.isfinite(target) and target == int(target) and 1 <= target <= 65536):
+                raise MissionFormatError(
+                    f"{source}: mission.items[{i}].params[0] {target!r} is not a DO_JUMP target (item 1..65536)"
+                )
+            item = replace(item, param1=float(int(target) - 1))
         items.append(item)
     return PlanFile(
         items=items,
