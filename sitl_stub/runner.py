@@ -101,7 +101,7 @@ class StubRunner:
     def _read(self, now_s: float) -> None:
         for _ in range(MAX_READS_PER_LOOP):
             try:
-                data = self._conn.recv()
+                data = self._conn.recv(4096)
             except OSError:
                 return
             if not data:

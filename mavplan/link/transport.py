@@ -177,7 +177,7 @@ class MavlinkTransport:
             return out
         for _ in range(MAX_READS_PER_POLL):
             try:
-                data = self._conn.recv()
+                data = self._conn.recv(4096)
             except OSError:
                 data = b""  # ICMP port unreachable and the like: the peer is not there (yet)
             if not data:
