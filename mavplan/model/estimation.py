@@ -8,9 +8,9 @@ State ``x = [e, n, psi]`` (metres, metres, radians).  Two layers:
   `fix_measurement` z (2,), `fix_jacobian` H (2, 3), `fix_noise` R (2, 2),
   and `predict_cov` / `fix_update` on explicit (3, 3) arrays.
 * Scalar kernels on the six unique entries of the symmetric covariance
-  ``(p00, p01, p02, p11, p12, p22)``: `predict_sym`, `joseph_scalar_sym`,
-  `fix_update_sym`, `position_sigma_sym`.  They allocate nothing and are what
-  the batched rollout runs.
+  ``(p00, p01, p02, p11, p12, p22)``: `predict_sym` (`predict_sym_cs`),
+  `fix_update_sym`, `fix_in_range`, `position_sigma_sym`.  They allocate
+  nothing, return 6-tuples, and are what the batched rollout runs.
 
 Predict::
 
@@ -25,11 +25,12 @@ Fix from tower ``(e_j, n_j)`` with ``d = (e_j - e, n_j - n)``, ``r = |d|``::
     R = diag(range_sigma_m^2, bearing_sigma_rad^2)
     P <- (I - K H) P (I - K H)^T + K R K^T      (Joseph form)
 
-The Joseph form is used because it keeps P symmetric positive definite even
-when rounding makes K slightly suboptimal.  R is diagonal and H is taken at
-the same (planned) state for both rows, so the scalar kernel applies the fix
-as two scalar Joseph updates, range then bearing; in exact arithmetic that
-is the joint 2-D update (the tests check it against filterpy's 2-D update).
+The Joseph form is used because it stays symmetric positive definite even
+when rounding makes K slightly suboptimal.  `fix_update_sym` evaluates it
+with the structure of ``I - K H``: ``M = (I - K H) P = P - K (P H^T)^T``,
+then ``M - (M H^T) K^T + K R K^T``, upper triangle only, one division for
+``S^-1``.  A step with several fixes applies them one after the other (the
+result does not depend on the order in exact arithmetic).
 
 A fix is available when ``MIN_FIX_DISTANCE_M <= r <= range_m`` (`fix_in_range`);
 the bearing is undefined over the tower.
@@ -55,72 +56,86 @@ _JIT = dict(cache=True, fastmath=False, error_model="numpy")
 @njit(inline="always", **_JIT)
 def predict_sym(p00, p01, p02, p11, p12, p22, psi, v, dt, qv, qw):
     """P <- F P F^T + Q on the six unique entries; F, Q taken at heading `psi` [rad]."""
-    c = math.cos(psi)
-    s = math.sin(psi)
+    return predict_sym_cs(p00, p01, p02, p11, p12, p22, math.cos(psi), math.sin(psi), v, dt, qv, qw)
+
+
+@njit(inline="always", **_JIT)
+def predict_sym_cs(p00, p01, p02, p11, p12, p22, c, s, v, dt, qv, qw):
+    """`predict_sym` with ``c = cos(psi)``, ``s = sin(psi)`` given (the rollout reuses them)."""
     a = -v * dt * s  # F[0, 2]
     b = v * dt * c  # F[1, 2]
-    n00 = p00 + 2.0 * a * p02 + a * a * p22 + qv * dt * c * c
-    n01 = p01 + a * p12 + b * p02 + a * b * p22 + qv * dt * c * s
+    qvdt = qv * dt
+    n00 = p00 + 2.0 * a * p02 + a * a * p22 + qvdt * c * c
+    n01 = p01 + a * p12 + b * p02 + a * b * p22 + qvdt * c * s
     n02 = p02 + a * p22
-    n11 = p11 + 2.0 * b * p12 + b * b * p22 + qv * dt * s * s
+    n11 = p11 + 2.0 * b * p12 + b * b * p22 + qvdt * s * s
     n12 = p12 + b * p22
     n22 = p22 + qw * dt
     return n00, n01, n02, n11, n12, n22
 
 
 @njit(inline="always", **_JIT)
-def joseph_scalar_sym(p00, p01, p02, p11, p12, p22, h0, h1, h2, r):
-    """One scalar measurement ``h x`` with variance `r`: P <- A P A^T + r k k^T, A = I - k h."""
-    g0 = p00 * h0 + p01 * h1 + p02 * h2  # g = P h^T
-    g1 = p01 * h0 + p11 * h1 + p12 * h2
-    g2 = p02 * h0 + p12 * h1 + p22 * h2
-    s = h0 * g0 + h1 * g1 + h2 * g2 + r
-    k0 = g0 / s
-    k1 = g1 / s
-    k2 = g2 / s
-    # A = I - k h
-    a00 = 1.0 - k0 * h0
-    a01 = -k0 * h1
-    a02 = -k0 * h2
-    a10 = -k1 * h0
-    a11 = 1.0 - k1 * h1
-    a12 = -k1 * h2
-    a20 = -k2 * h0
-    a21 = -k2 * h1
-    a22 = 1.0 - k2 * h2
-    # B = A P (rows of A times the symmetric P)
-    b00 = a00 * p00 + a01 * p01 + a02 * p02
-    b01 = a00 * p01 + a01 * p11 + a02 * p12
-    b02 = a00 * p02 + a01 * p12 + a02 * p22
-    b10 = a10 * p00 + a11 * p01 + a12 * p02
-    b11 = a10 * p01 + a11 * p11 + a12 * p12
-    b12 = a10 * p02 + a11 * p12 + a12 * p22
-    b20 = a20 * p00 + a21 * p01 + a22 * p02
-    b21 = a20 * p01 + a21 * p11 + a22 * p12
-    b22 = a20 * p02 + a21 * p12 + a22 * p22
-    # B A^T + r k k^T, upper triangle
-    n00 = b00 * a00 + b01 * a01 + b02 * a02 + r * k0 * k0
-    n01 = b00 * a10 + b01 * a11 + b02 * a12 + r * k0 * k1
-    n02 = b00 * a20 + b01 * a21 + b02 * a22 + r * k0 * k2
-    n11 = b10 * a10 + b11 * a11 + b12 * a12 + r * k1 * k1
-    n12 = b10 * a20 + b11 * a21 + b12 * a22 + r * k1 * k2
-    n22 = b20 * a20 + b21 * a21 + b22 * a22 + r * k2 * k2
-    return n00, n01, n02, n11, n12, n22
-
-
-@njit(inline="always", **_JIT)
 def fix_update_sym(p00, p01, p02, p11, p12, p22, e, n, tower_e, tower_n, range_sigma_m, bearing_sigma_rad):
-    """Range-bearing fix from a tower at (tower_e, tower_n) seen from (e, n); needs r > 0."""
+    """Range-bearing fix from a tower at (tower_e, tower_n) seen from (e, n) (needs r > 0):
+    the joint 2-D Joseph update P <- (I - K H) P (I - K H)^T + K R K^T."""
     de = tower_e - e
     dn = tower_n - n
-    r2 = de * de + dn * dn
-    r = math.sqrt(r2)
-    p00, p01, p02, p11, p12, p22 = joseph_scalar_sym(
-        p00, p01, p02, p11, p12, p22, -de / r, -dn / r, 0.0, range_sigma_m * range_sigma_m
-    )
-    return joseph_scalar_sym(
-        p00, p01, p02, p11, p12, p22, dn / r2, -de / r2, -1.0, bearing_sigma_rad * bearing_sigma_rad
-    )
+    inv_r = 1.0 / math.sqrt(de * de + dn * dn)
+    inv_r2 = inv_r * inv_r
+    # H rows: h (range) and b (bearing); R = diag(ra, rb)
+    h0 = -de * inv_r
+    h1 = -dn * inv_r
+    b0 = dn * inv_r2
+    b1 = -de * inv_r2
+    ra = range_sigma_m * range_sigma_m
+    rb = bearing_sigma_rad * bearing_sigma_rad
+    # G = P H^T: columns g = P h^T (h2 = 0), q = P b^T (b2 = -1)
+    g0 = p00 * h0 + p01 * h1
+    g1 = p01 * h0 + p11 * h1
+    g2 = p02 * h0 + p12 * h1
+    q0 = p00 * b0 + p01 * b1 - p02
+    q1 = p01 * b0 + p11 * b1 - p12
+    q2 = p02 * b0 + p12 * b1 - p22
+    # S = H P H^T + R and its inverse
+    s11 = h0 * g0 + h1 * g1 + ra
+    s12 = h0 * q0 + h1 * q1
+    s22 = b0 * q0 + b1 * q1 - q2 + rb
+    inv_det = 1.0 / (s11 * s22 - s12 * s12)
+    i11 = s22 * inv_det
+    i12 = -s12 * inv_det
+    i22 = s11 * inv_det
+    # K = G S^-1: columns ka, kb
+    ka0 = g0 * i11 + q0 * i12
+    ka1 = g1 * i11 + q1 * i12
+    ka2 = g2 * i11 + q2 * i12
+    kb0 = g0 * i12 + q0 * i22
+    kb1 = g1 * i12 + q1 * i22
+    kb2 = g2 * i12 + q2 * i22
+    # M = (I - K H) P = P - K G^T
+    m00 = p00 - ka0 * g0 - kb0 * q0
+    m01 = p01 - ka0 * g1 - kb0 * q1
+    m02 = p02 - ka0 * g2 - kb0 * q2
+    m10 = p01 - ka1 * g0 - kb1 * q0
+    m11 = p11 - ka1 * g1 - kb1 * q1
+    m12 = p12 - ka1 * g2 - kb1 * q2
+    m20 = p02 - ka2 * g0 - kb2 * q0
+    m21 = p12 - ka2 * g1 - kb2 * q1
+    m22 = p22 - ka2 * g2 - kb2 * q2
+    # W = M H^T: columns wa = M h^T, wb = M b^T
+    wa0 = m00 * h0 + m01 * h1
+    wa1 = m10 * h0 + m11 * h1
+    wa2 = m20 * h0 + m21 * h1
+    wb0 = m00 * b0 + m01 * b1 - m02
+    wb1 = m10 * b0 + m11 * b1 - m12
+    wb2 = m20 * b0 + m21 * b1 - m22
+    # (I - K H) P (I - K H)^T + K R K^T = M - W K^T + K R K^T, upper triangle
+    n00 = m00 - wa0 * ka0 - wb0 * kb0 + ra * ka0 * ka0 + rb * kb0 * kb0
+    n01 = m01 - wa0 * ka1 - wb0 * kb1 + ra * ka0 * ka1 + rb * kb0 * kb1
+    n02 = m02 - wa0 * ka2 - wb0 * kb2 + ra * ka0 * ka2 + rb * kb0 * kb2
+    n11 = m11 - wa1 * ka1 - wb1 * kb1 + ra * ka1 * ka1 + rb * kb1 * kb1
+    n12 = m12 - wa1 * ka2 - wb1 * kb2 + ra * ka1 * ka2 + rb * kb1 * kb2
+    n22 = m22 - wa2 * ka2 - wb2 * kb2 + ra * ka2 * ka2 + rb * kb2 * kb2
+    return n00, n01, n02, n11, n12, n22
 
 
 @njit(inline="always", **_JIT)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -149,6 +150,13 @@ class ModelParams:
     @property
     def n_towers(self) -> int:
         return int(self.towers.shape[0])
+
+    @cached_property
+    def tower_grid(self):
+        """The towers' coverage grid (`mavplan.model.towergrid.TowerGrid`), built on first use."""
+        from .towergrid import build_tower_grid
+
+        return build_tower_grid(self.towers)
 
 
 def _frozen_array(name: str, value, shape: tuple) -> np.ndarray:

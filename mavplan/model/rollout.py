@@ -16,7 +16,7 @@ from numba import njit, prange
 from ..errors import ScenarioError
 from ..geo import heading_deg_from_psi
 from .angles import wrap_pi_scalar
-from .estimation import fix_in_range, fix_update_sym, position_sigma_sym, predict_sym
+from .estimation import fix_in_range, fix_update_sym, position_sigma_sym, predict_sym_cs
 from .guidance import carrot_turn_rate, path_arrays
 from .params import ModelParams
 
@@ -91,16 +91,15 @@ def _simulate_path(
     path_e, path_n, seg_len,
     start_e, start_n, start_psi, goal_e, goal_n, goal_r,
     v, u_max, dt, gain, carrot_m, switch_m, qv, qw, sigma0, heading_sigma0,
-    towers, fix_interval, max_steps, last_fix,
-    record, rec_f, rec_i,
+    towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
+    fix_interval, max_steps, last_fix, record, rec_f, rec_i,
 ):
     """One rollout (MODEL.md "One step, in order"); returns (arrival_step or -1, max_sigma, steps).
 
     last_fix: (T,) int64 scratch.  When `record`, rows go to rec_f (N, 10) and
     rec_i (N, 2), N >= max_steps + 1; otherwise they are not touched.
     """
-    n_towers = towers.shape[0]
-    for j in range(n_towers):
+    for j in range(towers.shape[0]):
         last_fix[j] = -fix_interval
     e = start_e
     n = start_n
@@ -118,13 +117,18 @@ def _simulate_path(
     while True:
         # fixes available at this step's position
         n_fix = 0
-        for j in range(n_towers):
-            if t - last_fix[j] >= fix_interval and fix_in_range(e, n, towers[j, 0], towers[j, 1], towers[j, 2]):
-                p00, p01, p02, p11, p12, p22 = fix_update_sym(
-                    p00, p01, p02, p11, p12, p22, e, n, towers[j, 0], towers[j, 1], towers[j, 3], towers[j, 4]
-                )
-                last_fix[j] = t
-                n_fix += 1
+        fx = (e - grid_e0) * grid_inv_cell  # grid coordinates; outside the grid no tower is in range
+        fy = (n - grid_n0) * grid_inv_cell
+        if 0.0 <= fx < grid_nx and 0.0 <= fy < grid_ny:
+            cell = int(fy) * grid_nx + int(fx)
+            for q in range(cell_start[cell], cell_start[cell + 1]):
+                j = cell_towers[q]
+                if t - last_fix[j] >= fix_interval and fix_in_range(e, n, towers[j, 0], towers[j, 1], towers[j, 2]):
+                    p00, p01, p02, p11, p12, p22 = fix_update_sym(
+                        p00, p01, p02, p11, p12, p22, e, n, towers[j, 0], towers[j, 1], towers[j, 3], towers[j, 4]
+                    )
+                    last_fix[j] = t
+                    n_fix += 1
         sigma = position_sigma_sym(p00, p01, p11)
         if sigma > max_sigma:
             max_sigma = sigma
@@ -147,9 +151,11 @@ def _simulate_path(
         if t >= max_steps:
             return -1, max_sigma, t
         # t -> t+1: predict with F, Q at the state at t, then move
-        p00, p01, p02, p11, p12, p22 = predict_sym(p00, p01, p02, p11, p12, p22, psi, v, dt, qv, qw)
-        e += v * dt * math.cos(psi)
-        n += v * dt * math.sin(psi)
+        c = math.cos(psi)
+        s = math.sin(psi)
+        p00, p01, p02, p11, p12, p22 = predict_sym_cs(p00, p01, p02, p11, p12, p22, c, s, v, dt, qv, qw)
+        e += v * dt * c
+        n += v * dt * s
         psi = wrap_pi_scalar(psi + u * dt)
         t += 1
 
@@ -159,8 +165,8 @@ def _rollout_batch_kernel(
     path_e, path_n, seg_len,
     start_e, start_n, start_psi, goal_e, goal_n, goal_r,
     v, u_max, dt, gain, carrot_m, switch_m, qv, qw, sigma0, heading_sigma0,
-    towers, fix_interval, max_steps,
-    out_arrival_step, out_max_sigma, out_steps,
+    towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
+    fix_interval, max_steps, out_arrival_step, out_max_sigma, out_steps,
 ):
     n_particles = path_e.shape[0]
     rec_f = np.empty((0, _REC_FLOAT_COLS))
@@ -171,8 +177,8 @@ def _rollout_batch_kernel(
             path_e[p], path_n[p], seg_len[p],
             start_e, start_n, start_psi, goal_e, goal_n, goal_r,
             v, u_max, dt, gain, carrot_m, switch_m, qv, qw, sigma0, heading_sigma0,
-            towers, fix_interval, max_steps, last_fix,
-            False, rec_f, rec_i,
+            towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
+            fix_interval, max_steps, last_fix, False, rec_f, rec_i,
         )
         out_arrival_step[p] = arrival
         out_max_sigma[p] = max_sigma
@@ -184,15 +190,16 @@ def _trajectory_kernel(
     path_e, path_n, seg_len,
     start_e, start_n, start_psi, goal_e, goal_n, goal_r,
     v, u_max, dt, gain, carrot_m, switch_m, qv, qw, sigma0, heading_sigma0,
-    towers, fix_interval, max_steps, rec_f, rec_i,
+    towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
+    fix_interval, max_steps, rec_f, rec_i,
 ):
     last_fix = np.empty(towers.shape[0], dtype=np.int64)
     return _simulate_path(
         path_e, path_n, seg_len,
         start_e, start_n, start_psi, goal_e, goal_n, goal_r,
         v, u_max, dt, gain, carrot_m, switch_m, qv, qw, sigma0, heading_sigma0,
-        towers, fix_interval, max_steps, last_fix,
-        True, rec_f, rec_i,
+        towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
+        fix_interval, max_steps, last_fix, True, rec_f, rec_i,
     )
 
 
@@ -201,6 +208,7 @@ def _trajectory_kernel(
 
 def _model_args(params: ModelParams) -> tuple:
     """The scalar/array arguments of the kernels, in their order (after the path)."""
+    grid = params.tower_grid
     return (
         float(params.start[0]), float(params.start[1]), float(params.start[2]),
         float(params.goal[0]), float(params.goal[1]), params.goal_radius_m,
@@ -208,7 +216,9 @@ def _model_args(params: ModelParams) -> tuple:
         params.carrot_distance_m, params.switch_radius_m,
         params.speed_psd_m2_per_s, params.gyro_psd_rad2_per_s,
         params.initial_sigma_m, params.initial_heading_sigma_rad,
-        params.towers, np.int64(params.fix_interval_steps), np.int64(params.max_steps),
+        params.towers, grid.e0_m, grid.n0_m, 1.0 / grid.cell_m, np.int64(grid.nx), np.int64(grid.ny),
+        grid.cell_start, grid.cell_towers,
+        np.int64(params.fix_interval_steps), np.int64(params.max_steps),
     )
 
 
