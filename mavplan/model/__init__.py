@@ -27,21 +27,35 @@ row in range).
 
 Kernel layout
 -------------
-``params.py``      `ModelParams` (SI units, radians), `ModelParams.from_scenario`.
+``params.py``      `ModelParams` (SI units, radians), `ModelParams.from_scenario`;
+                   ``params.tower_grid`` is built once per params on first use.
 ``angles.py``      `wrap_pi_scalar` for compiled code.
-``guidance.py``    `carrot_turn_rate` (scalar, numba) and `path_arrays`.
+``guidance.py``    `carrot_turn_rate` (scalar, numba; the SITL vehicle calls it
+                   on its estimate) and `path_arrays` (S, W1..WK, G polyline).
 ``estimation.py``  scalar kernels on the 6 unique entries of the symmetric
-                   covariance (`predict_sym`, `fix_update_sym` as two scalar
-                   Joseph updates, `position_sigma_sym`) and (3, 3) matrix
-                   builders F, Q, H, R, z for real EKFs.
-``rollout.py``     `_simulate_path`: one vehicle, all state in registers, no
-                   allocation in the step loop; `rollout_batch` runs it over
-                   ``prange(P)`` (numba threads, ``cache=True``), and
+                   covariance (`predict_sym`, `fix_update_sym` = joint 2-D
+                   Joseph update, `position_sigma_sym`) and (3, 3) matrix
+                   builders F, Q, H, R, z for real EKFs (filterpy).
+``towergrid.py``   uniform grid over the towers' coverage discs (CSR lists in
+                   tower order): a step tests only the towers of its cell, with
+                   the exact range check, so results equal a full scan.
+``rollout.py``     `_simulate_path`: one vehicle, state and covariance in
+                   scalars, no allocation in the step loop; `rollout_batch`
+                   runs it over ``prange(P)`` (numba threads), and
                    `rollout_trajectory` runs the same kernel once, recording
                    every row into preallocated arrays.
+``covariance.py``  `covariance_along_states`: the estimator alone along states
+                   a planner computed itself (chainable edge by edge).
 ``reference.py``   `reference_rollout`: the same model in plain Python, from
-                   the text of MODEL.md, as the test oracle.
-``coverage.py``    (planned) covariance along a given state sequence, for planners
+                   the text of MODEL.md, sharing no kernel code: the oracle.
+
+All kernels are compiled with ``cache=True`` (first call in a fresh checkout
+compiles for a few seconds, later processes load the cache in well under a
+second) and ``fastmath=False`` so the compiled and the reference rollout agree
+to ~1e-12.  Numba keys each cache entry on the source file of the compiled
+function only: after editing ``guidance.py``, ``estimation.py``, ``angles.py``
+or ``towergrid.py``, delete ``mavplan/model/__pycache__/*.nbi`` so the
+kernels of ``rollout.py`` and ``covariance.py`` that inline them recompile.
 """
 
 from .params import ModelParams

@@ -1,0 +1,103 @@
+"""Predicted covariance along a given sequence of states, for planners that build paths themselves.
+
+`covariance_along_states` runs the estimator part of the model (predict with
+F, Q at the previous state, then the fixes available at the new position)
+over states a planner has already computed, e.g. the steps of one edge of a
+graph.  Chaining works: pass the last covariance and the returned
+`last_fix_step` of one piece into the next (with `first_step` continuing the
+step count), and the result equals one call over the whole sequence.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from ..errors import ScenarioError
+from .estimation import fix_in_range, fix_update_sym, position_sigma_sym, predict_sym
+from .params import ModelParams
+
+_JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
+
+
+@dataclass(frozen=True, eq=False)
+class CovarianceTrack:
+    """covariance (N, 3, 3) and sigma_m (N,) after each row's fixes; fixes (N,) per row;
+    last_fix_step (T,) int: step of each tower's last fix (very negative if none)."""
+
+    covariance: np.ndarray
+    sigma_m: np.ndarray
+    fixes: np.ndarray
+    last_fix_step: np.ndarray
+
+
+def covariance_along_states(
+    params: ModelParams,
+    states: np.ndarray,
+    cov0: np.ndarray | None = None,
+    last_fix_step: np.ndarray | None = None,
+    first_step: int = 0,
+) -> CovarianceTrack:
+    """Covariance along `states` (N, 3): east_m, north_m, psi_rad, one row per step.
+
+    cov0 None: row 0 starts from P0 and gets the fixes available there (as
+    the rollout's start).  cov0 (3, 3): the covariance of row 0 *after* its
+    fixes; row 0 is taken as is.  last_fix_step (T,): per-tower step of the
+    last fix, for `fix_interval_steps`; first_step: the step number of row 0.
+    """
+    s = np.ascontiguousarray(states, dtype=np.float64)
+    if s.ndim != 2 or s.shape[1] != 3 or s.shape[0] == 0 or not np.all(np.isfinite(s)):
+        raise ScenarioError(f"states must be a finite (N, 3) array with N >= 1, got shape {s.shape}")
+    n_towers = params.n_towers
+    if last_fix_step is None:
+        last = np.full(n_towers, np.iinfo(np.int64).min // 2, dtype=np.int64)
+    else:
+        last = np.array(last_fix_step, dtype=np.int64).reshape(-1)
+        if last.shape != (n_towers,):
+            raise ScenarioError(f"last_fix_step must have shape ({n_towers},), got {last.shape}")
+    if cov0 is None:
+        p0 = np.diag([params.initial_sigma_m**2, params.initial_sigma_m**2, params.initial_heading_sigma_rad**2])
+        fix_row0 = True
+    else:
+        p0 = np.array(cov0, dtype=np.float64)
+        if p0.shape != (3, 3) or not np.all(np.isfinite(p0)):
+            raise ScenarioError(f"cov0 must be a finite (3, 3) array, got shape {p0.shape}")
+        fix_row0 = False
+    cov6 = np.empty((s.shape[0], 6))
+    sigma = np.empty(s.shape[0])
+    fixes = np.zeros(s.shape[0], dtype=np.int64)
+    _track(
+        s, p0[0, 0], p0[0, 1], p0[0, 2], p0[1, 1], p0[1, 2], p0[2, 2], fix_row0, int(first_step),
+        params.speed_mps, params.dt_s, params.speed_psd_m2_per_s, params.gyro_psd_rad2_per_s,
+        params.towers, np.int64(params.fix_interval_steps), last, cov6, sigma, fixes,
+    )
+    cov = cov6[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(-1, 3, 3)
+    return CovarianceTrack(covariance=cov, sigma_m=sigma, fixes=fixes, last_fix_step=last)
+
+
+@njit(**_JIT)
+def _track(states, p00, p01, p02, p11, p12, p22, fix_row0, first_step, v, dt, qv, qw,
+           towers, fix_interval, last_fix, cov6, sigma, fixes):
+    for t in range(states.shape[0]):
+        e = states[t, 0]
+        n = states[t, 1]
+        if t > 0:
+            p00, p01, p02, p11, p12, p22 = predict_sym(p00, p01, p02, p11, p12, p22, states[t - 1, 2], v, dt, qv, qw)
+        if t > 0 or fix_row0:
+            step = first_step + t
+            for j in range(towers.shape[0]):
+                if step - last_fix[j] >= fix_interval and fix_in_range(e, n, towers[j, 0], towers[j, 1], towers[j, 2]):
+                    p00, p01, p02, p11, p12, p22 = fix_update_sym(
+                        p00, p01, p02, p11, p12, p22, e, n, towers[j, 0], towers[j, 1], towers[j, 3], towers[j, 4]
+                    )
+                    last_fix[j] = step
+                    fixes[t] += 1
+        cov6[t, 0] = p00
+        cov6[t, 1] = p01
+        cov6[t, 2] = p02
+        cov6[t, 3] = p11
+        cov6[t, 4] = p12
+        cov6[t, 5] = p22
+        sigma[t] = position_sigma_sym(p00, p01, p11)
