@@ -8,6 +8,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -17,7 +18,7 @@ from mavplan.cli import main
 from mavplan.errors import MissionFormatError
 from mavplan.formats import read_mission, read_mission_file, write_mission
 from mavplan.formats.qgc_plan import dumps_plan, loads_plan, loads_plan_file
-from mavplan.formats.waypoints import dumps_waypoints, loads_waypoints
+from mavplan.formats.waypoints import loads_waypoints
 from mavplan.mission import is_home_item
 from mavplan.mission_item import INT32_MAX, INT32_MIN, KNOWN_FRAMES, MissionItem, same_on_wire, xy_scale
 
@@ -148,7 +149,7 @@ def test_corpus_waypoints_plan_waypoints_like_mavwp(tmp_path):
             assert (it.seq, it.frame, it.command, it.autocontinue) == (w.seq, w.frame, w.command, w.autocontinue)
             for name in ("param1", "param2", "param3", "param4", "z"):
                 a, b = getattr(it, name), getattr(w, name)
-                assert (math.isnan(a) and math.isnan(b)) or a == float(__import__("numpy").float32(b)), (path, name)
+                assert (math.isnan(a) and math.isnan(b)) or a == float(np.float32(b)), (path, name)
             scale = xy_scale(w.frame)
             assert (it.x, it.y) == tuple(round(v * scale) for v in (w.x, w.y)), (path, it.seq)
 

@@ -3,6 +3,7 @@ ArduPilot corpus, and one test per class of malformed input."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import struct
 from pathlib import Path
@@ -140,11 +141,10 @@ def test_params_written_short():
 @settings(max_examples=60, deadline=None)
 @given(item_lists(max_size=8))
 def test_mavwp_reads_our_files_with_the_same_items(tmp_path_factory, items):
-    items = [it for it in items]
     path = tmp_path_factory.mktemp("wp") / "m.waypoints"
     path.write_text(dumps_waypoints(items))
     if items and items[0].command == 0:  # MAVWPLoader turns a command-0 home into NAV_WAYPOINT
-        items[0] = MissionItem(**{**items[0].__dict__, "command": 16})
+        items[0] = dataclasses.replace(items[0], command=16)
     assert_same_as_mavwp(items, path)
 
 

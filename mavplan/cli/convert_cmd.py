@@ -11,7 +11,8 @@ examples:
   mavplan convert mission.plan mission.waypoints
   mavplan convert mission.waypoints map.geojson --scenario missions/two_towns.yaml
 
-IN is .waypoints or .plan; OUT is .waypoints, .plan, .geojson or .kml.
+IN is .waypoints (or .txt, the same QGC WPL 110 text) or .plan; OUT is
+.waypoints, .txt, .plan, .geojson or .kml.
 Items are copied exactly (degE7 integers, float32 params).  The home
 travels with the mission: line 0 of a .waypoints file is the
 plannedHomePosition of a .plan and back.  .geojson/.kml draw the items;
@@ -32,8 +33,8 @@ def register(subparsers) -> None:
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("input", metavar="IN", help="mission to read (.waypoints or .plan)")
-    p.add_argument("output", metavar="OUT", help="file to write (.waypoints, .plan, .geojson or .kml)")
+    p.add_argument("input", metavar="IN", help="mission to read (.waypoints, .txt or .plan)")
+    p.add_argument("output", metavar="OUT", help="file to write (.waypoints, .txt, .plan, .geojson or .kml)")
     p.add_argument("--scenario", metavar="S.yaml", help="scenario: adds towers and goal to maps, autopilot to .plan")
     p.add_argument("--renumber", action="store_true",
                    help="take .waypoints items in file order even where the seq column skips or repeats")

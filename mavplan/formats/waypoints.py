@@ -8,7 +8,9 @@ One header line ``QGC WPL 110``, then one item per line, 12 columns:
 Writing: columns separated by one tab, LF line ends.  ``x``/``y`` are
 written exactly from the MISSION_ITEM_INT integers with integer arithmetic:
 degrees with 7 decimals in global frames (degE7), metres with 4 decimals in
-local frames (m * 1e4), a plain integer for MAV_FRAME_MISSION.  Params and
+local frames (m * 1e4), a plain integer for MAV_FRAME_MISSION; where a
+reader that truncates ``float(text) * 1e7`` (MAVProxy, QGroundControl)
+would get one less, ``000001`` is appended (see `format_xy`).  Params and
 ``z`` are float32 on the wire; each is written as the shortest decimal that
 reads back as the same float32 (``0.1``, ``120``, ``NaN``), so every
 float32 value round-trips exactly.
