@@ -28,7 +28,7 @@ TOWER_RANGE_SIGMA = 3
 TOWER_BEARING_SIGMA = 4
 TOWER_COLUMNS = ("east_m", "north_m", "range_m", "range_sigma_m", "bearing_sigma_rad")
 
-MAX_STEPS_LIMIT = 50_000_000  # a bound on every rollout loop
+MAX_STEPS_LIMIT = 10_000_000  # bounds every rollout loop and a recorded trajectory's rows
 
 
 @dataclass(frozen=True, eq=False)

@@ -97,7 +97,7 @@ def _simulate_path(
     """One rollout (MODEL.md "One step, in order"); returns (arrival_step or -1, max_sigma, steps).
 
     last_fix: (T,) int64 scratch.  When `record`, rows go to rec_f (N, 10) and
-    rec_i (N, 2), N >= max_steps + 1; otherwise they are not touched.
+    rec_i (N, 2), N >= rows simulated; otherwise they are not touched.
     """
     for j in range(towers.shape[0]):
         last_fix[j] = -fix_interval
@@ -267,11 +267,18 @@ def rollout_trajectory(params: ModelParams, waypoints_en: np.ndarray) -> Traject
     """Fly one path S, W1..WK, G (waypoints_en (K, 2) [m]) and record every row."""
     w = _check_waypoints(waypoints_en, 2)
     path_e, path_n, seg_len = path_arrays(params.start, w, params.goal)
-    rows = params.max_steps + 1
+    # a first, non-recording pass finds the length, so memory is rows used, not max_steps
+    steps = np.empty(1, dtype=np.int64)
+    _rollout_batch_kernel(
+        path_e[None], path_n[None], seg_len[None], *_model_args(params),
+        np.empty(1, dtype=np.int64), np.empty(1), steps,
+    )
+    rows = int(steps[0]) + 1
     rec_f = np.empty((rows, _REC_FLOAT_COLS))
     rec_i = np.empty((rows, _REC_INT_COLS), dtype=np.int64)
-    arrival, max_sigma, steps = _trajectory_kernel(path_e, path_n, seg_len, *_model_args(params), rec_f, rec_i)
-    return _trajectory_from_record(params, rec_f[: steps + 1], rec_i[: steps + 1], int(arrival), float(max_sigma))
+    arrival, max_sigma, last = _trajectory_kernel(path_e, path_n, seg_len, *_model_args(params), rec_f, rec_i)
+    assert last + 1 == rows  # same kernel, same inputs
+    return _trajectory_from_record(params, rec_f, rec_i, int(arrival), float(max_sigma))
 
 
 def _trajectory_from_record(params, rec_f, rec_i, arrival: int, max_sigma: float) -> Trajectory:
