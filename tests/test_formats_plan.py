@@ -196,7 +196,9 @@ MALFORMED = [
      "m.plan: mission.items[0] is a ComplexItem (survey); mavplan reads SimpleItems only "
      "(QGroundControl can export the flattened mission as .waypoints)"),
     ("too many items", plan_text(items=[plan_text()["mission"]["items"][0]] * 10_000),
-     "m.plan: mission.items has 10000 items, more than the 10000 allowed"),
+     "m.plan: mission.items has 10000 items (and home at seq 0), more than the 10000 allowed"),
+    ("too many items, no home", plan_text(firmwareType=12, items=[plan_text()["mission"]["items"][0]] * 10_001),
+     "m.plan: mission.items has 10001 items, more than the 10000 allowed"),
 ]
 
 

@@ -55,6 +55,8 @@ def test_ardupilot_layout(scenario, waypoints_en):
     home, takeoff, wps, end = items[0], items[1], items[2:-1], items[-1]
 
     assert home.frame == MAV_FRAME_GLOBAL and is_home_item(home)
+    assert not is_home_item(dataclasses.replace(home, param1=-0.0))  # -0 is another float32 on the wire
+    assert not is_home_item(dataclasses.replace(home, frame=MAV_FRAME_GLOBAL_RELATIVE_ALT))
     assert home.z == scenario.origin.alt_m  # home_altitude_m not set: origin.alt_m
     assert math.dist(en_of(scenario, home), (scenario.start_east_m, scenario.start_north_m)) < DEG_E7_M
 

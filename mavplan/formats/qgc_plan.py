@@ -218,8 +218,12 @@ def loads_plan_file(text: str, source: str = "<text>") -> PlanFile:
     cruise = mission.get("cruiseSpeed", float, default=None)
     hover = mission.get("hoverSpeed", float, default=None)
     raw_items = mission.get("items", list)
-    if len(raw_items) + 1 > MAX_ITEMS:
-        raise MissionFormatError(f"{source}: mission.items has {len(raw_items)} items, more than the {MAX_ITEMS} allowed")
+    ardupilot = firmware == MAV_AUTOPILOT_ARDUPILOTMEGA
+    if len(raw_items) + ardupilot > MAX_ITEMS:
+        home_note = " (and home at seq 0)" if ardupilot else ""
+        raise MissionFormatError(
+            f"{source}: mission.items has {len(raw_items)} items{home_note}, more than the {MAX_ITEMS} allowed"
+        )
 
     home_raw = mission.get("plannedHomePosition", list)
     where = "mission.plannedHomePosition"
@@ -235,7 +239,6 @@ def loads_plan_file(text: str, source: str = "<text>") -> PlanFile:
         z=_float32(alt, source, f"{where}[2]"),
     )
 
-    ardupilot = firmware == MAV_AUTOPILOT_ARDUPILOTMEGA
     items = [home] if ardupilot else []
     for i, raw in enumerate(raw_items):
         item = _item(raw, len(items), source, f"mission.items[{i}]")
