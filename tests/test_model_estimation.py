@@ -14,6 +14,7 @@ from mavplan.model.estimation import (
     fix_measurement,
     fix_noise,
     fix_update,
+    joseph_scalar_sym,
     predict_cov,
     process_jacobian,
     process_noise,
@@ -185,6 +186,12 @@ def test_fix_update_is_the_joint_joseph_update_and_never_increases_the_trace(P, 
     scale = np.sqrt(np.diag(want))
     np.testing.assert_allclose(got / np.outer(scale, scale), want / np.outer(scale, scale), atol=1e-9)
     assert np.trace(got) <= np.trace(P) * (1 + 1e-12)
+    # R is diagonal: range then bearing as two scalar Joseph updates is the same update
+    six = (P[0, 0], P[0, 1], P[0, 2], P[1, 1], P[1, 2], P[2, 2])
+    six = joseph_scalar_sym(*six, *H[0], R[0, 0])
+    six = joseph_scalar_sym(*six, *H[1], R[1, 1])
+    seq = np.array(six)[[0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(3, 3)
+    np.testing.assert_allclose(seq / np.outer(scale, scale), want / np.outer(scale, scale), atol=1e-9)
     # and it is still a covariance: symmetric, positive definite
     np.testing.assert_array_equal(got, got.T)
     np.linalg.cholesky(got)

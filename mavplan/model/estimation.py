@@ -9,7 +9,8 @@ State ``x = [e, n, psi]`` (metres, metres, radians).  Two layers:
   and `predict_cov` / `fix_update` on explicit (3, 3) arrays.
 * Scalar kernels on the six unique entries of the symmetric covariance
   ``(p00, p01, p02, p11, p12, p22)``: `predict_sym` (`predict_sym_cs`),
-  `fix_update_sym`, `fix_in_range`, `position_sigma_sym`.  They allocate
+  `fix_update_sym`, `joseph_scalar_sym` (one scalar measurement),
+  `fix_in_range`, `position_sigma_sym`.  They allocate
   nothing, return 6-tuples, and are what the batched rollout runs.
 
 Predict::
@@ -71,6 +72,44 @@ def predict_sym_cs(p00, p01, p02, p11, p12, p22, c, s, v, dt, qv, qw):
     n11 = p11 + 2.0 * b * p12 + b * b * p22 + qvdt * s * s
     n12 = p12 + b * p22
     n22 = p22 + qw * dt
+    return n00, n01, n02, n11, n12, n22
+
+
+@njit(inline="always", **_JIT)
+def joseph_scalar_sym(p00, p01, p02, p11, p12, p22, h0, h1, h2, r):
+    """One scalar measurement ``h x`` with variance `r`: P <- A P A^T + r k k^T, A = I - k h.
+
+    The Joseph product is evaluated with A's rank-one structure:
+    ``M = A P = P - k g^T`` (g = P h^T), ``A P A^T = M - (M h^T) k^T``.
+    """
+    g0 = p00 * h0 + p01 * h1 + p02 * h2  # g = P h^T
+    g1 = p01 * h0 + p11 * h1 + p12 * h2
+    g2 = p02 * h0 + p12 * h1 + p22 * h2
+    inv_s = 1.0 / (h0 * g0 + h1 * g1 + h2 * g2 + r)
+    k0 = g0 * inv_s
+    k1 = g1 * inv_s
+    k2 = g2 * inv_s
+    # M = P - k g^T (not symmetric)
+    m00 = p00 - k0 * g0
+    m01 = p01 - k0 * g1
+    m02 = p02 - k0 * g2
+    m10 = p01 - k1 * g0
+    m11 = p11 - k1 * g1
+    m12 = p12 - k1 * g2
+    m20 = p02 - k2 * g0
+    m21 = p12 - k2 * g1
+    m22 = p22 - k2 * g2
+    # w = M h^T
+    w0 = m00 * h0 + m01 * h1 + m02 * h2
+    w1 = m10 * h0 + m11 * h1 + m12 * h2
+    w2 = m20 * h0 + m21 * h1 + m22 * h2
+    # A P A^T + r k k^T = M - w k^T + r k k^T, upper triangle
+    n00 = m00 - w0 * k0 + r * k0 * k0
+    n01 = m01 - w0 * k1 + r * k0 * k1
+    n02 = m02 - w0 * k2 + r * k0 * k2
+    n11 = m11 - w1 * k1 + r * k1 * k1
+    n12 = m12 - w1 * k2 + r * k1 * k2
+    n22 = m22 - w2 * k2 + r * k2 * k2
     return n00, n01, n02, n11, n12, n22
 
 
