@@ -26,6 +26,7 @@ def write_atomic(path: str | os.PathLike, data: str | bytes) -> None:
             fh.write(payload)
             fh.flush()
             os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; a mission file is for everyone to read
         os.replace(tmp, path)
     except BaseException as exc:
         try:
@@ -35,3 +36,9 @@ def write_atomic(path: str | os.PathLike, data: str | bytes) -> None:
         if isinstance(exc, OSError):
             raise FileError(f"{path}: cannot write: {exc.strerror or exc}") from None
         raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

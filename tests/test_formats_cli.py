@@ -109,3 +109,18 @@ def test_px4_waypoints_get_the_home_line(tmp_path):
     back = read_mission(out)
     assert same_on_wire(back[0], ITEMS[0])  # S at home altitude, from the scenario
     assert all(same_on_wire(a, b) for a, b in zip(back, ITEMS))
+
+
+def test_written_files_are_readable_by_others(tmp_path):
+    import os
+    import stat
+
+    from mavplan.atomic import write_atomic
+
+    target = tmp_path / "m.waypoints"
+    old = os.umask(0o022)
+    try:
+        write_atomic(target, "QGC WPL 110\n")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(target.stat().st_mode) == 0o644

@@ -214,9 +214,10 @@ MALFORMED = [
     ("param beyond float32", "QGC WPL 110\n" + line(p2="1e39") + "\n", "m.waypoints:2: param2 1e39 does not fit float32"),
     ("latitude beyond int32 degE7", "QGC WPL 110\n" + line(x="214.7483648") + "\n",
      "m.waypoints:2: x 214.7483648 does not fit MISSION_ITEM_INT: degE7 must be within int32 (frame 0 is global)"),
-    ("seq not starting at 0", "QGC WPL 110\n" + line(seq="1") + "\n", "m.waypoints:2: seq must start at 0, got 1"),
+    ("seq not starting at 0", "QGC WPL 110\n" + line(seq="1") + "\n", "m.waypoints:2: seq must start at 0, got 1 (--renumber takes the lines in file order)"),
     ("seq gap", "QGC WPL 110\n" + GOOD + "\n\n" + line(seq="2") + "\n",
-     "m.waypoints:4: seq 2 where 1 was expected (seq must count 0, 1, 2, ...; a missing or repeated line?)"),
+     "m.waypoints:4: seq 2 where 1 was expected (seq must count 0, 1, 2, ...; a missing or repeated line? "
+     "--renumber takes the lines in file order)"),
 ]
 
 

@@ -209,9 +209,10 @@ def _parse_line(line: str, index: int, renumber: bool, where: str) -> MissionIte
         seq = index
     elif seq != index:
         if index == 0:
-            raise MissionFormatError(f"{where}: seq must start at 0, got {seq}")
+            raise MissionFormatError(f"{where}: seq must start at 0, got {seq} (--renumber takes the lines in file order)")
         raise MissionFormatError(
-            f"{where}: seq {seq} where {index} was expected (seq must count 0, 1, 2, ...; a missing or repeated line?)"
+            f"{where}: seq {seq} where {index} was expected (seq must count 0, 1, 2, ...; a missing or repeated line? "
+            "--renumber takes the lines in file order)"
         )
     current = whole(1, 0, 1, "current must be 0 or 1")
     frame = whole(2, 0, 255, "frame is uint8 (0..255)")
