@@ -21,7 +21,7 @@ from ..errors import LinkError, MissionFormatError, NoHeartbeatError, ReadbackMi
 from ..mission_item import MAV_MISSION_TYPE_MISSION, MissionItem
 from .compare import describe_differences, mission_differences
 from .messages import MAV_AUTOPILOT_INVALID, MAV_TYPE_GCS, Heartbeat, LinkMessage, result_name
-from .protocol import Clear, Download, RetryPolicy, Upload, UploadPartialError, _Transfer
+from .protocol import Clear, Download, RetryPolicy, Upload, UploadPartialError, Transfer
 from .transport import MavlinkTransport, Received
 
 MAX_POLL_S = 0.25
@@ -135,11 +135,11 @@ class MissionClient:
         if self.target is None:
             self.wait_heartbeat()
 
-    def _cap_s(self, transfer: _Transfer, items: int) -> float:
+    def _cap_s(self, transfer: Transfer, items: int) -> float:
         p = transfer.policy
         return (items + 2) * (p.max_retries + 1) * p.timeout_s * 2 + 1.0
 
-    def run(self, transfer: _Transfer, items_hint: int = 0) -> None:
+    def run(self, transfer: Transfer, items_hint: int = 0) -> None:
         """Drive ``transfer`` to its end; raise its error, if any."""
         self._ensure_target()
         start = self._clock()

@@ -89,7 +89,7 @@ def _mix_warning(sent: int, total: int) -> str:
     )
 
 
-class _Transfer:
+class Transfer:
     """What the three transfers share: the retry timer and the end state."""
 
     name = "transfer"
@@ -143,7 +143,7 @@ class _Transfer:
         return mission_type == self.mission_type
 
 
-class Upload(_Transfer):
+class Upload(Transfer):
     """Upload ``items`` (seq 0..n-1, in order) to the vehicle."""
 
     name = "upload"
@@ -242,7 +242,7 @@ class Upload(_Transfer):
         return self.highest_requested == len(self.items) - 1
 
 
-class Download(_Transfer):
+class Download(Transfer):
     """Read the vehicle's mission: MISSION_REQUEST_LIST, COUNT, then each item."""
 
     name = "download"
@@ -315,7 +315,7 @@ class Download(_Transfer):
         return TransferTimeoutError(f"{self._timeout_message()} ({where})")
 
 
-class Clear(_Transfer):
+class Clear(Transfer):
     """MISSION_CLEAR_ALL, until the vehicle ACKs it."""
 
     name = "clear"
