@@ -19,6 +19,7 @@ COMMAND_MODULES = (
     "plan_cmd",
     "link_cmd",
     "convert_cmd",
+    "plot_cmd",
 )
 
 

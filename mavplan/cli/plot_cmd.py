@@ -1,0 +1,177 @@
+"""`mavplan plot`: a scenario (planned on the fly) or a mission file in, a route figure out."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+
+from ..errors import UsageError
+
+EPILOG = """\
+examples:
+  mavplan plot missions/two_towns.yaml -o route.png
+  mavplan plot two_towns.waypoints --scenario missions/two_towns.yaml -o route.svg
+  mavplan plot two_towns.plan --scenario missions/two_towns.yaml -o route.pdf --json
+
+A scenario (.yaml) is planned first, as `mavplan plan` would (--seed
+overrides planner.seed).  A mission file (.waypoints, .txt, .plan) has no
+towers or noise model: --scenario names the scenario it is flown in; its
+NAV_WAYPOINT items between S and G become the path, and the trajectory and
+sigma(t) are predicted again with the scenario's model.  The figure's
+format follows the output's extension (.png, .svg, .pdf).  An infeasible
+path is drawn too (its title says INFEASIBLE); the exit code is 0 when the
+figure was written.  Needs matplotlib: pip install 'mavplan[plot]'.
+"""
+
+SCENARIO_EXTENSIONS = (".yaml", ".yml")
+
+
+def register(subparsers) -> None:
+    from . import add_common_options
+
+    p = subparsers.add_parser(
+        "plot",
+        help="draw a route: towers, path, sigma ellipses, and sigma(t) against the bound",
+        description="Draw a planned route (from a scenario) or a mission file's route: the map with the "
+        "towers' coverage, the path and its 1-sigma ellipses, and the predicted sigma(t) against the bound.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("input", metavar="PLAN_OR_SCENARIO",
+                   help="scenario (.yaml) to plan, or mission file (.waypoints, .txt, .plan) to draw")
+    p.add_argument("-o", "--output", required=True, metavar="OUT", help="figure to write (.png, .svg or .pdf)")
+    p.add_argument("--scenario", metavar="S.yaml", help="the scenario a mission file is flown in (towers, noise)")
+    p.add_argument("--seed", type=int, default=None, metavar="N", help="override planner.seed (scenario input)")
+    add_common_options(p)
+    p.set_defaults(func=run)
+
+
+def input_kind(path: str) -> str:
+    """'scenario' or 'mission' from the input's extension, or a UsageError."""
+    from ..formats import FORMATS
+
+    ext = os.path.splitext(path)[1].lower()
+    if ext in SCENARIO_EXTENSIONS:
+        return "scenario"
+    if ext in FORMATS and FORMATS[ext][1]:
+        return "mission"
+    readable = [e for e, (_, can_read) in FORMATS.items() if can_read]
+    got = f"'{ext}'" if ext else "no extension"
+    raise UsageError(
+        f"{path}: cannot plot {got}; give a scenario ({', '.join(SCENARIO_EXTENSIONS)}) "
+        f"or a mission file ({', '.join(readable)})"
+    )
+
+
+def summary_dict(args, route, drawn, fmt: str, n_bytes: int) -> dict:
+    """The --json object (also the source of every number the human summary prints)."""
+    from ..plot import coverage_runs
+
+    sc = route.scenario
+    tr = route.trajectory
+    st = route.straight_trajectory
+    fig = drawn.figure
+    width_in, height_in = fig.get_size_inches()
+    arrival = tr.arrival_time_s if tr.arrived else None
+    straight_s = sc.straight_line_time_s
+    ratio = arrival / straight_s if arrival is not None and straight_s > 0 else None
+    return {
+        "input": args.input,
+        "input_kind": route.kind,
+        "scenario": sc.source,
+        "name": sc.name,
+        "source": route.source,
+        "seed": route.plan.seed if route.plan is not None else None,
+        "output": args.output,
+        "format": fmt,
+        "bytes": n_bytes,
+        "width_in": float(width_in),
+        "height_in": float(height_in),
+        "dpi": float(fig.dpi),
+        "width_px": int(round(width_in * fig.dpi)),
+        "height_px": int(round(height_in * fig.dpi)),
+        "layout": drawn.layout,
+        "waypoints": len(route.waypoints_en),
+        "feasible": bool(tr.feasible),
+        "arrived": bool(tr.arrived),
+        "arrival_time_s": arrival,
+        "straight_line_time_s": straight_s,
+        "time_ratio": ratio,
+        "max_sigma_m": float(tr.max_sigma_m),
+        "straight_line_max_sigma_m": float(st.max_sigma_m),
+        "bound_m": sc.navigation.max_position_sigma_m,
+        "coverage_intervals": len(coverage_runs(tr.fixes)),
+        "ellipse_scale": drawn.ellipse_scale,
+        "ellipse_interval_s": drawn.ellipse_interval_s,
+        "ellipses": drawn.ellipses,
+    }
+
+
+def _seconds(value: float | None) -> str:
+    if value is None or not math.isfinite(value):
+        return "never"
+    return f"{value:.1f} s ({value / 60.0:.1f} min)"
+
+
+def _size(d: dict) -> str:
+    if d["format"] == "png":
+        return f"{d['width_px']}x{d['height_px']} px"
+    return f"{d['width_in']:g}x{d['height_in']:g} in"
+
+
+def format_summary(d: dict) -> str:
+    verdict = "feasible" if d["feasible"] else "INFEASIBLE"
+    extra = f" ({(d['time_ratio'] - 1.0) * 100.0:+.1f}%)" if d["time_ratio"] is not None else ""
+    relation = "<=" if d["max_sigma_m"] <= d["bound_m"] else ">"
+    scale = f" x{d['ellipse_scale']:g}" if d["ellipse_scale"] != 1.0 else ""
+    lines = [
+        f"{d['name']}: {verdict} path with {d['waypoints']} waypoints ({d['source']})",
+        f"  arrival time        {_seconds(d['arrival_time_s'])}{extra}",
+        f"  straight-line time  {_seconds(d['straight_line_time_s'])}",
+        f"  max sigma           {d['max_sigma_m']:.2f} m {relation} bound {d['bound_m']:.2f} m "
+        f"(straight line {d['straight_line_max_sigma_m']:.2f} m)",
+        f"  feasible            {'yes' if d['feasible'] else 'no'}",
+        f"  ellipses            {d['ellipses']} 1-sigma{scale}, every {d['ellipse_interval_s'] / 60.0:g} min",
+        f"  wrote               {d['output']} ({d['format'].upper()}, {_size(d)}, {d['bytes']} bytes)",
+    ]
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    from ..formats import read_mission
+    from ..planners import plan_scenario
+    from ..plot import figure_format, plot_route, route_from_mission, route_from_plan, write_figure
+    from ..progress import progress_for
+    from ..scenario import load_scenario
+
+    fmt = figure_format(args.output)  # refuse a bad output before any work
+    kind = input_kind(args.input)
+    if kind == "scenario":
+        if args.scenario:
+            raise UsageError(f"--scenario is for mission-file input; {args.input} is a scenario already")
+        scenario = load_scenario(args.input)
+        with progress_for(args, "plan") as bar:
+            result = plan_scenario(scenario, seed=args.seed, progress=bar.update)
+        route = route_from_plan(scenario, result)
+    else:
+        if not args.scenario:
+            raise UsageError(
+                f"{args.input}: a mission file has no towers or noise model; "
+                "name the scenario it is flown in with --scenario S.yaml"
+            )
+        scenario = load_scenario(args.scenario)
+        route = route_from_mission(scenario, read_mission(args.input), source=args.input)
+
+    drawn = plot_route(route)
+    n_bytes = write_figure(args.output, drawn.figure)
+
+    d = summary_dict(args, route, drawn, fmt, n_bytes)
+    if args.json:
+        print(json.dumps(d, indent=2, allow_nan=False))
+    elif not args.quiet:
+        print(format_summary(d))
+    sys.stdout.flush()
+    return 0

@@ -1,0 +1,662 @@
+"""Route figures: a planned (or loaded) path on a map, and sigma(t) against the bound.
+
+`route_figure` builds a `matplotlib.figure.Figure` with two panels:
+
+    map     east/north in km about the scenario origin, equal aspect, a km
+            scale bar: tower coverage discs with their ids, S, G and the
+            goal ball, the straight line S-G (dashed), the predicted path
+            and its numbered waypoints W1..WK, and 1-sigma position error
+            ellipses from the trajectory covariance every few minutes
+            (magnified by a stated factor when they would be too small to
+            see); optionally Monte Carlo true tracks and their final cloud.
+    sigma   the predicted sigma(t) [m] against time [min], the bound as a
+            horizontal line, steps with tower fixes shaded (with the ids of
+            the towers in range), and the straight line's sigma(t) for
+            comparison.
+
+The figure is built with ``Figure`` and ``FigureCanvasAgg`` only, never
+with pyplot, so nothing global changes and nothing opens a window.
+matplotlib is an optional dependency (the ``plot`` extra), imported only
+when a figure is built; without it a `UsageError` says how to install it.
+
+Every drawn element carries a ``gid`` (``path``, ``tower-disc:<id>``,
+``bound``, ``coverage``, ...) so that tests and tools can find it on the
+figure object.  `render_figure` turns a figure into PNG, SVG or PDF bytes
+(deterministic: no dates, fixed SVG ids) and `write_figure` writes them
+atomically, the format following the file's extension.
+
+`mission_waypoints_en` turns a mission file's items back into the planner's
+waypoints W1..WK (east/north about the scenario origin), so that a mission
+made elsewhere, or edited in a ground station, is drawn and its trajectory
+predicted with the same model.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from .atomic import write_atomic
+from .errors import UsageError
+
+FIGSIZE_IN = (12.0, 6.0)
+DPI = 120
+FIGURE_FORMATS = {".png": "png", ".svg": "svg", ".pdf": "pdf"}
+MAX_ELLIPSES = 12  # along the path, at most
+ELLIPSE_INTERVALS_MIN = (0.5, 1, 2, 3, 5, 10, 15, 20, 30, 60, 120, 240, 480)
+ELLIPSE_TARGET_FRACTION = 0.04  # the largest drawn semi-axis, as a fraction of the map's span
+WIDE_MAP_ASPECT = 0.4  # a map flatter than this goes above the sigma panel, not beside it
+MAX_TOWER_LABELS = 200  # more towers than this are drawn without their ids
+COVERAGE_LABEL_PT = 7
+STRAIGHT_SIGMA_CLIP = 3.0  # the sigma axis shows the straight line's sigma up to this many times the path's
+MAX_MC_TRACKS = 500  # Monte Carlo tracks drawn at most (the final cloud has every run)
+START_TOLERANCE_M = 1.0  # a mission waypoint this close to S or G is S or G itself
+HOME_TOLERANCE_M = 1000.0  # a mission's home farther than this from S: wrong --scenario
+
+INSTALL_HINT = "mavplan plot needs matplotlib: pip install 'mavplan[plot]'"
+
+# colours (colour-blind safe: Okabe-Ito)
+C_TOWER = "#0072B2"
+C_PATH = "#D55E00"
+C_STRAIGHT = "#555555"
+C_START = "#009E73"
+C_GOAL = "#CC79A7"
+C_BOUND = "#C00000"
+C_MC = "#56B4E9"
+C_CLOUD = "#000000"
+
+
+@dataclass(frozen=True, eq=False)
+class MonteCarloView:
+    """What the map draws of a Monte Carlo verification.
+
+    tracks_en       list of (N_i, 2) arrays [m]: true positions of each run
+    final_true_en   (R, 2) [m]: true position of each run at its end
+    """
+
+    tracks_en: tuple
+    final_true_en: np.ndarray
+
+    def __post_init__(self) -> None:
+        tracks = tuple(_check_xy(t, f"tracks_en[{i}]") for i, t in enumerate(self.tracks_en))
+        object.__setattr__(self, "tracks_en", tracks)
+        object.__setattr__(self, "final_true_en", _check_xy(self.final_true_en, "final_true_en"))
+
+
+@dataclass(frozen=True, eq=False)
+class RouteFigure:
+    """A built route figure and what it chose to draw.
+
+    figure              the matplotlib Figure (with an Agg canvas)
+    map_ax, sigma_ax    its two panels
+    layout              "columns" (map left, sigma right) or "rows" (a wide map on top)
+    ellipse_scale       the 1-sigma ellipses are drawn this many times their size
+    ellipse_interval_s  time between two drawn ellipses
+    ellipses            how many were drawn
+    """
+
+    figure: object
+    map_ax: object
+    sigma_ax: object
+    layout: str
+    ellipse_scale: float
+    ellipse_interval_s: float
+    ellipses: int
+
+
+def _check_xy(a, name: str) -> np.ndarray:
+    arr = np.asarray(a, dtype=float)
+    if arr.ndim == 1 and arr.size == 0:
+        arr = arr.reshape(0, 2)
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise ValueError(f"{name} must have shape (N, 2), got {arr.shape}")
+    return arr
+
+
+def _matplotlib():
+    """(Figure, FigureCanvasAgg), or a UsageError naming the extra to install."""
+    try:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+    except ImportError:
+        raise UsageError(INSTALL_HINT) from None
+    return Figure, FigureCanvasAgg
+
+
+# ------------------------------------------------------------ mission input
+
+
+def mission_waypoints_en(items, scenario, *, source: str = "<mission>") -> np.ndarray:
+    """The waypoints W1..WK ((K, 2) east/north [m]) of a mission, for `scenario`.
+
+    Takes the NAV_WAYPOINT items in order, without the home item (seq 0 in
+    an ArduPilot list) and without any that sit on S or G (within
+    `START_TOLERANCE_M`: a mission ending with a waypoint at G).  Other
+    items (takeoff, loiter, land) are not waypoints of the planner's
+    polyline.  A home item farther than `HOME_TOLERANCE_M` from S, or a
+    waypoint in a local frame, raises `UsageError`.
+    """
+    from .mission import is_home_item
+    from .mission_item import GLOBAL_FRAMES, MAV_CMD_NAV_WAYPOINT
+
+    items = list(items)
+    origin = scenario.origin
+    start = np.array([scenario.start_east_m, scenario.start_north_m])
+    goal = np.array([scenario.goal_east_m, scenario.goal_north_m])
+    if items and is_home_item(items[0]):
+        home = np.array(origin.en_from_latlon(items[0].lat_deg, items[0].lon_deg))
+        dist = float(np.hypot(*(home - start)))
+        if dist > HOME_TOLERANCE_M:
+            raise UsageError(
+                f"{source}: the mission's home is {dist / 1000.0:.1f} km from the start of scenario "
+                f"{scenario.source}; is --scenario the scenario this mission was planned for?"
+            )
+        items = items[1:]
+    points = []
+    for it in items:
+        if it.command != MAV_CMD_NAV_WAYPOINT:
+            continue
+        if it.frame not in GLOBAL_FRAMES:
+            raise UsageError(
+                f"{source}: item {it.seq} is a waypoint in MAV_FRAME {it.frame}; "
+                "mavplan plot draws missions in global (latitude/longitude) frames only"
+            )
+        e, n = origin.en_from_latlon(it.lat_deg, it.lon_deg)
+        p = np.array([e, n], dtype=float)
+        if np.hypot(*(p - start)) <= START_TOLERANCE_M or np.hypot(*(p - goal)) <= START_TOLERANCE_M:
+            continue
+        points.append(p)
+    return np.array(points, dtype=float).reshape(-1, 2)
+
+
+@dataclass(frozen=True, eq=False)
+class Route:
+    """A path to draw: scenario, waypoints W1..WK, predicted trajectory, and the straight line's for comparison.
+
+    kind     "plan" (planned now) or "mission" (read from a mission file)
+    source   what to call it in the title ("planned, seed 1", a file name)
+    plan     the `PlanResult` when kind is "plan", else None
+    """
+
+    scenario: object
+    waypoints_en: np.ndarray
+    trajectory: object
+    straight_trajectory: object
+    kind: str
+    source: str
+    plan: object = None
+
+
+def straight_line_trajectory(scenario):
+    """The model's trajectory of the straight line S-G (no waypoints)."""
+    from .model import ModelParams, rollout_trajectory
+
+    return rollout_trajectory(ModelParams.from_scenario(scenario), np.zeros((0, 2)))
+
+
+def route_from_plan(scenario, result) -> Route:
+    """The `Route` of a `PlanResult` for `scenario`."""
+    seed = f", seed {result.seed}" if result.seed is not None else ""
+    return Route(
+        scenario=scenario,
+        waypoints_en=np.asarray(result.waypoints_en, dtype=float).reshape(-1, 2),
+        trajectory=result.trajectory,
+        straight_trajectory=straight_line_trajectory(scenario),
+        kind="plan",
+        source=f"planned, {result.method}{seed}",
+        plan=result,
+    )
+
+
+def route_from_mission(scenario, items, *, source: str = "<mission>") -> Route:
+    """The `Route` of mission items flown in `scenario`: its waypoints and the model's trajectory along them."""
+    from .model import ModelParams, rollout_trajectory
+
+    wps = mission_waypoints_en(items, scenario, source=source)
+    trajectory = rollout_trajectory(ModelParams.from_scenario(scenario), wps)
+    return Route(
+        scenario=scenario,
+        waypoints_en=wps,
+        trajectory=trajectory,
+        straight_trajectory=straight_line_trajectory(scenario),
+        kind="mission",
+        source=os.path.basename(source),
+    )
+
+
+# -------------------------------------------------------------- geometry
+
+
+def _nice_at_most(x: float) -> float:
+    """The largest 1, 2 or 5 x 10^k that is <= x (x > 0)."""
+    exp = math.floor(math.log10(x))
+    for m in (5.0, 2.0, 1.0):
+        v = m * 10.0**exp
+        if v <= x * (1 + 1e-12):
+            return v
+    return 10.0**exp  # pragma: no cover (1 x 10^exp <= x always)
+
+
+def ellipse_interval_s(duration_s: float) -> float:
+    """Time between drawn ellipses: the first round interval giving <= MAX_ELLIPSES of them."""
+    for minutes in ELLIPSE_INTERVALS_MIN:
+        if duration_s / (60.0 * minutes) <= MAX_ELLIPSES:
+            return 60.0 * minutes
+    return max(60.0 * ELLIPSE_INTERVALS_MIN[-1], duration_s / MAX_ELLIPSES)
+
+
+def ellipse_rows(t_s: np.ndarray, interval_s: float) -> np.ndarray:
+    """Indices of the rows at t = 0, interval, 2 interval, ... (nearest row), and the last row."""
+    t_s = np.asarray(t_s, dtype=float)
+    if t_s.size == 0:
+        return np.zeros(0, dtype=int)
+    marks = np.arange(0.0, t_s[-1] + 1e-9, interval_s)
+    rows = np.searchsorted(t_s, marks - 1e-9)
+    rows = np.unique(np.clip(rows, 0, t_s.size - 1))
+    if rows[-1] != t_s.size - 1:
+        rows = np.append(rows, t_s.size - 1)
+    return rows
+
+
+def ellipse_axes(cov_2x2: np.ndarray) -> tuple[float, float, float]:
+    """(semi-major [m], semi-minor [m], angle of the major axis [deg, from east, CCW]) of a 1-sigma ellipse."""
+    c = 0.5 * (np.asarray(cov_2x2, dtype=float) + np.asarray(cov_2x2, dtype=float).T)
+    vals, vecs = np.linalg.eigh(c)
+    vals = np.clip(vals, 0.0, None)
+    major = vecs[:, 1]
+    return float(math.sqrt(vals[1])), float(math.sqrt(vals[0])), float(math.degrees(math.atan2(major[1], major[0])))
+
+
+def ellipse_scale(max_semi_axis_m: float, span_m: float) -> float:
+    """Magnification that makes the largest ellipse ~ELLIPSE_TARGET_FRACTION of the map span (1, 2, 5 x 10^k; >= 1)."""
+    if not (max_semi_axis_m > 0.0 and span_m > 0.0):
+        return 1.0
+    want = ELLIPSE_TARGET_FRACTION * span_m / max_semi_axis_m
+    if want < 2.0:
+        return 1.0
+    return _nice_at_most(want)
+
+
+def coverage_runs(fixes: np.ndarray) -> list[tuple[int, int]]:
+    """Runs of consecutive rows with fixes > 0, as (first, last) row indices, inclusive."""
+    on = np.asarray(fixes) > 0
+    if on.size == 0:
+        return []
+    edges = np.diff(np.concatenate(([0], on.astype(np.int8), [0])))
+    starts = np.flatnonzero(edges == 1)
+    ends = np.flatnonzero(edges == -1) - 1
+    return list(zip(starts.tolist(), ends.tolist()))
+
+
+def towers_in_range(scenario, east_m: np.ndarray, north_m: np.ndarray) -> list[str]:
+    """Ids of the towers within range of any of the given positions (1 m <= d <= range_m)."""
+    ids = []
+    for t in scenario.towers:
+        d = np.hypot(np.asarray(east_m) - t.east_m, np.asarray(north_m) - t.north_m)
+        if np.any((d <= t.range_m) & (d >= 1.0)):
+            ids.append(t.id)
+    return ids
+
+
+# ---------------------------------------------------------------- figure
+
+
+def route_figure(
+    scenario,
+    waypoints_en,
+    trajectory,
+    *,
+    straight_trajectory=None,
+    monte_carlo: MonteCarloView | None = None,
+    source: str | None = None,
+    figsize_in: tuple[float, float] = FIGSIZE_IN,
+    dpi: float = DPI,
+):
+    """The two-panel figure (map, sigma(t)) of a path and its predicted trajectory, as a `RouteFigure`.
+
+    waypoints_en        (K, 2) [m]: W1..WK between S and G
+    trajectory          `mavplan.model.Trajectory` of that path
+    straight_trajectory optional Trajectory of the straight line S-G, drawn
+                        in the sigma panel for comparison
+    monte_carlo         optional `MonteCarloView` drawn on the map
+    source              what the path came from ("planned", a mission file), for the title
+    """
+    Figure, FigureCanvasAgg = _matplotlib()
+    wps = _check_xy(waypoints_en, "waypoints_en")
+    fig = Figure(figsize=figsize_in, dpi=dpi, layout="constrained")
+    FigureCanvasAgg(fig)
+    x0, x1, y0, y1 = map_extent_m(scenario, wps, trajectory)
+    layout = figure_layout((y1 - y0) / max(x1 - x0, 1.0))
+    if layout == "rows":  # a wide map: map on top, sigma(t) under it, legends on the right
+        grid = fig.add_gridspec(2, 1, height_ratios=(1.25, 1.0))
+        ax_map = fig.add_subplot(grid[0, 0], label="map")
+        ax_sigma = fig.add_subplot(grid[1, 0], label="sigma")
+        outside = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "borderaxespad": 0.0}
+        map_legend, sigma_legend = outside, outside
+    else:  # side by side, the legends where they hide least
+        grid = fig.add_gridspec(1, 2, width_ratios=(1.25, 1.0))
+        ax_map = fig.add_subplot(grid[0, 0], label="map")
+        ax_sigma = fig.add_subplot(grid[0, 1], label="sigma")
+        map_legend = sigma_legend = {"loc": "best"}
+
+    chosen = draw_map(ax_map, scenario, wps, trajectory)
+    if monte_carlo is not None:
+        draw_monte_carlo(ax_map, monte_carlo.tracks_en, monte_carlo.final_true_en)
+    ax_map.legend(fontsize=8, framealpha=0.9, **map_legend)
+    draw_sigma(ax_sigma, scenario, trajectory, straight_trajectory=straight_trajectory)
+    ax_sigma.legend(fontsize=8, framealpha=0.9, **sigma_legend)
+    fig.suptitle(figure_title(scenario, trajectory, source=source), fontsize=11)
+    return RouteFigure(figure=fig, map_ax=ax_map, sigma_ax=ax_sigma, layout=layout, **chosen)
+
+
+def plot_route(route: Route, *, monte_carlo: MonteCarloView | None = None, figsize_in=FIGSIZE_IN, dpi=DPI):
+    """`route_figure` of a `Route`."""
+    return route_figure(
+        route.scenario,
+        route.waypoints_en,
+        route.trajectory,
+        straight_trajectory=route.straight_trajectory,
+        monte_carlo=monte_carlo,
+        source=route.source,
+        figsize_in=figsize_in,
+        dpi=dpi,
+    )
+
+
+def map_extent_m(scenario, waypoints_en: np.ndarray, trajectory) -> tuple[float, float, float, float]:
+    """(east min, east max, north min, north max) [m] of what the map draws: path, S, G, tower discs."""
+    xs = [trajectory.east_m, waypoints_en[:, 0], [scenario.start_east_m, scenario.goal_east_m]]
+    ys = [trajectory.north_m, waypoints_en[:, 1], [scenario.start_north_m, scenario.goal_north_m]]
+    for t in scenario.towers:
+        xs.append([t.east_m - t.range_m, t.east_m + t.range_m])
+        ys.append([t.north_m - t.range_m, t.north_m + t.range_m])
+    x_all, y_all = np.concatenate(xs), np.concatenate(ys)
+    return float(x_all.min()), float(x_all.max()), float(y_all.min()), float(y_all.max())
+
+
+def figure_layout(map_aspect: float) -> str:
+    """'rows' for a wide map (north span / east span < WIDE_MAP_ASPECT), else 'columns'."""
+    return "rows" if map_aspect < WIDE_MAP_ASPECT else "columns"
+
+
+def figure_title(scenario, trajectory, *, source: str | None = None) -> str:
+    """Two lines: the scenario (and source), then arrival vs straight line, max sigma vs bound, feasibility."""
+    bound = scenario.navigation.max_position_sigma_m
+    straight_s = scenario.straight_line_time_s
+    head = scenario.name if not source else f"{scenario.name} ({source})"
+    if trajectory.arrived:
+        arrival = f"arrival {trajectory.arrival_time_s / 60.0:.1f} min"
+        if straight_s > 0:
+            arrival += f" ({(trajectory.arrival_time_s / straight_s - 1.0) * 100.0:+.1f}% vs straight line"
+            arrival += f" {straight_s / 60.0:.1f} min)"
+    else:
+        arrival = f"does not reach the goal within {scenario.max_time_s / 60.0:.0f} min"
+    rel = "\u2264" if trajectory.max_sigma_m <= bound else ">"
+    sigma = f"max \u03c3 {trajectory.max_sigma_m:.1f} m {rel} bound {bound:g} m"
+    verdict = "feasible" if trajectory.feasible else "INFEASIBLE"
+    return f"{head}\n{arrival} \u00b7 {sigma} \u00b7 {verdict}"
+
+
+def draw_map(ax, scenario, waypoints_en: np.ndarray, trajectory) -> dict:
+    """Panel 1: towers, S, G, straight line, path, waypoints, ellipses.  Returns what it chose (scale, interval)."""
+    from matplotlib.patches import Circle, Ellipse
+
+    km = 1e-3
+    wps = _check_xy(waypoints_en, "waypoints_en")
+    s = np.array([scenario.start_east_m, scenario.start_north_m])
+    g = np.array([scenario.goal_east_m, scenario.goal_north_m])
+
+    x0, x1, y0, y1 = map_extent_m(scenario, wps, trajectory)
+    span_m = max(x1 - x0, y1 - y0, 1.0)  # for the ellipse scale and the scale bar
+
+    # towers: coverage discs (light fill), a marker and the id
+    label_towers = len(scenario.towers) <= MAX_TOWER_LABELS
+    for i, t in enumerate(scenario.towers):
+        ax.add_patch(
+            Circle(
+                (t.east_m * km, t.north_m * km),
+                t.range_m * km,
+                facecolor=C_TOWER,
+                alpha=0.10,
+                edgecolor="none",
+                gid=f"tower-disc:{t.id}",
+                label="tower coverage" if i == 0 else None,
+                zorder=1,
+            )
+        )
+        ax.add_patch(
+            Circle(
+                (t.east_m * km, t.north_m * km),
+                t.range_m * km,
+                facecolor="none",
+                edgecolor=C_TOWER,
+                alpha=0.45,
+                linewidth=0.8,
+                gid=f"tower-edge:{t.id}",
+                zorder=1,
+            )
+        )
+        if label_towers:
+            ax.annotate(
+                t.id, (t.east_m * km, t.north_m * km), xytext=(5, -11), textcoords="offset points",
+                fontsize=8, color=C_TOWER, zorder=4, gid=f"tower-label:{t.id}",
+            )
+    if scenario.towers:
+        te = np.array([t.east_m for t in scenario.towers]) * km
+        tn = np.array([t.north_m for t in scenario.towers]) * km
+        ax.plot(te, tn, linestyle="none", marker="^", markersize=6, color=C_TOWER, label="tower", gid="towers",
+                zorder=4)
+
+    # straight line S-G, then the path
+    ax.plot([s[0] * km, g[0] * km], [s[1] * km, g[1] * km], linestyle="--", linewidth=1.0, color=C_STRAIGHT,
+            label="straight line S\u2013G", gid="straight-line", zorder=2)
+    ax.plot(trajectory.east_m * km, trajectory.north_m * km, color=C_PATH, linewidth=1.8,
+            label="predicted path", gid="path", zorder=3)
+    if len(wps):
+        ax.plot(wps[:, 0] * km, wps[:, 1] * km, linestyle="none", marker="o", markersize=5,
+                markerfacecolor="white", markeredgecolor=C_PATH, markeredgewidth=1.3,
+                label=f"waypoints W1\u2013W{len(wps)}", gid="waypoints", zorder=5)
+        for k, (e, n) in enumerate(wps, start=1):
+            # alternate the label side so that close waypoints do not print on each other
+            dy = 6 if k % 2 else -12
+            ax.annotate(f"W{k}", (e * km, n * km), xytext=(5, dy), textcoords="offset points", fontsize=8,
+                        color=C_PATH, zorder=6, gid=f"waypoint-label:{k}")
+
+    # 1-sigma ellipses every few minutes
+    interval_s = ellipse_interval_s(float(trajectory.t_s[-1]) if trajectory.n_rows else 0.0)
+    rows = ellipse_rows(trajectory.t_s, interval_s)
+    axes_m = [ellipse_axes(trajectory.covariance[r, :2, :2]) for r in rows]
+    max_axis = max((a[0] for a in axes_m), default=0.0)
+    scale = ellipse_scale(max_axis, span_m)
+    label = "1-\u03c3 ellipse" + (f" \u00d7{scale:g}" if scale != 1.0 else "")
+    label += f", every {_minutes(interval_s)}"
+    for j, (r, (a, b, ang)) in enumerate(zip(rows, axes_m)):
+        ax.add_patch(
+            Ellipse(
+                (trajectory.east_m[r] * km, trajectory.north_m[r] * km),
+                2.0 * a * scale * km,
+                2.0 * b * scale * km,
+                angle=ang,
+                facecolor=_rgba(C_PATH, 0.30),
+                edgecolor=C_PATH,
+                linewidth=1.0,
+                gid="sigma-ellipse",
+                label=label if j == 0 else None,
+                zorder=3,
+            )
+        )
+
+    # S, G and the goal ball
+    ax.add_patch(Circle((g[0] * km, g[1] * km), scenario.goal_radius_m * km, facecolor=C_GOAL, alpha=0.35,
+                        edgecolor=C_GOAL, gid="goal-ball", zorder=4))
+    ax.plot([s[0] * km], [s[1] * km], linestyle="none", marker="o", markersize=9, color=C_START,
+            markeredgecolor="black", label="start S", gid="start", zorder=7)
+    ax.plot([g[0] * km], [g[1] * km], linestyle="none", marker="*", markersize=13, color=C_GOAL,
+            markeredgecolor="black", label=f"goal G (ball r = {scenario.goal_radius_m:g} m)", gid="goal", zorder=7)
+    for name, p, dy in (("S", s, -14), ("G", g, 8)):
+        ax.annotate(name, (p[0] * km, p[1] * km), xytext=(-12, dy), textcoords="offset points", fontsize=10,
+                    fontweight="bold", zorder=8)
+
+    ax.margins(0.03)  # the limits follow the drawn data (discs, path, S, G), equal scale on both axes
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("east [km]")
+    ax.set_ylabel("north [km]")
+    ax.set_title("Route (local east/north about the origin)", fontsize=10, pad=14)
+    ax.grid(True, linewidth=0.4, alpha=0.5)
+    _scale_bar(ax, span_m * km)
+    return {"ellipse_scale": scale, "ellipse_interval_s": interval_s, "ellipses": len(rows)}
+
+
+def _rgba(colour: str, alpha: float) -> tuple[float, float, float, float]:
+    from matplotlib.colors import to_rgba
+
+    return to_rgba(colour, alpha)
+
+
+def _minutes(seconds: float) -> str:
+    minutes = seconds / 60.0
+    return f"{minutes:g} min"
+
+
+def _scale_bar(ax, span_km: float) -> None:
+    from matplotlib.offsetbox import AnchoredOffsetbox, AuxTransformBox, HPacker, TextArea, VPacker
+    from matplotlib.patches import Rectangle
+
+    length_km = _nice_at_most(span_km / 5.0)
+    bar = AuxTransformBox(ax.transData)
+    bar.add_artist(Rectangle((0, 0), length_km, 0, edgecolor="black", facecolor="black", linewidth=2.5))
+    text = TextArea(f"{length_km:g} km", textprops={"fontsize": 8})
+    box = VPacker(children=[bar, HPacker(children=[text], align="center", pad=0, sep=0)], align="center",
+                  pad=0, sep=3)
+    anchored = AnchoredOffsetbox(loc="upper left", child=box, frameon=True, pad=0.4, borderpad=0.6)
+    anchored.patch.set_alpha(0.85)
+    anchored.set_gid("scale-bar")
+    ax.add_artist(anchored)
+
+
+def draw_sigma(ax, scenario, trajectory, *, straight_trajectory=None) -> None:
+    """Panel 2: sigma(t) [m] vs time [min], the bound, shaded coverage, the straight line's sigma."""
+    bound = scenario.navigation.max_position_sigma_m
+    dt_s = scenario.navigation.dt_s
+    t_min = trajectory.t_s / 60.0
+    runs = coverage_runs(trajectory.fixes)
+    for j, (a, b) in enumerate(runs):
+        t0, t1 = trajectory.t_s[a] / 60.0, (trajectory.t_s[b] + dt_s) / 60.0
+        ax.axvspan(t0, t1, facecolor=C_TOWER, alpha=0.15, edgecolor="none", gid="coverage",
+                   label="tower fixes (in range)" if j == 0 else None, zorder=0)
+    if straight_trajectory is not None:
+        peak = f" (max {straight_trajectory.max_sigma_m:.1f} m)" if straight_trajectory.n_rows else ""
+        ax.plot(straight_trajectory.t_s / 60.0, straight_trajectory.sigma_m, linestyle="--", linewidth=1.0,
+                color=C_STRAIGHT, label=f"straight line S\u2013G{peak}", gid="sigma-straight", zorder=2)
+    ax.plot(t_min, trajectory.sigma_m, color=C_PATH, linewidth=1.8, label="predicted path", gid="sigma", zorder=3)
+    ax.axhline(bound, color=C_BOUND, linestyle="-.", linewidth=1.2, label=f"bound {bound:g} m", gid="bound",
+               zorder=2)
+    if trajectory.n_rows:
+        i = int(np.argmax(trajectory.sigma_m))
+        ax.plot([t_min[i]], [trajectory.sigma_m[i]], linestyle="none", marker="o", markersize=5, color=C_PATH,
+                gid="sigma-max", zorder=4)
+        ax.annotate(f"max {trajectory.sigma_m[i]:.1f} m", (t_min[i], trajectory.sigma_m[i]), xytext=(6, 6),
+                    textcoords="offset points", ha="left", va="bottom", fontsize=8, color=C_PATH, zorder=5,
+                    bbox={"boxstyle": "round,pad=0.15", "facecolor": "white", "edgecolor": "none", "alpha": 0.8},
+                    gid="sigma-max-label")
+    if trajectory.arrived:
+        ax.axvline(trajectory.arrival_time_s / 60.0, color=C_GOAL, linewidth=1.0, linestyle=":",
+                   label=f"arrival {trajectory.arrival_time_s / 60.0:.1f} min", gid="arrival", zorder=2)
+    own = max(bound, float(np.max(trajectory.sigma_m)) if trajectory.n_rows else 0.0)
+    top = own
+    ends = [float(t_min[-1]) if trajectory.n_rows else 1.0]
+    if straight_trajectory is not None and straight_trajectory.n_rows:
+        # the straight line's sigma is shown up to STRAIGHT_SIGMA_CLIP x the path's scale (its max is in the legend)
+        top = max(top, min(float(np.max(straight_trajectory.sigma_m)), STRAIGHT_SIGMA_CLIP * own))
+        ends.append(float(straight_trajectory.t_s[-1] / 60.0))
+    ax.set_ylim(0.0, 1.15 * top)
+    ax.set_xlim(0.0, 1.02 * max(ends))
+    _label_coverage(ax, scenario, trajectory, runs, 1.02 * max(ends))
+    ax.set_xlabel("time [min]")
+    ax.set_ylabel("1-\u03c3 position error \u03c3(t) [m]")
+    ax.set_title("Predicted position uncertainty (EKF, tower fixes)", fontsize=10, pad=14)
+    ax.grid(True, linewidth=0.4, alpha=0.5)
+
+
+def _label_coverage(ax, scenario, trajectory, runs, t_max_min: float) -> None:
+    """Tower ids at the top of the shaded spans; runs closer than 2% of the axis share a label, crowded ones go."""
+    if not runs or t_max_min <= 0:
+        return
+    groups: list[list[int]] = []
+    for a, b in runs:
+        if groups and (trajectory.t_s[a] - trajectory.t_s[groups[-1][1]]) / 60.0 < 0.02 * t_max_min:
+            groups[-1][1] = b
+        else:
+            groups.append([a, b])
+    fig = ax.get_figure()
+    width_in = max(ax.get_position().width * fig.get_figwidth(), 0.5)
+    char_frac = 0.6 * COVERAGE_LABEL_PT / 72.0 / width_in  # one character's width, as a fraction of the axis
+    last_right = -1.0
+    for a, b in groups:
+        ids = towers_in_range(scenario, trajectory.east_m[a : b + 1], trajectory.north_m[a : b + 1])
+        if not ids:
+            continue
+        text = ",".join(ids) if len(ids) <= 3 else f"{len(ids)} towers"
+        centre = 0.5 * (trajectory.t_s[a] + trajectory.t_s[b]) / 60.0 / t_max_min
+        half = 0.5 * char_frac * len(text) + 0.005
+        if centre - half < last_right or centre + half > 1.0 + 0.02:
+            continue
+        last_right = centre + half
+        ax.text(max(centre, half), 1.008, text, transform=ax.transAxes, ha="center", va="bottom",
+                fontsize=COVERAGE_LABEL_PT, color=C_TOWER, gid="coverage-label", clip_on=False)
+
+
+def draw_monte_carlo(ax, tracks_en, final_true_en, *, label_runs: bool = True) -> None:
+    """Monte Carlo true tracks (thin) and the final true positions (a cloud) on a map axes in km.
+
+    tracks_en: list of (N_i, 2) arrays [m]; final_true_en: (R, 2) [m].  At
+    most `MAX_MC_TRACKS` tracks are drawn; the cloud has every run.
+    """
+    km = 1e-3
+    tracks = [_check_xy(t, f"tracks_en[{i}]") for i, t in enumerate(tracks_en)]
+    final = _check_xy(final_true_en, "final_true_en")
+    shown = tracks[:MAX_MC_TRACKS]
+    for i, tr in enumerate(shown):
+        ax.plot(tr[:, 0] * km, tr[:, 1] * km, color=C_MC, linewidth=0.5, alpha=0.35, gid="mc-track",
+                label=(f"true tracks ({len(tracks)} runs)" if label_runs else "true tracks") if i == 0 else None,
+                zorder=2)
+    if len(final):
+        ax.plot(final[:, 0] * km, final[:, 1] * km, linestyle="none", marker=".", markersize=2.5, color=C_CLOUD,
+                alpha=0.6, gid="mc-final", label=f"final true positions ({len(final)})", zorder=6)
+
+
+# ---------------------------------------------------------------- output
+
+
+def figure_format(path) -> str:
+    """'png', 'svg' or 'pdf' from the file's extension, or a UsageError."""
+    ext = os.path.splitext(os.fspath(path))[1].lower()
+    try:
+        return FIGURE_FORMATS[ext]
+    except KeyError:
+        got = f"'{ext}'" if ext else "no extension"
+        raise UsageError(
+            f"{os.fspath(path)}: cannot write a figure with {got}; figures are {', '.join(FIGURE_FORMATS)}"
+        ) from None
+
+
+def render_figure(fig, fmt: str) -> bytes:
+    """The figure as PNG, SVG or PDF bytes, without dates (the same figure gives the same bytes)."""
+    import matplotlib
+
+    metadata = {"png": {"Software": None}, "svg": {"Date": None}, "pdf": {"CreationDate": None}}[fmt]
+    buf = io.BytesIO()
+    with matplotlib.rc_context({"svg.hashsalt": "mavplan"}):
+        fig.savefig(buf, format=fmt, dpi=fig.dpi, metadata=metadata)
+    return buf.getvalue()
+
+
+def write_figure(path, fig) -> int:
+    """Write `fig` to `path` atomically in the format its extension names; returns the bytes written."""
+    data = render_figure(fig, figure_format(path))
+    write_atomic(path, data)
+    return len(data)
