@@ -46,7 +46,8 @@ from .result import PlanResult
 
 # fraction of the swarm started on seeds (straight line, chains, jittered chains)
 SEED_FRACTION = 0.5
-MAX_CHAINS = 24
+MAX_CHAINS = 12
+CHAIN_LADDER = 16
 REFINE_ROUNDS = 30
 STALL_ITERATIONS = 60
 PSO_OPTIONS = PsoOptions(
@@ -188,9 +189,15 @@ def chain_seeds(corridor: Corridor, towers: np.ndarray, mask: np.ndarray, k: int
     nodes = np.vstack([corridor.start, corridor.goal, t[:, :2]])
     radii = np.concatenate([[0.0, 0.0], t[:, 2]])
     g0 = _bottleneck_gap(nodes, radii)
+    d = np.hypot(nodes[:, None, 0] - nodes[None, :, 0], nodes[:, None, 1] - nodes[None, :, 1])
+    gaps = np.unique(np.maximum(0.0, d - radii[:, None] - radii[None, :]))
+    gaps = gaps[gaps >= g0]
+    # a ladder of gap limits from the bottleneck up: each limit that changes which
+    # edges exist can change the shortest chain; take up to CHAIN_LADDER of them
+    ladder = gaps[np.unique(np.linspace(0, gaps.size - 1, min(gaps.size, CHAIN_LADDER)).round().astype(int))]
     chains: list[tuple[int, ...]] = []
-    for factor in (1.0, 1.1, 1.25, 1.5, 2.0, 3.0):
-        chain = _shortest_chain(nodes, radii, max(g0, 1.0) * factor)
+    for limit in ladder:
+        chain = _shortest_chain(nodes, radii, float(limit) + 1e-6)
         if chain is not None and len(chain) > 2 and tuple(chain) not in chains:
             chains.append(tuple(chain))
     seeds = []
