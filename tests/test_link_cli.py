@@ -163,3 +163,13 @@ def test_upload_scenario_plans_then_uploads(capsys):
         d = json.loads(capsys.readouterr().out)
         assert d["verified"] is True and len(runner.store.items) == d["items"] > 3
         assert runner.store.items[1].command == 22  # takeoff after home
+
+
+def test_exit_4_infeasible_scenario_is_not_uploaded(capsys):
+    scenario = os.path.join(ROOT, "missions", "infeasible.yaml")
+    if not os.path.exists(scenario):
+        pytest.skip("missions/infeasible.yaml is not in this checkout")
+    with stub() as (runner, conn):
+        assert main(["upload", scenario, "--connect", conn, *FAST]) == 4
+        assert "nothing uploaded" in capsys.readouterr().err
+        assert runner.store.items == OLD and runner.server.stats.uploads_started == 0
