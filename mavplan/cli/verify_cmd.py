@@ -1,0 +1,149 @@
+"""`mavplan verify`: Monte Carlo flights of a mission through the stub's vehicle, in process."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+EPILOG = """\
+examples:
+  mavplan verify two_towns.waypoints --scenario missions/two_towns.yaml --runs 1000 --seed 1
+  mavplan verify missions/two_towns.yaml --runs 500 --json            (plans the scenario first)
+  mavplan verify two_towns.waypoints --scenario missions/two_towns.yaml --wind-mps 3 --wind-deg 270
+
+Each flight is the SITL stub's vehicle: the true aircraft drifts with the
+scenario's noise model (plus the optional gyro bias and wind the planner did
+not know), takes tower fixes where its TRUE position is in range, estimates
+its position with the on-board EKF and steers on that estimate.  Success: the
+true position is inside the goal ball when the vehicle believes it arrived.
+The same --seed gives the same numbers whatever the number of cores.
+
+exit codes: 0 success rate >= --min-success, 14 below it, 2 bad input,
+3 malformed mission file, 4 (scenario given as MISSION) no feasible plan.
+"""
+
+
+def _fraction(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1], got {text}")
+    return value
+
+
+def _runs(text: str) -> int:
+    from ..verify import MAX_RUNS
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not 1 <= value <= MAX_RUNS:
+        raise argparse.ArgumentTypeError(f"must be 1..{MAX_RUNS}, got {value}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not 0 <= value < 2**63:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def _finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text}")
+    return value
+
+
+def add_drift_options(p: argparse.ArgumentParser) -> None:
+    """The unknown-drift options (shared with `mavplan demo`)."""
+    p.add_argument("--gyro-bias-deg-per-s", type=_finite, default=0.0, metavar="DEG_S",
+                   help="gyro bias the planner does not know, added to the true turn rate (default 0)")
+    p.add_argument("--wind-mps", type=_finite, default=0.0, metavar="M_S", help="steady wind speed (default 0)")
+    p.add_argument("--wind-deg", type=_finite, default=0.0, metavar="DEG",
+                   help="compass direction the wind blows FROM (default 0 = from the north)")
+
+
+def register(subparsers) -> None:
+    from . import add_common_options
+    from ..verify import DEFAULT_MIN_SUCCESS
+
+    p = subparsers.add_parser(
+        "verify",
+        help="Monte Carlo: fly the mission N times with drift, measure the true errors and filter consistency",
+        description="Fly MISSION many times through the SITL stub's vehicle model (truth with drift, tower "
+        "fixes, on-board EKF, guidance on the estimate) and report success rate, true errors, on-board sigma "
+        "against the bound and the EKF's consistency (NEES).",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("mission", metavar="MISSION", help="mission file (.waypoints, .plan) or a scenario .yaml to plan")
+    p.add_argument("--scenario", metavar="S.yaml", help="the scenario the mission was planned in "
+                   "(towers, noise model, goal); required unless MISSION is a scenario")
+    p.add_argument("--runs", type=_runs, default=1000, metavar="N", help="number of flights (default 1000)")
+    p.add_argument("--seed", type=_seed, default=1, metavar="K", help="seed of the noise draws (default 1)")
+    p.add_argument("--min-success", type=_fraction, default=DEFAULT_MIN_SUCCESS, metavar="F",
+                   help=f"exit 14 when the success rate is below this (default {DEFAULT_MIN_SUCCESS})")
+    add_drift_options(p)
+    add_common_options(p)
+    p.set_defaults(func=run)
+
+
+def load_mission_and_scenario(mission: str, scenario_path: str | None):
+    """(scenario, items) from the command line: a mission file with --scenario, or a scenario to plan."""
+    from ..errors import InfeasibleError, UsageError
+    from ..mission import mission_items
+    from ..scenario import load_scenario
+
+    if mission.lower().endswith((".yaml", ".yml")):
+        from ..planners import plan_scenario
+
+        planned = load_scenario(mission)
+        scenario = load_scenario(scenario_path) if scenario_path else planned
+        result = plan_scenario(planned)
+        if not result.feasible:
+            raise InfeasibleError(f"{mission}: no feasible path (best max sigma {result.max_sigma_m:.1f} m); "
+                                  "plan with --allow-infeasible and verify the mission file to fly it anyway")
+        return scenario, mission_items(planned, result.waypoints_en)
+    from ..formats import read_mission
+
+    if not scenario_path:
+        raise UsageError(f"{mission}: a mission file needs --scenario S.yaml (its towers, noise model and goal)")
+    return load_scenario(scenario_path), read_mission(mission)
+
+
+def run(args) -> int:
+    from sitl_stub.vehicle import Drift
+
+    from ..progress import progress_for
+    from ..verify import check_success, format_report, run_verification, spec_from_mission
+
+    scenario, items = load_mission_and_scenario(args.mission, args.scenario)
+    drift = Drift.from_user(args.gyro_bias_deg_per_s, args.wind_mps, args.wind_deg)
+    spec = spec_from_mission(scenario, items, drift)
+    with progress_for(args, "verify") as bar:
+        report = run_verification(spec, args.runs, args.seed, progress=bar.update)
+    d = report.as_dict()
+    d.update(mission=args.mission, scenario=scenario.source, min_success=args.min_success,
+             passed=report.success_rate >= args.min_success,
+             drift={"gyro_bias_deg_per_s": args.gyro_bias_deg_per_s, "wind_mps": args.wind_mps,
+                    "wind_deg": args.wind_deg})
+    if args.json:
+        print(json.dumps(d, indent=2, allow_nan=False))
+    elif not args.quiet:
+        print(format_report(report))
+    sys.stdout.flush()
+    check_success(report, args.min_success)
+    return 0
