@@ -25,9 +25,14 @@ that starts at random, so part of the swarm starts on informed paths:
 * jittered copies of those;
 * the rest uniformly at random in the box (drawn by the PSO).
 
-Every iteration rolls the whole swarm out with one `rollout_batch` call.
-After the swarm, a short shrinking-radius local search (`pso.refine`)
-polishes the best path.  All randomness comes from one seeded Generator.
+Every iteration rolls the whole swarm out with one `rollout_batch` call;
+the swarm stops after `STALL_ITERATIONS` iterations without improvement.
+All randomness comes from one seeded Generator.
+
+(A final shrinking-radius local search, `pso.refine`, was measured and
+left out: over seeds 1-6 of the bundled scenarios it changed the arrival
+time of one plan by 3 s in 4000 s, for ~3% more evaluations; the time
+objective is flat between whole steps, so local polishing finds little.)
 """
 
 from __future__ import annotations
@@ -41,14 +46,13 @@ import numpy as np
 
 from ..model import ModelParams, rollout_batch, rollout_trajectory
 from .objectives import objective_cost
-from .pso import PsoOptions, minimise, refine
+from .pso import PsoOptions, minimise
 from .result import PlanResult
 
 # fraction of the swarm started on seeds (straight line, chains, jittered chains)
 SEED_FRACTION = 0.5
 MAX_CHAINS = 12
 CHAIN_LADDER = 16
-REFINE_ROUNDS = 30
 STALL_ITERATIONS = 60
 PSO_OPTIONS = PsoOptions(
     inertia_start=0.9, inertia_end=0.4, cognitive=1.5, social=1.5,
@@ -271,25 +275,15 @@ def plan_pso(scenario, *, rng: np.random.Generator, seed: int | None, progress=N
         def cost(x: np.ndarray) -> np.ndarray:
             return cost_of_paths(decode(corridor, x, k))
 
-        total = planner.iterations + REFINE_ROUNDS
-
-        def swarm_progress(done: int, _total: int) -> None:
-            if progress is not None:
-                progress(done, total)
-
         res = minimise(
             cost, lower, upper, particles=planner.particles, iterations=planner.iterations,
-            rng=rng, initial=base, options=PSO_OPTIONS, progress=swarm_progress,
+            rng=rng, initial=base, options=PSO_OPTIONS, progress=progress,
         )
-        ref = refine(
-            cost, res.best_x, res.best_cost, lower, upper, radius=0.01 * (upper - lower),
-            rounds=REFINE_ROUNDS, batch=max(8, planner.particles // 2), rng=rng,
-        )
-        if progress is not None:
-            progress(total, total)
-        best_x, best_cost = ref.best_x, ref.best_cost
-        history = np.concatenate([res.history, ref.history[1:]])
-        iterations = res.iterations + ref.iterations
+        if progress is not None and res.iterations < planner.iterations:
+            progress(planner.iterations, planner.iterations)  # stopped early: the work is done
+        best_x, best_cost = res.best_x, res.best_cost
+        history = res.history
+        iterations = res.iterations
         best_wp = decode(corridor, best_x[None], k)[0]
 
     traj = rollout_trajectory(params, best_wp)
