@@ -189,6 +189,12 @@ def test_signing_unsigned_upload_is_refused():
         assert stub.store.items == OLD and stub.stats.bad_signature > 0
 
 
+def test_signing_key_on_ground_only_says_the_vehicle_does_not_sign():
+    with vehicle_and_ground(stub_key=None, ground_key=KEY, options=LinkOptions(heartbeat_timeout_s=0.4)) as (_, client):
+        with pytest.raises(NoHeartbeatError, match="unsigned packets were dropped.*does not sign"):
+            client.wait_heartbeat()
+
+
 def test_signing_wrong_key_is_refused_by_both_sides():
     # the ground with a wrong key cannot verify the vehicle's heartbeat: it says why
     with vehicle_and_ground(stub_key=KEY, ground_key=OTHER_KEY,

@@ -119,7 +119,10 @@ class MissionClient:
                 self.vehicle_signs = r.signed
                 return self.target
         hint = ""
-        if self.transport.bad_signature_packets:
+        if self.transport.unsigned_packets_dropped and not self.transport.bad_signature_packets:
+            hint = (f"; {self.transport.unsigned_packets_dropped} unsigned packets were dropped because "
+                    "--signing-key is set: the vehicle does not sign (set up signing on it, or drop --signing-key)")
+        elif self.transport.bad_signature_packets:
             hint = (f"; {self.transport.bad_signature_packets} packets failed the MAVLink 2 signature check: "
                     "wrong --signing-key, or the vehicle signs with another key")
         elif heard:

@@ -133,7 +133,8 @@ class MavlinkTransport:
             if len(signing_key) != 32:
                 raise UsageError(f"signing key must be 32 bytes, got {len(signing_key)}")
             self._conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=None, link_id=link_id)
-        self.bad_signature_packets = 0
+        self.bad_signature_packets = 0  # signed, but not with our key (or replayed)
+        self.unsigned_packets_dropped = 0  # unsigned while we require signing
         self.bad_data_packets = 0
         self.signed_packets_seen = 0
         self.packets_received = 0
@@ -191,7 +192,11 @@ class MavlinkTransport:
     def _accept(self, m, out: list[Received]) -> None:
         if m.get_type() == "BAD_DATA":
             if "signature" in str(getattr(m, "reason", "")).lower():
-                self.bad_signature_packets += 1
+                data = bytes(getattr(m, "data", b""))
+                if len(data) > 2 and data[0] == 0xFD and data[2] & mavlink2.MAVLINK_IFLAG_SIGNED:
+                    self.bad_signature_packets += 1
+                else:
+                    self.unsigned_packets_dropped += 1
             else:
                 self.bad_data_packets += 1
             return
