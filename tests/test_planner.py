@@ -238,3 +238,14 @@ def test_resample_keeps_vertices_when_they_fit_and_spreads_evenly_otherwise():
     assert any(np.allclose(q, [1.0, 1.0]) for q in pts) and any(np.allclose(q, [3.0, 1.0]) for q in pts)
     line = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [4.0, 0.0]])
     np.testing.assert_allclose(_resample(line, 1), [[2.0, 0.0]])
+
+
+def test_chain_seeds_cope_with_thousands_of_towers():
+    rng = np.random.default_rng(4)
+    towers = np.column_stack([rng.uniform(-5e4, 1.5e5, 5000), rng.uniform(-5e4, 5e4, 5000),
+                              rng.uniform(2e3, 5e3, 5000)])
+    cor = Corridor.between((0.0, 0.0), (100_000.0, 0.0))
+    _, _, mask = search_box(cor, towers, 150.0)
+    assert mask.sum() > 1000
+    seeds = chain_seeds(cor, towers, mask, 8)
+    assert seeds and all(s.shape == (8, 2) and np.all(np.isfinite(s)) for s in seeds)

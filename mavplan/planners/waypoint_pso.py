@@ -37,7 +37,6 @@ objective is flat between whole steps, so local polishing finds little.)
 
 from __future__ import annotations
 
-import heapq
 import math
 import time
 from dataclasses import dataclass
@@ -52,6 +51,7 @@ from .result import PlanResult
 # fraction of the swarm started on seeds (straight line, chains, jittered chains)
 SEED_FRACTION = 0.5
 MAX_CHAINS = 12
+MAX_SEED_TOWERS = 300
 CHAIN_LADDER = 16
 STALL_ITERATIONS = 60
 PSO_OPTIONS = PsoOptions(
@@ -140,39 +140,35 @@ def _resample(polyline: np.ndarray, k: int) -> np.ndarray:
     return np.stack([np.interp(s, cum, polyline[:, 0]), np.interp(s, cum, polyline[:, 1])], axis=-1)
 
 
-def _shortest_chain(nodes: np.ndarray, radii: np.ndarray, max_gap_m: float) -> list[int] | None:
-    """Dijkstra from node 0 (S) to node 1 (G) over edges whose coverage gap <= max_gap_m."""
-    n = nodes.shape[0]
-    d = np.hypot(nodes[:, None, 0] - nodes[None, :, 0], nodes[:, None, 1] - nodes[None, :, 1])
-    gap = d - radii[:, None] - radii[None, :]
-    dist = np.full(n, np.inf)
+def _shortest_chain(dist_m: np.ndarray, gap_m: np.ndarray, max_gap_m: float) -> list[int] | None:
+    """Dijkstra (dense, O(n^2)) from node 0 (S) to node 1 (G) over edges with coverage gap <= max_gap_m."""
+    n = dist_m.shape[0]
+    best = np.full(n, np.inf)
     prev = np.full(n, -1)
-    dist[0] = 0.0
-    heap = [(0.0, 0)]
-    while heap:
-        du, u = heapq.heappop(heap)
-        if du > dist[u]:
-            continue
+    done = np.zeros(n, dtype=bool)
+    best[0] = 0.0
+    for _ in range(n):
+        u = int(np.argmin(np.where(done, np.inf, best)))
+        if done[u] or not np.isfinite(best[u]):
+            break
+        done[u] = True
         if u == 1:
             break
-        for v in range(n):
-            if v != u and gap[u, v] <= max_gap_m and du + d[u, v] < dist[v]:
-                dist[v] = du + d[u, v]
-                prev[v] = u
-                heapq.heappush(heap, (dist[v], v))
-    if not np.isfinite(dist[1]):
+        via = best[u] + dist_m[u]
+        better = (~done) & (gap_m[u] <= max_gap_m) & (via < best)
+        best[better] = via[better]
+        prev[better] = u
+    if not np.isfinite(best[1]):
         return None
     chain = [1]
-    while chain[-1] != 0:
+    while chain[-1] != 0 and len(chain) <= n:
         chain.append(int(prev[chain[-1]]))
     return chain[::-1]
 
 
-def _bottleneck_gap(nodes: np.ndarray, radii: np.ndarray) -> float:
-    """Smallest g such that S and G are connected by edges of coverage gap <= g (minimax path)."""
-    n = nodes.shape[0]
-    d = np.hypot(nodes[:, None, 0] - nodes[None, :, 0], nodes[:, None, 1] - nodes[None, :, 1])
-    gap = np.maximum(0.0, d - radii[:, None] - radii[None, :])
+def _bottleneck_gap(gap_m: np.ndarray) -> float:
+    """Smallest g such that S (node 0) and G (node 1) are joined by edges of gap <= g (minimax path)."""
+    n = gap_m.shape[0]
     best = np.full(n, np.inf)
     best[0] = 0.0
     done = np.zeros(n, dtype=bool)
@@ -181,31 +177,41 @@ def _bottleneck_gap(nodes: np.ndarray, radii: np.ndarray) -> float:
         if done[u] or not np.isfinite(best[u]):
             break
         done[u] = True
-        best = np.minimum(best, np.where(done, best, np.maximum(best[u], gap[u])))
+        best = np.where(done, best, np.minimum(best, np.maximum(best[u], gap_m[u])))
     return float(best[1])
 
 
 def chain_seeds(corridor: Corridor, towers: np.ndarray, mask: np.ndarray, k: int) -> list[np.ndarray]:
-    """Seed paths (each (K, 2) east/north) through chains of corridor towers."""
+    """Seed paths (each (K, 2) east/north) through chains of corridor towers.
+
+    Uses at most `MAX_SEED_TOWERS` corridor towers, those whose discs come
+    closest to the S -> G segment.
+    """
     if k == 0 or not np.any(mask):
         return []
     t = towers[mask]
+    if t.shape[0] > MAX_SEED_TOWERS:
+        ac = corridor.to_corridor(t[:, :2])
+        a_gap = np.maximum(0.0, np.maximum(-ac[:, 0], ac[:, 0] - corridor.length_m))
+        near = np.argsort(np.hypot(a_gap, ac[:, 1]) - t[:, 2], kind="stable")[:MAX_SEED_TOWERS]
+        t = t[np.sort(near)]
     nodes = np.vstack([corridor.start, corridor.goal, t[:, :2]])
     radii = np.concatenate([[0.0, 0.0], t[:, 2]])
-    g0 = _bottleneck_gap(nodes, radii)
-    d = np.hypot(nodes[:, None, 0] - nodes[None, :, 0], nodes[:, None, 1] - nodes[None, :, 1])
-    gaps = np.unique(np.maximum(0.0, d - radii[:, None] - radii[None, :]))
+    dist = np.hypot(nodes[:, None, 0] - nodes[None, :, 0], nodes[:, None, 1] - nodes[None, :, 1])
+    gap = np.maximum(0.0, dist - radii[:, None] - radii[None, :])
+    g0 = _bottleneck_gap(gap)
+    gaps = np.unique(gap)
     gaps = gaps[gaps >= g0]
     # a ladder of gap limits from the bottleneck up: each limit that changes which
     # edges exist can change the shortest chain; take up to CHAIN_LADDER of them
     ladder = gaps[np.unique(np.linspace(0, gaps.size - 1, min(gaps.size, CHAIN_LADDER)).round().astype(int))]
     chains: list[tuple[int, ...]] = []
     for limit in ladder:
-        chain = _shortest_chain(nodes, radii, float(limit) + 1e-6)
+        chain = _shortest_chain(dist, gap, float(limit) + 1e-6)
         if chain is not None and len(chain) > 2 and tuple(chain) not in chains:
             chains.append(tuple(chain))
     seeds = []
-    for chain in chains:
+    for chain in chains[:MAX_CHAINS]:
         centres = nodes[list(chain)]
         for pull in (0.0, 0.5):
             pts = centres.copy()
@@ -215,7 +221,7 @@ def chain_seeds(corridor: Corridor, towers: np.ndarray, mask: np.ndarray, k: int
                 ac[:, 1] -= np.sign(ac[:, 1]) * shift
                 pts[1:-1] = corridor.to_en(ac)
             seeds.append(_resample(pts, k))
-    return seeds[: 2 * MAX_CHAINS]
+    return seeds
 
 
 def _encode(corridor: Corridor, waypoints_en: np.ndarray) -> np.ndarray:
