@@ -117,6 +117,11 @@ def _check_xy(a, name: str) -> np.ndarray:
     return arr
 
 
+def require_matplotlib() -> None:
+    """Raise the UsageError that names the extra to install when matplotlib is missing."""
+    _matplotlib()
+
+
 def _matplotlib():
     """(Figure, FigureCanvasAgg), or a UsageError naming the extra to install."""
     try:
@@ -177,9 +182,9 @@ def mission_waypoints_en(items, scenario, *, source: str = "<mission>") -> np.nd
 class Route:
     """A path to draw: scenario, waypoints W1..WK, predicted trajectory, and the straight line's for comparison.
 
-    kind     "plan" (planned now) or "mission" (read from a mission file)
+    kind     "scenario" (planned now from a scenario) or "mission" (read from a mission file)
     source   what to call it in the title ("planned, seed 1", a file name)
-    plan     the `PlanResult` when kind is "plan", else None
+    plan     the `PlanResult` when kind is "scenario", else None
     """
 
     scenario: object
@@ -206,7 +211,7 @@ def route_from_plan(scenario, result) -> Route:
         waypoints_en=np.asarray(result.waypoints_en, dtype=float).reshape(-1, 2),
         trajectory=result.trajectory,
         straight_trajectory=straight_line_trajectory(scenario),
-        kind="plan",
+        kind="scenario",
         source=f"planned, {result.method}{seed}",
         plan=result,
     )
@@ -350,6 +355,9 @@ def route_figure(
     draw_sigma(ax_sigma, scenario, trajectory, straight_trajectory=straight_trajectory)
     ax_sigma.legend(fontsize=8, framealpha=0.9, **sigma_legend)
     fig.suptitle(figure_title(scenario, trajectory, source=source), fontsize=11)
+    # run the constrained layout once and freeze it, so that every render (PNG, SVG, PDF, again) is the same
+    fig.draw_without_rendering()
+    fig.set_layout_engine("none")
     return RouteFigure(figure=fig, map_ax=ax_map, sigma_ax=ax_sigma, layout=layout, **chosen)
 
 
@@ -553,6 +561,10 @@ def draw_sigma(ax, scenario, trajectory, *, straight_trajectory=None) -> None:
         ax.plot(straight_trajectory.t_s / 60.0, straight_trajectory.sigma_m, linestyle="--", linewidth=1.0,
                 color=C_STRAIGHT, label=f"straight line S\u2013G{peak}", gid="sigma-straight", zorder=2)
     ax.plot(t_min, trajectory.sigma_m, color=C_PATH, linewidth=1.8, label="predicted path", gid="sigma", zorder=3)
+    over = trajectory.sigma_m > bound
+    if np.any(over):
+        ax.fill_between(t_min, bound, trajectory.sigma_m, where=over, interpolate=True, facecolor=C_BOUND,
+                        alpha=0.18, edgecolor="none", label="over the bound", gid="over-bound", zorder=1)
     ax.axhline(bound, color=C_BOUND, linestyle="-.", linewidth=1.2, label=f"bound {bound:g} m", gid="bound",
                zorder=2)
     if trajectory.n_rows:

@@ -143,11 +143,19 @@ def format_summary(d: dict) -> str:
 def run(args) -> int:
     from ..formats import read_mission
     from ..planners import plan_scenario
-    from ..plot import figure_format, plot_route, route_from_mission, route_from_plan, write_figure
+    from ..plot import (
+        figure_format,
+        plot_route,
+        require_matplotlib,
+        route_from_mission,
+        route_from_plan,
+        write_figure,
+    )
     from ..progress import progress_for
     from ..scenario import load_scenario
 
-    fmt = figure_format(args.output)  # refuse a bad output before any work
+    require_matplotlib()  # refuse before any work
+    fmt = figure_format(args.output)
     kind = input_kind(args.input)
     if kind == "scenario":
         if args.scenario:
