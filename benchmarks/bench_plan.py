@@ -137,7 +137,8 @@ def main() -> int:
     print(f"\nrollouts on two_towns ({r['paths']} swarm-like paths, ~{r['mean_steps']:.0f} steps each, "
           f"{r['threads']} numba threads):")
     print(f"  batched   {r['batch_rollouts_per_s']:10.0f} rollouts/s  {r['batch_steps_per_s'] / 1e6:8.2f} M steps/s")
-    print(f"  reference {r['reference_rollouts_per_s']:10.1f} rollouts/s  {r['reference_steps_per_s'] / 1e6:8.4f} M steps/s")
+    print(f"  reference {r['reference_rollouts_per_s']:10.1f} rollouts/s  "
+          f"{r['reference_steps_per_s'] / 1e6:8.4f} M steps/s")
     print(f"  speed-up  {r['ratio_steps']:.0f}x per step, {r['ratio_rollouts']:.0f}x per rollout (target >= 50x)")
 
     rows = bench_plans(args.repeats)

@@ -205,3 +205,34 @@ def test_help_has_an_example(capsys):
     assert info.value.code == 0
     out = capsys.readouterr().out
     assert "mavplan plan missions/two_towns.yaml -o" in out and "--allow-infeasible" in out
+
+
+class _Tty(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_progress_bar_goes_to_a_terminal_stderr_but_never_with_json(monkeypatch):
+    latlon = str(ROOT / "missions" / "latlon.yaml")
+    for flags, drawn in ((["--json"], False), ([], True)):
+        out, err = io.StringIO(), _Tty()
+        monkeypatch.setattr("sys.stderr", err)
+        with contextlib.redirect_stdout(out):
+            assert main(["plan", latlon, *flags]) == 0
+        assert ("plan [" in err.getvalue()) == drawn, err.getvalue()
+        assert "plan [" not in out.getvalue()
+        if flags:
+            json.loads(out.getvalue())
+
+
+def test_trajectory_csv_without_an_origin_has_the_model_columns_only():
+    from mavplan.model import ModelParams, rollout_trajectory
+    from mavplan.trajectory_csv import COLUMNS, trajectory_csv_text
+
+    sc = load_scenario(str(ROOT / "missions" / "latlon.yaml"))
+    tr = rollout_trajectory(ModelParams.from_scenario(sc), np.zeros((0, 2)))
+    lines = trajectory_csv_text(tr).splitlines()
+    assert lines[0] == ",".join(COLUMNS) and len(lines) == tr.n_rows + 1
+    last = lines[-1].split(",")
+    assert float(last[0]) == tr.t_s[-1] and int(last[5]) == tr.fixes[-1]
+    assert float(last[4]) == pytest.approx(tr.sigma_m[-1], abs=1e-6)

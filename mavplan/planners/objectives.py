@@ -60,8 +60,7 @@ def _parts(batch, bound_m: float, reference_time_s: float, max_time_s: float):
 
 
 def time_cost(
-    batch, *, bound_m: float, reference_time_s: float, max_time_s: float,
-    sigma_weight: float = 0.5,
+    batch, *, bound_m: float, reference_time_s: float, max_time_s: float, sigma_weight: float = 0.5
 ) -> np.ndarray:
     t_rel, s_rel, arrived, feasible, lost, ceiling = _parts(batch, bound_m, reference_time_s, max_time_s)
     broken = ceiling + s_rel + _TIE_TIME * t_rel
@@ -69,8 +68,7 @@ def time_cost(
 
 
 def covariance_cost(
-    batch, *, bound_m: float, reference_time_s: float, max_time_s: float,
-    sigma_weight: float = 0.5,
+    batch, *, bound_m: float, reference_time_s: float, max_time_s: float, sigma_weight: float = 0.5
 ) -> np.ndarray:
     t_rel, s_rel, arrived, feasible, lost, ceiling = _parts(batch, bound_m, reference_time_s, max_time_s)
     ranked = s_rel + _TIE_TIME_COV * t_rel
@@ -78,8 +76,7 @@ def covariance_cost(
 
 
 def weighted_cost(
-    batch, *, bound_m: float, reference_time_s: float, max_time_s: float,
-    sigma_weight: float = 0.5,
+    batch, *, bound_m: float, reference_time_s: float, max_time_s: float, sigma_weight: float = 0.5
 ) -> np.ndarray:
     if not 0.0 <= sigma_weight <= 1.0:
         raise ValueError(f"sigma_weight must be in [0, 1], got {sigma_weight}")
@@ -104,4 +101,6 @@ def objective_cost(
         fn = OBJECTIVES[name]
     except KeyError:
         raise ValueError(f"unknown objective {name!r}; known: {', '.join(OBJECTIVES)}") from None
-    return fn(batch, bound_m=bound_m, reference_time_s=reference_time_s, max_time_s=max_time_s, sigma_weight=sigma_weight)
+    return fn(
+        batch, bound_m=bound_m, reference_time_s=reference_time_s, max_time_s=max_time_s, sigma_weight=sigma_weight
+    )

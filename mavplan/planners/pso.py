@@ -215,4 +215,6 @@ def refine(
             radius *= 0.5
         history.append(best_c)
         done += 1
-    return PsoResult(best_x=best_x, best_cost=best_c, evaluations=evaluations, iterations=done, history=np.asarray(history))
+    return PsoResult(
+        best_x=best_x, best_cost=best_c, evaluations=evaluations, iterations=done, history=np.asarray(history)
+    )
