@@ -1,0 +1,315 @@
+"""Fastest route under the covariance bound on the belief roadmap, and the graph planner.
+
+`search_route` is a label-setting search (multi-criteria Dijkstra / A*)
+over labels ``(node, time, P, max sigma)``: a label is extended along every
+candidate leg of its node by pushing its covariance through the leg's
+transfer (`roadmap.Leg`); an extension whose sigma breaks the bound at any
+checkpoint is dropped.  Labels are popped in order of ``time + h`` with
+``h = (|node - G| - goal radius) / v``, a lower bound on the time still to
+fly (consistent: a leg of length L takes at least L / v), so the first
+label popped at G is the fastest route of the roadmap under the bound.
+
+Dominance.  Label a dominates b at the same node when ``t_a <= t_b`` and
+``P_a <= P_b`` in the Loewner order (``P_b - P_a`` positive semidefinite).
+The covariance map of every leg is monotone in the Loewner order (the
+Riccati map is), so every continuation of b is matched by one of a that
+arrives no later with no larger covariance at every row, hence no larger
+sigma: pruning b loses no route.  Without the optional per-node cap
+(`max_labels_per_node`) the search is therefore exact over the roadmap's
+routes (walks) and the edge model; the tests check it against exhaustive
+enumeration.
+
+`plan_graph` is the planner `planner.method: graph`: it searches under the
+bound and under a few tightened bounds (the roadmap's covariance is the
+straight-polyline model; the real carrot guidance flies rounded corners),
+flies each route through the real model rollout and returns the fastest
+route the rollout finds feasible.  The reported numbers are the rollout's.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from ..model import ModelParams, rollout_batch, rollout_trajectory
+from .result import PlanResult
+from .roadmap import G_NODE, S_NODE, Roadmap, build_roadmap, initial_covariance, position_sigma
+
+MAX_POPS = 2_000_000
+DOMINANCE_TOL = 1e-9
+# the graph planner searches under bound * (1 - margin) for each margin
+MARGINS = (0.0, 0.05, 0.1, 0.2, 0.35)
+
+
+@njit(cache=True, inline="always")
+def _psd3(d, tol):
+    """All principal minors of the symmetric (3, 3) d >= -tol (scaled): d is PSD."""
+    a, b, c = d[0, 0], d[1, 1], d[2, 2]
+    if a < -tol or b < -tol or c < -tol:
+        return False
+    t2 = tol * (abs(a) + abs(b) + abs(c) + tol)
+    if a * b - d[0, 1] * d[0, 1] < -t2 or a * c - d[0, 2] * d[0, 2] < -t2 or b * c - d[1, 2] * d[1, 2] < -t2:
+        return False
+    det = (a * (b * c - d[1, 2] * d[1, 2]) - d[0, 1] * (d[0, 1] * c - d[1, 2] * d[0, 2])
+           + d[0, 2] * (d[0, 1] * d[1, 2] - b * d[0, 2]))
+    return det >= -t2 * (abs(a) + abs(b) + abs(c) + tol)
+
+
+@njit(cache=True)
+def _scan(t_new, p_new, idx, lab_t, lab_p, lab_alive, tol):
+    """Dominance of a new label against a node's labels `idx`.
+
+    Returns -1 if some alive label dominates the new one; else marks the
+    labels the new one dominates as dead and returns how many stay alive.
+    """
+    scale = tol * (1.0 + abs(p_new[0, 0]) + abs(p_new[1, 1]) + abs(p_new[2, 2]))
+    for q in range(idx.shape[0]):
+        k = idx[q]
+        if lab_alive[k] and lab_t[k] <= t_new + 1e-9 and _psd3(p_new - lab_p[k], scale):
+            return -1
+    alive = 0
+    for q in range(idx.shape[0]):
+        k = idx[q]
+        if not lab_alive[k]:
+            continue
+        if t_new <= lab_t[k] + 1e-9 and _psd3(lab_p[k] - p_new, scale):
+            lab_alive[k] = False
+        else:
+            alive += 1
+    return alive
+
+
+@dataclass(frozen=True)
+class Route:
+    """A route of the roadmap: node indices S .. G and its graph-model figures."""
+
+    nodes: tuple[int, ...]
+    time_s: float
+    max_sigma_m: float
+    waypoints_en: np.ndarray  # (K, 2): the inner nodes
+    labels: int  # labels created
+    pops: int
+    legs: int  # leg transfers computed so far
+
+
+def search_route(
+    roadmap: Roadmap,
+    bound_m: float,
+    *,
+    max_labels_per_node: int | None = None,
+    max_pops: int = MAX_POPS,
+) -> Route | None:
+    """Fastest route S -> G whose sigma stays <= bound_m at every checkpoint, or None."""
+    params = roadmap.params
+    if not bound_m > 0.0:
+        raise ValueError("bound_m must be > 0")
+    v = params.speed_mps
+    goal = params.goal
+    nodes = roadmap.nodes_en
+    h = np.maximum(0.0, np.hypot(nodes[:, 0] - goal[0], nodes[:, 1] - goal[1]) - params.goal_radius_m) / v
+    h[G_NODE] = 0.0
+    p0 = initial_covariance(params)
+    sigma0 = position_sigma(p0)
+    if sigma0 > bound_m:
+        return None
+    store = _LabelStore()
+    store.add(S_NODE, 0.0, p0, sigma0, -1)
+    at_node: dict[int, np.ndarray] = {S_NODE: np.array([0], dtype=np.int64)}
+    heap = [(h[S_NODE], 0.0, 0)]
+    pops = 0
+    while heap:
+        _, _, li = heapq.heappop(heap)
+        if not store.alive[li]:
+            continue
+        pops += 1
+        if pops > max_pops:
+            break
+        node = int(store.node[li])
+        if node == G_NODE:
+            return _route_of(roadmap, store, li, pops)
+        p_here = store.p[li].copy()
+        t_here = float(store.t[li])
+        s_here = float(store.sigma[li])
+        for nxt in roadmap.neighbours[node]:
+            nxt = int(nxt)
+            leg = roadmap.leg(node, nxt)
+            p_new, sig = leg.push(p_here)
+            max_sig = max(s_here, sig)
+            if max_sig > bound_m:
+                continue
+            t_new = t_here + leg.time_s
+            bucket = at_node.get(nxt)
+            if bucket is not None:
+                alive = _scan(t_new, p_new, bucket, store.t, store.p, store.alive, DOMINANCE_TOL)
+                if alive < 0:
+                    continue
+                if max_labels_per_node is not None and alive >= max_labels_per_node:
+                    continue
+                bucket = bucket[store.alive[bucket]]
+            else:
+                bucket = np.zeros(0, dtype=np.int64)
+            k = store.add(nxt, t_new, p_new, max_sig, li)
+            at_node[nxt] = np.append(bucket, k)
+            heapq.heappush(heap, (t_new + h[nxt], t_new, k))
+    return None
+
+
+class _LabelStore:
+    """Labels in growing arrays: node, time [s], covariance (3, 3), max sigma [m], parent, alive."""
+
+    def __init__(self, capacity: int = 1024):
+        self.n = 0
+        self.node = np.empty(capacity, dtype=np.int64)
+        self.t = np.empty(capacity)
+        self.p = np.empty((capacity, 3, 3))
+        self.sigma = np.empty(capacity)
+        self.parent = np.empty(capacity, dtype=np.int64)
+        self.alive = np.zeros(capacity, dtype=np.bool_)
+
+    def add(self, node: int, t: float, p: np.ndarray, sigma: float, parent: int) -> int:
+        if self.n == self.t.shape[0]:
+            for name in ("node", "t", "p", "sigma", "parent", "alive"):
+                arr = getattr(self, name)
+                grown = np.zeros((2 * arr.shape[0],) + arr.shape[1:], dtype=arr.dtype)
+                grown[: arr.shape[0]] = arr
+                setattr(self, name, grown)
+        k = self.n
+        self.node[k] = node
+        self.t[k] = t
+        self.p[k] = p
+        self.sigma[k] = sigma
+        self.parent[k] = parent
+        self.alive[k] = True
+        self.n += 1
+        return k
+
+
+def _route_of(roadmap: Roadmap, store: _LabelStore, li: int, pops: int) -> Route:
+    chain = []
+    k = li
+    while k >= 0:
+        chain.append(int(store.node[k]))
+        k = int(store.parent[k])
+    chain.reverse()
+    inner = chain[1:-1]
+    wp = roadmap.nodes_en[inner] if inner else np.zeros((0, 2))
+    return Route(tuple(chain), float(store.t[li]), float(store.sigma[li]),
+                 np.array(wp, dtype=float).reshape(-1, 2), store.n, pops, roadmap.legs_computed)
+
+
+def route_figures(roadmap: Roadmap, route_nodes) -> tuple[float, float]:
+    """(time_s, max_sigma_m) of a node sequence under the roadmap's edge model."""
+    p = initial_covariance(roadmap.params)
+    t = 0.0
+    m = position_sigma(p)
+    for a, b in zip(route_nodes[:-1], route_nodes[1:]):
+        leg = roadmap.leg(int(a), int(b))
+        p, sig = leg.push(p)
+        t += leg.time_s
+        m = max(m, sig)
+    return t, m
+
+
+def default_roadmap(params: ModelParams, scenario) -> Roadmap:
+    """The planners' roadmap: legs between discs up to the lower bound's admissible gap."""
+    from .bounds import admissible_gap_m
+
+    return build_roadmap(
+        params, max_gap_m=admissible_gap_m(params, params.sigma_bound_m),
+        min_turn_radius_m=scenario.vehicle.min_turn_radius_m,
+    )
+
+
+@dataclass(frozen=True)
+class GraphPlan:
+    """The graph planner's pick: waypoints, their rollout, the route, counters."""
+
+    waypoints_en: np.ndarray
+    trajectory: object
+    route: Route | None
+    evaluations: int
+    searches: int
+
+
+def graph_candidates(roadmap: Roadmap, bound_m: float, margins=MARGINS) -> list[Route]:
+    """Routes found under bound_m * (1 - m) for each margin m (duplicates removed)."""
+    seen = set()
+    out = []
+    for m in margins:
+        r = search_route(roadmap, bound_m * (1.0 - m))
+        if r is None:
+            break  # a tighter bound finds nothing either
+        if r.nodes not in seen:
+            seen.add(r.nodes)
+            out.append(r)
+    return out
+
+
+def best_by_rollout(params: ModelParams, paths: list[np.ndarray]) -> tuple[int, object, int]:
+    """Index of the fastest rollout-feasible path (else the lowest max sigma), its trajectory, evaluations."""
+    if not paths:
+        raise ValueError("no paths to compare")
+    best_i = -1
+    best_key = None
+    evals = 0
+    by_k: dict[int, list[int]] = {}
+    for i, w in enumerate(paths):
+        by_k.setdefault(w.shape[0], []).append(i)
+    t_all = np.empty(len(paths))
+    s_all = np.empty(len(paths))
+    f_all = np.zeros(len(paths), dtype=bool)
+    for k, idx in by_k.items():
+        batch = rollout_batch(params, np.stack([paths[i] for i in idx]).reshape(len(idx), k, 2))
+        evals += len(idx)
+        t_all[idx] = batch.arrival_time_s
+        s_all[idx] = batch.max_sigma_m
+        f_all[idx] = batch.feasible
+    for i in range(len(paths)):
+        key = (0, t_all[i], s_all[i]) if f_all[i] else (1, s_all[i] if np.isfinite(t_all[i]) else math.inf, t_all[i])
+        if best_key is None or key < best_key:
+            best_key, best_i = key, i
+    return best_i, rollout_trajectory(params, paths[best_i]), evals
+
+
+def graph_plan(params: ModelParams, scenario, roadmap: Roadmap | None = None) -> GraphPlan:
+    """Search the roadmap under the bound (and tightened bounds), pick by the real rollout."""
+    rm = roadmap if roadmap is not None else default_roadmap(params, scenario)
+    routes = graph_candidates(rm, params.sigma_bound_m)
+    paths = [r.waypoints_en for r in routes]
+    if not paths:  # the roadmap has no route under the bound: report the straight line's rollout
+        traj = rollout_trajectory(params, np.zeros((0, 2)))
+        return GraphPlan(np.zeros((0, 2)), traj, None, 1, len(MARGINS))
+    i, traj, evals = best_by_rollout(params, paths)
+    return GraphPlan(paths[i], traj, routes[i], evals, len(routes))
+
+
+def plan_graph(scenario, *, rng: np.random.Generator, seed: int | None, progress=None) -> PlanResult:
+    """`planner.method: graph`: the roadmap route, flown by the real model (see module doc)."""
+    t0 = time.perf_counter()
+    params = ModelParams.from_scenario(scenario)
+    gp = graph_plan(params, scenario)
+    if progress is not None:
+        progress(1, 1)
+    traj = gp.trajectory
+    return PlanResult(
+        waypoints_en=gp.waypoints_en,
+        trajectory=traj,
+        arrival_time_s=float(traj.arrival_time_s),
+        straight_line_time_s=float(scenario.straight_line_time_s),
+        max_sigma_m=float(traj.max_sigma_m),
+        bound_m=params.sigma_bound_m,
+        feasible=bool(traj.feasible),
+        evaluations=gp.evaluations,
+        wall_s=time.perf_counter() - t0,
+        method="graph",
+        objective=scenario.planner.objective,
+        seed=seed,
+        cost=float(traj.arrival_time_s / max(scenario.straight_line_time_s, params.dt_s)),
+        iterations=gp.searches,
+        particles=0,
+    )
