@@ -46,6 +46,22 @@ def best_time_s(fn, *, repeat: int = 5, min_time_s: float = 0.2) -> float:
     return best
 
 
+def best_cpu_time_s(fn, *, repeat: int = 5, min_time_s: float = 0.2) -> float:
+    """As `best_time_s`, in process CPU time (all threads): robust when other processes share the cores."""
+    best = math.inf
+    for _ in range(repeat):
+        calls = 0
+        t0 = time.process_time()
+        w0 = time.perf_counter()
+        while True:
+            fn()
+            calls += 1
+            if time.perf_counter() - w0 >= min_time_s:
+                break
+        best = min(best, (time.process_time() - t0) / calls)
+    return best
+
+
 def bench_params(n_towers: int, seed: int = 0) -> ModelParams:
     """A 26 km leg (two-towns scale) with `n_towers` random towers of 1.5-4 km range."""
     rng = np.random.default_rng(seed)
@@ -115,7 +131,9 @@ def main(argv=None) -> int:
               f"warm (cached) first call {warm[1]:.3f} s")
 
     max_threads = numba.config.NUMBA_NUM_THREADS
-    print(f"{'towers':>6} {'mean steps':>10} {'reference':>12} {'1 thread':>12} {'2 threads':>12} {'x ref':>8} {'2t/1t':>6}")
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs (other processes skew the wall-clock columns)")
+    print(f"{'towers':>6} {'mean steps':>10} {'reference':>12} {'1 thread':>12} {'1t per CPU-s':>13} "
+          f"{'2 threads':>12} {'x ref':>8} {'2t/1t':>6}")
     for n_towers in (int(x) for x in args.towers.split(",")):
         params = bench_params(n_towers)
         w = bench_waypoints(params, args.particles)
@@ -130,11 +148,13 @@ def main(argv=None) -> int:
         for threads in (1, min(2, max_threads)):
             numba.set_num_threads(threads)
             rates[threads] = steps / best_time_s(lambda: rollout_batch(params, w), repeat=3)
+        numba.set_num_threads(1)
+        cpu_rate = steps / best_cpu_time_s(lambda: rollout_batch(params, w), repeat=3)
         numba.set_num_threads(max_threads)
         two = rates[min(2, max_threads)]
         print(f"{n_towers:>6} {steps / len(w):>10.0f} {ref_rate / 1e3:>10.1f} k {rates[1] / 1e6:>10.2f} M "
-              f"{two / 1e6:>10.2f} M {rates[1] / ref_rate:>8.0f} {two / rates[1]:>6.2f}")
-    print("units: vehicle-steps per second (one row of one particle); 'x ref' = 1 thread / reference")
+              f"{cpu_rate / 1e6:>11.2f} M {two / 1e6:>10.2f} M {rates[1] / ref_rate:>8.0f} {two / rates[1]:>6.2f}")
+    print("units: vehicle-steps per second (one row of one particle); 'x ref' = 1 thread / reference (wall)")
     return 0
 
 
