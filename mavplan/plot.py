@@ -411,9 +411,11 @@ def figure_title(scenario, trajectory, *, source: str | None = None) -> str:
 
 def draw_map(ax, scenario, waypoints_en: np.ndarray, trajectory) -> dict:
     """Panel 1: towers, S, G, straight line, path, waypoints, ellipses.  Returns what it chose (scale, interval)."""
+    from matplotlib.patheffects import withStroke
     from matplotlib.patches import Circle, Ellipse
 
     km = 1e-3
+    halo = [withStroke(linewidth=2.5, foreground="white")]  # labels stay legible over lines and discs
     wps = _check_xy(waypoints_en, "waypoints_en")
     s = np.array([scenario.start_east_m, scenario.start_north_m])
     g = np.array([scenario.goal_east_m, scenario.goal_north_m])
@@ -451,7 +453,7 @@ def draw_map(ax, scenario, waypoints_en: np.ndarray, trajectory) -> dict:
         if label_towers:
             ax.annotate(
                 t.id, (t.east_m * km, t.north_m * km), xytext=(5, -11), textcoords="offset points",
-                fontsize=8, color=C_TOWER, zorder=4, gid=f"tower-label:{t.id}",
+                fontsize=8, color=C_TOWER, zorder=4, path_effects=halo, gid=f"tower-label:{t.id}",
             )
     if scenario.towers:
         te = np.array([t.east_m for t in scenario.towers]) * km
@@ -468,11 +470,16 @@ def draw_map(ax, scenario, waypoints_en: np.ndarray, trajectory) -> dict:
         ax.plot(wps[:, 0] * km, wps[:, 1] * km, linestyle="none", marker="o", markersize=5,
                 markerfacecolor="white", markeredgecolor=C_PATH, markeredgewidth=1.3,
                 label=f"waypoints W1\u2013W{len(wps)}", gid="waypoints", zorder=5)
+        poly = np.vstack([s, wps, g])
         for k, (e, n) in enumerate(wps, start=1):
-            # alternate the label side so that close waypoints do not print on each other
-            dy = 6 if k % 2 else -12
-            ax.annotate(f"W{k}", (e * km, n * km), xytext=(5, dy), textcoords="offset points", fontsize=8,
-                        color=C_PATH, zorder=6, gid=f"waypoint-label:{k}")
+            # beside the path (along the normal of the turn's mean direction), alternating sides so
+            # that close waypoints do not print on each other
+            d = poly[k + 1] - poly[k - 1]
+            normal = np.array([-d[1], d[0]]) / max(float(np.hypot(*d)), 1e-9)
+            off = 10.0 * normal * (1 if k % 2 else -1)
+            ax.annotate(f"W{k}", (e * km, n * km), xytext=(off[0], off[1]), textcoords="offset points",
+                        ha="center", va="center", fontsize=8, color=C_PATH, zorder=6, path_effects=halo,
+                        gid=f"waypoint-label:{k}")
 
     # 1-sigma ellipses every few minutes
     interval_s = ellipse_interval_s(float(trajectory.t_s[-1]) if trajectory.n_rows else 0.0)
@@ -507,7 +514,7 @@ def draw_map(ax, scenario, waypoints_en: np.ndarray, trajectory) -> dict:
             markeredgecolor="black", label=f"goal G (ball r = {scenario.goal_radius_m:g} m)", gid="goal", zorder=7)
     for name, p, dy in (("S", s, -14), ("G", g, 8)):
         ax.annotate(name, (p[0] * km, p[1] * km), xytext=(-12, dy), textcoords="offset points", fontsize=10,
-                    fontweight="bold", zorder=8)
+                    fontweight="bold", zorder=8, path_effects=halo)
 
     ax.margins(0.03)  # the limits follow the drawn data (discs, path, S, G), equal scale on both axes
     ax.set_aspect("equal", adjustable="datalim")
