@@ -3,8 +3,13 @@
 `plan_scenario` dispatches on ``scenario.planner.method``:
 
     pso      the paper's particle swarm over waypoint positions (`waypoint_pso`)
-    graph    (not available yet)
-    hybrid   (not available yet)
+    graph    fastest route on the belief roadmap, flown by the real rollout (`graph_search`)
+    hybrid   the graph route seeds the PSO (`hybrid`)
+
+Every plan carries the quality certificate of `bounds.certify`: a lower
+bound on the arrival time for the bound and the optimality gap, and for an
+infeasible plan the smallest bound the graph planner meets (bisection) and
+the bottleneck gap between towers.
 
 Every planner is seeded: ``planner.seed`` from the scenario unless the
 caller overrides it with `seed`, or passes its own `rng`.  The same seed
@@ -30,8 +35,22 @@ def _plan_pso(scenario, *, rng, seed, progress):
     return plan_pso(scenario, rng=rng, seed=seed, progress=progress)
 
 
+def _plan_graph(scenario, *, rng, seed, progress):
+    from .graph_search import plan_graph
+
+    return plan_graph(scenario, rng=rng, seed=seed, progress=progress)
+
+
+def _plan_hybrid(scenario, *, rng, seed, progress):
+    from .hybrid import plan_hybrid
+
+    return plan_hybrid(scenario, rng=rng, seed=seed, progress=progress)
+
+
 PLANNERS: dict[str, Callable[..., PlanResult]] = {
     "pso": _plan_pso,
+    "graph": _plan_graph,
+    "hybrid": _plan_hybrid,
 }
 
 
@@ -41,8 +60,9 @@ def plan_scenario(
     seed: int | None = None,
     rng: np.random.Generator | None = None,
     progress: ProgressFn | None = None,
+    certify: bool = True,
 ) -> PlanResult:
-    """Plan `scenario` with the method its ``planner.method`` names."""
+    """Plan `scenario` with the method its ``planner.method`` names (`certify`: add the certificate)."""
     method = scenario.planner.method
     try:
         planner = PLANNERS[method]
@@ -55,7 +75,12 @@ def plan_scenario(
     if rng is None:
         seed = scenario.planner.seed if seed is None else int(seed)
         rng = np.random.default_rng(seed)
-    return planner(scenario, rng=rng, seed=seed, progress=progress)
+    result = planner(scenario, rng=rng, seed=seed, progress=progress)
+    if not certify:
+        return result
+    from .bounds import certify as add_certificate
+
+    return add_certificate(scenario, result)
 
 
 __all__ = ["PlanResult", "PLANNERS", "plan_scenario"]

@@ -269,3 +269,25 @@ def _reach(adm: np.ndarray, src: int) -> np.ndarray:
         # the goal ball ends a route; S starts one: neither relays
         frontier.extend(int(x) for x in new if x >= 2)
     return seen
+
+
+def certify(scenario, result):
+    """`result` with its quality certificate (see `PlanResult`): lower bound and gap, and
+    for an infeasible plan the smallest bound the graph planner meets and the bottleneck."""
+    import dataclasses
+
+    from .graph_search import bottleneck_of, minimal_feasible_bound
+
+    params = ModelParams.from_scenario(scenario)
+    lb = lower_bound(params)
+    gap = None
+    if result.feasible and math.isfinite(lb.time_s) and lb.time_s > 0.0:
+        gap = float(result.arrival_time_s / lb.time_s - 1.0)
+    fields = dict(lower_bound_s=float(lb.time_s), gap=gap, certified_min_bound_m=certified_min_bound_m(params))
+    if not result.feasible:
+        mb = minimal_feasible_bound(params, scenario)
+        if mb is not None:
+            fields["min_feasible_bound_m"] = float(mb.bound_m)
+            ids = [t.id for t in scenario.towers]
+            fields["bottleneck"] = bottleneck_of(params, mb.trajectory, ids)
+    return dataclasses.replace(result, **fields)

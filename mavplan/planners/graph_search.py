@@ -313,3 +313,103 @@ def plan_graph(scenario, *, rng: np.random.Generator, seed: int | None, progress
         iterations=gp.searches,
         particles=0,
     )
+
+
+# ------------------------------------------------ infeasibility: smallest bound, bottleneck
+
+
+@dataclass(frozen=True)
+class MinimalBound:
+    """The smallest bound [m] (to `rel_tol`) under which the graph planner's path is rollout-feasible.
+
+    bound_m: that bound (the planner at it returns `waypoints_en`, feasible);
+    infeasible_below_m: the largest bound tried that failed (or the certified one);
+    trajectory: the rollout of `waypoints_en`.
+    """
+
+    bound_m: float
+    infeasible_below_m: float
+    waypoints_en: np.ndarray
+    trajectory: object
+    evaluations: int
+
+
+def minimal_feasible_bound(
+    params: ModelParams, scenario, *, rel_tol: float = 0.01, max_rounds: int = 40
+) -> MinimalBound | None:
+    """Bisection on the bound with the graph planner as the feasibility test (None: nothing arrives)."""
+    import dataclasses
+
+    from .bounds import certified_min_bound_m
+
+    legs: dict = {}
+    evaluations = 0
+
+    def attempt(bound_m: float):
+        nonlocal evaluations
+        pb = dataclasses.replace(params, sigma_bound_m=bound_m)
+        rm = default_roadmap(pb, scenario)
+        rm._legs = legs  # transfers do not depend on the bound: share them
+        gp = graph_plan(pb, scenario, rm)
+        evaluations += gp.evaluations
+        return gp
+
+    lo = max(certified_min_bound_m(params), 1e-6)
+    hi = max(2.0 * params.sigma_bound_m, 2.0 * lo)
+    best = None
+    for _ in range(max_rounds):  # grow hi until the planner meets it
+        gp = attempt(hi)
+        if gp.trajectory.feasible:
+            best = gp
+            break
+        lo = max(lo, hi)
+        hi *= 2.0
+    if best is None:
+        return None
+    for _ in range(max_rounds):
+        if hi - lo <= rel_tol * hi:
+            break
+        mid = 0.5 * (lo + hi)
+        gp = attempt(mid)
+        if gp.trajectory.feasible:
+            hi, best = mid, gp
+        else:
+            lo = mid
+    return MinimalBound(hi, lo, best.waypoints_en, best.trajectory, evaluations)
+
+
+def bottleneck_of(params: ModelParams, trajectory, tower_ids) -> tuple[str, str, float] | None:
+    """(tower left, tower reached, uncovered metres) around the row where sigma peaks.
+
+    The ends are tower ids, or "start" / "goal" when the peak run begins at
+    S or ends at the arrival.  None when the trajectory is empty.
+    """
+    sig = np.asarray(trajectory.sigma_m)
+    if sig.size == 0:
+        return None
+    r = int(np.argmax(sig))
+    fixes = np.asarray(trajectory.fixes)
+    e = np.asarray(trajectory.east_m)
+    n = np.asarray(trajectory.north_m)
+    before = np.flatnonzero(fixes[: r + 1] > 0)
+    after = np.flatnonzero(fixes[r + 1:] > 0)
+    a = int(before[-1]) if before.size else -1
+    b = int(after[0]) + r + 1 if after.size else -1
+
+    def tower_at(row: int, toward: int) -> str:
+        towers = params.towers
+        d = np.hypot(towers[:, 0] - e[row], towers[:, 1] - n[row])
+        inside = np.flatnonzero(d <= towers[:, 2])
+        if inside.size == 0:
+            return "?"
+        # the disc whose edge is nearest the uncovered stretch
+        dd = np.hypot(towers[inside, 0] - e[toward], towers[inside, 1] - n[toward]) - towers[inside, 2]
+        return str(tower_ids[int(inside[int(np.argmin(dd))])])
+
+    last = sig.size - 1
+    left = "start" if a < 0 else tower_at(a, min(a + 1, last))
+    reached = "goal" if b < 0 else tower_at(b, max(b - 1, 0))
+    a_row = max(a, 0)
+    b_row = b if b >= 0 else last
+    uncovered = float(np.sum(np.hypot(np.diff(e[a_row: b_row + 1]), np.diff(n[a_row: b_row + 1]))))
+    return left, reached, uncovered

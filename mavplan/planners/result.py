@@ -37,6 +37,12 @@ class PlanResult:
     iterations: int = 0
     particles: int = 0
     history: np.ndarray = field(default_factory=lambda: np.zeros(0))  # best cost after each round
+    # quality certificate (planners.bounds.certify); None when not computed
+    lower_bound_s: float | None = None  # no flight meeting bound_m arrives sooner (inf: none can meet it)
+    gap: float | None = None  # arrival_time_s / lower_bound_s - 1, for feasible plans
+    min_feasible_bound_m: float | None = None  # infeasible plans: smallest bound the graph planner meets
+    certified_min_bound_m: float | None = None  # no flight at all meets a smaller bound
+    bottleneck: tuple | None = None  # infeasible plans: (from tower id, to tower id, uncovered_m)
 
     def __post_init__(self) -> None:
         wp = np.asarray(self.waypoints_en, dtype=float)

@@ -236,8 +236,15 @@ def decode(corridor: Corridor, x: np.ndarray, k: int) -> np.ndarray:
     return corridor.to_en(ac)
 
 
-def plan_pso(scenario, *, rng: np.random.Generator, seed: int | None, progress=None) -> PlanResult:
-    """Plan `scenario` with the waypoint PSO; see the module docstring."""
+def plan_pso(
+    scenario, *, rng: np.random.Generator, seed: int | None, progress=None, initial_paths=None
+) -> PlanResult:
+    """Plan `scenario` with the waypoint PSO; see the module docstring.
+
+    `initial_paths`: optional extra seed paths, each (K, 2) east/north with
+    K = planner.waypoints (the hybrid planner passes its graph routes); they
+    join the swarm right after the straight line, before the chain seeds.
+    """
     t0 = time.perf_counter()
     params = ModelParams.from_scenario(scenario)
     planner = scenario.planner
@@ -268,7 +275,8 @@ def plan_pso(scenario, *, rng: np.random.Generator, seed: int | None, progress=N
         upper = np.tile(hi1, k)
         straight = corridor.length_m * np.arange(1, k + 1) / (k + 1)
         straight_x = np.stack([straight, np.zeros(k)], axis=-1).reshape(-1)
-        seeds = [straight_x] + [_encode(corridor, s) for s in chain_seeds(corridor, params.towers, mask, k)]
+        given = [_encode(corridor, np.asarray(w, dtype=float)) for w in (initial_paths or ()) if np.shape(w) == (k, 2)]
+        seeds = [straight_x] + given + [_encode(corridor, s) for s in chain_seeds(corridor, params.towers, mask, k)]
         n_seed = max(1, int(SEED_FRACTION * planner.particles))
         seeds = seeds[:n_seed]
         base = np.array(seeds)

@@ -1,0 +1,93 @@
+"""`planner.method: hybrid`: the roadmap's route seeds the paper's PSO.
+
+1. Graph: the label-setting search (`graph_search`) under the bound and a
+   few tightened bounds gives candidate routes through the towers'
+   coverage; each is flown by the real model rollout.
+2. PSO: the waypoint swarm (`waypoint_pso.plan_pso`) starts with those
+   routes (resampled to K waypoints, K = max(planner.waypoints, the
+   longest route's inner nodes)) among its seeds, and refines them against
+   the real rollout: it rounds the corners the carrot guidance flies and
+   cuts what the polyline model overpays.  The swarm runs at most
+   `HYBRID_ITERATIONS` iterations (the seeds start it near the answer).
+3. The better of the two under the scenario's objective (by the rollout)
+   is returned, so hybrid is never worse than the graph route it started from.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from ..model import ModelParams, rollout_batch, rollout_trajectory
+from .graph_search import default_roadmap, graph_candidates, best_by_rollout
+from .objectives import objective_cost
+from .result import PlanResult
+from .waypoint_pso import _resample
+
+HYBRID_ITERATIONS = 60
+
+
+def plan_hybrid(scenario, *, rng: np.random.Generator, seed: int | None, progress=None) -> PlanResult:
+    """Graph route, then PSO seeded with it; see the module doc."""
+    from .waypoint_pso import plan_pso
+
+    t0 = time.perf_counter()
+    params = ModelParams.from_scenario(scenario)
+    planner = scenario.planner
+    roadmap = default_roadmap(params, scenario)
+    routes = graph_candidates(roadmap, params.sigma_bound_m)
+    evaluations = 0
+    graph_wp = None
+    if routes:
+        i, _, evals = best_by_rollout(params, [r.waypoints_en for r in routes])
+        evaluations += evals
+        graph_wp = routes[i].waypoints_en
+    k = max([planner.waypoints] + [r.waypoints_en.shape[0] for r in routes])
+    seeds = []
+    for r in routes:
+        poly = np.vstack([params.start[:2], r.waypoints_en, params.goal])
+        seeds.append(_resample(poly, k))
+    iterations = min(planner.iterations, HYBRID_ITERATIONS)
+    sub = dataclasses.replace(scenario, planner=dataclasses.replace(planner, waypoints=k, iterations=iterations))
+    pso = plan_pso(sub, rng=rng, seed=seed, progress=progress, initial_paths=seeds)
+    evaluations += pso.evaluations
+    best_wp = pso.waypoints_en
+    if graph_wp is not None:
+        best_wp = _better(params, scenario, pso.waypoints_en, graph_wp)
+        evaluations += 2
+    traj = rollout_trajectory(params, best_wp)
+    t_ref = max(scenario.straight_line_time_s, params.dt_s)
+    return PlanResult(
+        waypoints_en=best_wp,
+        trajectory=traj,
+        arrival_time_s=float(traj.arrival_time_s),
+        straight_line_time_s=float(scenario.straight_line_time_s),
+        max_sigma_m=float(traj.max_sigma_m),
+        bound_m=params.sigma_bound_m,
+        feasible=bool(traj.feasible),
+        evaluations=evaluations,
+        wall_s=time.perf_counter() - t0,
+        method="hybrid",
+        objective=planner.objective,
+        seed=seed,
+        cost=float(traj.arrival_time_s / t_ref),
+        iterations=pso.iterations + len(routes),
+        particles=planner.particles,
+        history=pso.history,
+    )
+
+
+def _better(params: ModelParams, scenario, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The better of two paths under the scenario's objective (real rollout); a on ties."""
+    planner = scenario.planner
+    t_ref = max(scenario.straight_line_time_s, params.dt_s)
+    costs = []
+    for w in (a, b):
+        batch = rollout_batch(params, w[None])
+        costs.append(float(objective_cost(
+            planner.objective, batch, bound_m=params.sigma_bound_m, reference_time_s=t_ref,
+            max_time_s=params.max_steps * params.dt_s, sigma_weight=planner.sigma_weight,
+        )[0]))
+    return a if costs[0] <= costs[1] else b
