@@ -34,7 +34,7 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mavplan.model import ModelParams, rollout_batch  # noqa: E402
+from mavplan.model import ModelParams, rollout_batch, rollout_trajectory  # noqa: E402
 from mavplan.model.reference import reference_rollout  # noqa: E402
 from mavplan.planners import plan_scenario  # noqa: E402
 from mavplan.planners.waypoint_pso import Corridor, decode, search_box  # noqa: E402
@@ -105,13 +105,15 @@ def bench_plans(repeats: int) -> list[dict]:
         for _ in range(repeats):
             res = plan_scenario(sc)
             walls.append(res.wall_s)
+        straight = rollout_trajectory(ModelParams.from_scenario(sc), np.zeros((0, 2)))
         rows.append({
             "name": name,
+            "line_sigma_m": straight.max_sigma_m,
             "waypoints": sc.planner.waypoints,
             "particles": sc.planner.particles,
             "towers": len(sc.towers),
             "length_km": sc.straight_line_m / 1000.0,
-            "wall_s": statistics.median(walls),
+            "wall_s": statistics.median(walls),  # of the planner itself (PlanResult.wall_s)
             "wall_min_s": min(walls),
             "evaluations": res.evaluations,
             "arrival_time_s": res.arrival_time_s,
@@ -144,12 +146,12 @@ def main() -> int:
     rows = bench_plans(args.repeats)
     print("\nplanning (default settings, median of", args.repeats, "runs after a warm-up):")
     head = f"  {'scenario':12s} {'km':>5s} {'towers':>6s} {'K':>3s} {'wall s':>7s} {'evals':>6s} " \
-           f"{'arrival s':>9s} {'line s':>7s} {'ratio':>6s} {'sigma m':>8s} {'bound':>5s} feasible"
+           f"{'arrival s':>9s} {'line s':>7s} {'ratio':>6s} {'sigma m':>8s} {'line sig':>8s} {'bound':>5s} feasible"
     print(head)
     for w in rows:
         print(f"  {w['name']:12s} {w['length_km']:5.1f} {w['towers']:6d} {w['waypoints']:3d} {w['wall_s']:7.3f} "
               f"{w['evaluations']:6d} {w['arrival_time_s']:9.0f} {w['straight_line_time_s']:7.0f} {w['ratio']:6.3f} "
-              f"{w['max_sigma_m']:8.1f} {w['bound_m']:5.0f} {w['feasible']}")
+              f"{w['max_sigma_m']:8.1f} {w['line_sigma_m']:8.1f} {w['bound_m']:5.0f} {w['feasible']}")
     two = next(w for w in rows if w["name"] == "two_towns")
     print(f"  two_towns wall {two['wall_s']:.3f} s (target < 2 s): {'met' if two['wall_s'] < 2.0 else 'NOT met'}")
 
@@ -167,12 +169,13 @@ def main() -> int:
     print(f"| ratio | {r['ratio_rollouts']:.0f}x | {r['ratio_steps']:.0f}x (target >= 50x) |\n")
     print(f"Planning, default settings, median of {args.repeats} runs after a warm-up:\n")
     print("| scenario | km | towers | K | wall s | evaluations | arrival s | straight line s | ratio | "
-          "max sigma m | bound m | feasible |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+          "max sigma m | straight-line sigma m | bound m | feasible |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     for w in rows:
         print(f"| {w['name']} | {w['length_km']:.1f} | {w['towers']} | {w['waypoints']} | {w['wall_s']:.2f} | "
               f"{w['evaluations']} | {w['arrival_time_s']:.0f} | {w['straight_line_time_s']:.0f} | "
-              f"{w['ratio']:.3f} | {w['max_sigma_m']:.1f} | {w['bound_m']:.0f} | {'yes' if w['feasible'] else 'no'} |")
+              f"{w['ratio']:.3f} | {w['max_sigma_m']:.1f} | {w['line_sigma_m']:.1f} | {w['bound_m']:.0f} | "
+              f"{'yes' if w['feasible'] else 'no'} |")
     return 0
 
 

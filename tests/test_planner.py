@@ -125,10 +125,9 @@ def test_progress_is_reported_up_to_the_total():
     assert done == sorted(done) and calls[-1][0] == calls[-1][1] and len(calls) >= 5
 
 
-def test_methods_not_written_yet_are_a_usage_error():
-    for method in ("graph", "hybrid"):
-        with pytest.raises(UsageError, match="not available yet"):
-            plan_scenario(with_planner(scenario("two_towns"), method=method))
+def test_an_unknown_method_is_a_usage_error():
+    with pytest.raises(UsageError, match="planner.method 'annealing' is not available"):
+        plan_scenario(with_planner(scenario("two_towns"), method="annealing"))
 
 
 def test_plan_result_is_frozen_and_checks_its_shape(plans):
