@@ -35,8 +35,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--int-requests", action="store_true", help="ask for items with MISSION_REQUEST_INT instead of ArduPilot's legacy MISSION_REQUEST")
     p.add_argument("--no-home-at-seq0", action="store_true", help="read seq 0 back as uploaded instead of as the vehicle's home")
     p.add_argument("--int-frames", action="store_true", help="read items back with the frames as uploaded instead of ArduPilot's non-INT numbers")
+    p.add_argument("--scenario", metavar="S.yaml", help="fly uploaded missions in this scenario's world (towers, "
+                   "noise model; home at its start); without it the vehicle stays parked at --home")
+    p.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall-clock second (default 1)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the flight's noise draws (default 1)")
+    p.add_argument("--telemetry-hz", type=float, default=10.0, help="position/attitude/EST_SIG rate, wall clock")
+    p.add_argument("--gyro-bias-deg-per-s", type=float, default=0.0, help="unknown gyro bias on the true turn rate")
+    p.add_argument("--wind-mps", type=float, default=0.0, help="unknown steady wind speed")
+    p.add_argument("--wind-deg", type=float, default=0.0, help="compass direction the wind blows from")
+    p.add_argument("--no-noise", action="store_true", help="fly without any noise (truth = plan = estimate)")
     p.add_argument("-q", "--quiet", action="store_true")
     return p
+
+
+def _vehicle(args):
+    """The flying vehicle for --scenario, else the parked one at --home."""
+    if not args.scenario:
+        lat, lon, alt = args.home
+        return ParkedVehicle(lat, lon, alt)
+    from mavplan.errors import MavplanError
+    from mavplan.scenario import load_scenario
+
+    from .flying import FlightOptions, FlyingVehicle
+    from .vehicle import Drift
+
+    try:
+        drift = Drift.from_user(args.gyro_bias_deg_per_s, args.wind_mps, args.wind_deg,
+                                noise_scale=0.0 if args.no_noise else 1.0)
+        return FlyingVehicle(load_scenario(args.scenario),
+                             FlightOptions(speedup=args.speedup, telemetry_hz=args.telemetry_hz, seed=args.seed,
+                                           drift=drift, sysid=args.sysid, compid=args.compid))
+    except MavplanError as exc:
+        raise ValueError(str(exc)) from None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -47,8 +77,7 @@ def main(argv: list[str] | None = None) -> int:
                             legacy_requests=not args.int_requests, home_at_seq0=not args.no_home_at_seq0,
                             frames_as_float=not args.int_frames)
         key = read_key_file(args.signing_key) if args.signing_key else None
-        lat, lon, alt = args.home
-        runner = StubRunner(args.connect, config, ParkedVehicle(lat, lon, alt), signing_key=key,
+        runner = StubRunner(args.connect, config, _vehicle(args), signing_key=key,
                             heartbeat_hz=args.heartbeat_hz)
     except (ValueError, StubKeyError, OSError) as exc:
         print(f"sitl_stub: error: {exc}", file=sys.stderr)

@@ -822,6 +822,7 @@ class SimulatedFlight:
         self.fixes_last_step = 0
         self.arrival_step = -1
         self.goal_miss_m = math.nan
+        self.arrival_true_error_m = math.nan
         self._apply_fixes()
         self._initial = self._command()
 
@@ -853,24 +854,28 @@ class SimulatedFlight:
             self.arrival_step = self.t
             te, tn = float(self.truth[0]), float(self.truth[1])
             self.goal_miss_m = math.hypot(te - pl.path_e[-1], tn - pl.path_n[-1])
+            self.arrival_true_error_m = self.true_error_m
         return StepEvents(reached_points=reached, arrived=arrived, landed=arrived and self.phase == PHASE_LANDED)
 
     def initial_events(self) -> StepEvents:
         """Events at launch (step 0): an arrival right at S, if any."""
         return self._initial
 
-    def step(self) -> StepEvents:
-        """Advance one dt_s: predict, move the truth, apply the fixes, then command."""
+    def step(self, hold_u: float | None = None) -> StepEvents:
+        """Advance one dt_s: predict, move the truth, apply the fixes, then command.
+
+        `hold_u` [rad/s] flies that turn rate instead of the guidance's (MANUAL mode)."""
         if self.phase == PHASE_LANDED:
             return StepEvents()
+        u = self.u if hold_u is None else float(hold_u)
         p = self.model.params
         psi = float(self.ekf.x[2])
         self.ekf.F = process_jacobian(psi, p.speed_mps, p.dt_s)
         self.ekf.Q = process_noise(psi, p.dt_s, p.speed_psd_m2_per_s, p.gyro_psd_rad2_per_s)
-        self.ekf.predict(u=self.u)
+        self.ekf.predict(u=u)
         self.t += 1
         e, n, tp = (float(v) for v in self.truth)
-        self.truth = np.array(truth_move(e, n, tp, self.u, self.t, self.key, self._towers.shape[0], self._cfg))
+        self.truth = np.array(truth_move(e, n, tp, u, self.t, self.key, self._towers.shape[0], self._cfg))
         self._apply_fixes()
         return self._command()
 

@@ -20,6 +20,9 @@ COMMAND_MODULES = (
     "link_cmd",
     "convert_cmd",
     "plot_cmd",
+    "verify_cmd",
+    "fly_cmd",
+    "demo_cmd",
 )
 
 

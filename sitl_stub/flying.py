@@ -1,0 +1,327 @@
+"""`FlyingVehicle`: a fixed-wing that flies the uploaded mission (the `Vehicle` of `sitl_stub.server`).
+
+It speaks the part of ArduPlane's MAVLink a ground station needs to fly a
+mission:
+
+* commands (COMMAND_LONG, answered with COMMAND_ACK): MAV_CMD_COMPONENT_ARM_DISARM,
+  MAV_CMD_MISSION_START (sets AUTO and starts at the first item),
+  MAV_CMD_DO_SET_MODE; and the SET_MODE message.  Modes are ArduPlane's
+  custom mode numbers: MANUAL (0) and AUTO (10) are flown; the others are
+  answered MAV_RESULT_UNSUPPORTED.
+* the flight starts when the vehicle is armed in AUTO with a mission that
+  has a navigation item: it launches airborne at home (the scenario's start
+  S, on its start heading; NAV_TAKEOFF counts as reached at launch) and
+  flies `sitl_stub.vehicle.SimulatedFlight` (truth with drift, tower fixes,
+  filterpy EKF, guidance on the estimate).  In MANUAL it flies wings level.
+  ``speedup`` simulated seconds pass per wall-clock second.
+* telemetry at ``telemetry_hz`` (wall clock): HEARTBEAT fields (armed flag,
+  custom mode, ACTIVE/STANDBY), GLOBAL_POSITION_INT and ATTITUDE from the
+  *estimate*, MISSION_CURRENT (seq, total, mission state), and
+  NAMED_VALUE_FLOAT ``EST_SIG`` (the EKF's 1-sigma position, m) and
+  ``TRUE_ERR`` (|true - estimated position|, m), after arrival also
+  ``GOAL_MISS`` (true distance to G when the vehicle believed it arrived, m)
+  , ``ARR_ERR`` (true position error then, m) and ``ARR_TIME`` (s from launch
+  to arrival); ``FLT_TIME`` (s since launch).
+  Events are sent as they happen: MISSION_ITEM_REACHED for every item
+  passed, STATUSTEXT at launch, at the end of the mission and on landing.
+
+A new mission uploaded in flight is stored and flown from the next launch
+(disarm, arm, start); the flight in progress keeps its route.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from mavplan.mission_item import MissionItem, deg_to_e7
+from mavplan.model.params import ModelParams
+
+from .vehicle import (
+    END_NAMES,
+    PHASE_LANDED,
+    Drift,
+    FlightModel,
+    SimulatedFlight,
+    StepEvents,
+    flight_plan_from_items,
+)
+
+M = mavlink2
+
+PLANE_MODE_MANUAL = 0
+PLANE_MODE_AUTO = 10
+FLOWN_MODES = {PLANE_MODE_MANUAL: "MANUAL", PLANE_MODE_AUTO: "AUTO"}
+FORCE_DISARM_MAGIC = 21196  # MAV_CMD_COMPONENT_ARM_DISARM param2: disarm even in flight
+MAX_STEPS_PER_TICK = 20_000
+GRAVITY_MPS2 = 9.80665
+MAX_SPEEDUP = 100_000.0
+
+MISSION_STATE_NO_MISSION = 1
+MISSION_STATE_NOT_STARTED = 2
+MISSION_STATE_ACTIVE = 3
+MISSION_STATE_COMPLETE = 5
+
+
+@dataclass(frozen=True)
+class FlightOptions:
+    speedup: float = 1.0
+    telemetry_hz: float = 10.0
+    seed: int = 1
+    drift: Drift = Drift()
+    sysid: int = 1
+    compid: int = 1
+
+    def __post_init__(self) -> None:
+        if not (0 < self.speedup <= MAX_SPEEDUP):
+            raise ValueError(f"speedup must be in (0, {MAX_SPEEDUP:g}], got {self.speedup}")
+        if not (0 < self.telemetry_hz <= 200):
+            raise ValueError(f"telemetry_hz must be in (0, 200], got {self.telemetry_hz}")
+        if self.seed < 0:
+            raise ValueError(f"seed must be >= 0, got {self.seed}")
+
+
+def flight_key(seed: int, launch: int) -> int:
+    """The noise key of launch number `launch` (0, 1, ...) of a vehicle started with `seed`."""
+    rng = np.random.default_rng([int(seed), int(launch)])
+    return int(rng.integers(0, np.iinfo(np.uint64).max, dtype=np.uint64, endpoint=True))
+
+
+class FlyingVehicle:
+    """The stub's flying vehicle in the world of `scenario` (towers, noise model, home at S)."""
+
+    def __init__(self, scenario, options: FlightOptions | None = None) -> None:
+        self.scenario = scenario
+        self.options = options or FlightOptions()
+        self.params = ModelParams.from_scenario(scenario)
+        lat, lon = scenario.origin.latlon_from_en(scenario.start_east_m, scenario.start_north_m)
+        home_alt = scenario.mission.home_altitude_m
+        self.home_lat_deg = float(lat)
+        self.home_lon_deg = float(lon)
+        self.home_alt_m = float(home_alt if home_alt is not None else scenario.origin.alt_m)
+        self.cruise_alt_m = float(scenario.vehicle.altitude_m)
+        self.mission: tuple[MissionItem, ...] = ()
+        self.armed = False
+        self.mode = PLANE_MODE_MANUAL
+        self.flight: SimulatedFlight | None = None
+        self.launches = 0
+        self.boot_s = 0.0  # simulated time since boot
+        self._step_acc_s = 0.0
+        self._pending: list[tuple] = []  # events to send: (kind, args)
+        self._next_telemetry_s = -math.inf
+        self._current_seq = 0
+        self.reached: list[int] = []  # MISSION_ITEM_REACHED seqs of the current flight, in order
+        self.complete = False
+        self.landed = False
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Compile the flight kernels now (numba), not in the middle of answering a command."""
+        from .vehicle import flight_plan_from_waypoints
+
+        plan = flight_plan_from_waypoints(self.params, np.zeros((0, 2)))
+        SimulatedFlight(FlightModel(self.params, plan, self.options.drift), 0).step()
+
+    # -- Vehicle protocol -------------------------------------------------------------------------
+    def home_e7(self) -> tuple[int, int, float]:
+        return deg_to_e7(self.home_lat_deg), deg_to_e7(self.home_lon_deg), self.home_alt_m
+
+    def heartbeat_fields(self) -> tuple[int, int, int, int, int]:
+        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if self.armed:
+            base |= M.MAV_MODE_FLAG_SAFETY_ARMED
+        if self.mode == PLANE_MODE_AUTO:
+            base |= M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
+        else:
+            base |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        status = M.MAV_STATE_ACTIVE if self.armed else M.MAV_STATE_STANDBY
+        return M.MAV_TYPE_FIXED_WING, M.MAV_AUTOPILOT_ARDUPILOTMEGA, base, self.mode, status
+
+    def on_mission_changed(self, items: tuple[MissionItem, ...]) -> None:
+        self.mission = tuple(items)
+
+    def handle_message(self, msg: Any, now_s: float) -> list[Any]:
+        kind = msg.get_type()
+        if kind == "COMMAND_LONG":
+            if msg.target_system not in (0, self.options.sysid) or msg.target_component not in (0, self.options.compid):
+                return []
+            result = self._command(int(msg.command), msg)
+            return [M.MAVLink_command_ack_message(msg.command, result, 0, 0, msg.get_srcSystem(),
+                                                  msg.get_srcComponent())]
+        if kind == "SET_MODE":
+            if msg.target_system == self.options.sysid:
+                self._set_mode(int(msg.custom_mode))
+            return []
+        return []
+
+    def tick(self, dt_s: float) -> None:
+        sim_dt = max(0.0, float(dt_s)) * self.options.speedup
+        self.boot_s += sim_dt
+        flight = self.flight
+        if flight is None or not self.armed or self.landed:
+            return
+        self._step_acc_s += sim_dt
+        step_s = self.params.dt_s
+        steps = int(self._step_acc_s // step_s)
+        if steps > MAX_STEPS_PER_TICK:  # the host cannot keep up: drop the backlog, never spiral
+            steps = MAX_STEPS_PER_TICK
+            self._step_acc_s = 0.0
+        else:
+            self._step_acc_s -= steps * step_s
+        hold = None if self.mode == PLANE_MODE_AUTO else 0.0
+        for _ in range(steps):
+            self._on_events(flight.step(hold_u=hold))
+            if self.landed:
+                break
+
+    def telemetry(self, mav: Any, now_s: float) -> list[Any]:
+        out = [self._encode(mav, kind, args) for kind, args in self._pending]
+        self._pending.clear()
+        if now_s < self._next_telemetry_s:
+            return out
+        self._next_telemetry_s = now_s + 1.0 / self.options.telemetry_hz
+        t_ms = int(self.boot_s * 1000) & 0xFFFFFFFF
+        flight = self.flight
+        if flight is not None:
+            e, n, psi = (float(v) for v in flight.estimate)
+            u = flight.u if flight.phase != PHASE_LANDED else 0.0
+            speed = self.params.speed_mps if flight.phase != PHASE_LANDED else 0.0
+            alt_rel = self.cruise_alt_m if flight.phase != PHASE_LANDED else 0.0
+        else:
+            e, n = self.scenario.start_east_m, self.scenario.start_north_m
+            psi = float(self.params.start[2])
+            u = speed = alt_rel = 0.0
+        lat, lon = self.scenario.origin.latlon_from_en(e, n)
+        heading_deg = (90.0 - math.degrees(psi)) % 360.0
+        out.append(mav.global_position_int_encode(
+            t_ms, deg_to_e7(float(lat)), deg_to_e7(float(lon)), int(round((self.home_alt_m + alt_rel) * 1000)),
+            int(round(alt_rel * 1000)), int(round(speed * math.sin(psi) * 100)), int(round(speed * math.cos(psi) * 100)),
+            0, int(round(heading_deg * 100)) % 36000))
+        yaw = math.radians(heading_deg)
+        yaw = yaw - 2 * math.pi if yaw > math.pi else yaw
+        roll = -math.atan(speed * u / GRAVITY_MPS2)  # u > 0 turns left (counter-clockwise): left wing down
+        out.append(mav.attitude_encode(t_ms, roll, 0.0, yaw, 0.0, 0.0, -u))
+        out.append(mav.mission_current_encode(self._current_seq, len(self.mission), self._mission_state(), 0))
+        if flight is not None:
+            out.append(mav.named_value_float_encode(t_ms, b"EST_SIG", flight.sigma_m))
+            out.append(mav.named_value_float_encode(t_ms, b"TRUE_ERR", flight.true_error_m))
+            out.append(mav.named_value_float_encode(t_ms, b"FLT_TIME", flight.time_s))
+            if flight.arrived:
+                out.append(mav.named_value_float_encode(t_ms, b"GOAL_MISS", flight.goal_miss_m))
+                out.append(mav.named_value_float_encode(t_ms, b"ARR_ERR", flight.arrival_true_error_m))
+                out.append(mav.named_value_float_encode(t_ms, b"ARR_TIME", flight.arrival_step * self.params.dt_s))
+        return out
+
+    # -- commands ---------------------------------------------------------------------------------
+    def _command(self, command: int, msg: Any) -> int:
+        if command == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            if msg.param1 == 1.0:
+                self.armed = True
+                self._maybe_launch()
+                return M.MAV_RESULT_ACCEPTED
+            if msg.param1 == 0.0:
+                airborne = self.flight is not None and not self.landed
+                if airborne and int(msg.param2) != FORCE_DISARM_MAGIC:
+                    return M.MAV_RESULT_DENIED  # ArduPlane refuses to disarm in flight unless forced
+                self._disarm()
+                return M.MAV_RESULT_ACCEPTED
+            return M.MAV_RESULT_DENIED
+        if command == M.MAV_CMD_MISSION_START:
+            if not self._has_nav_items():
+                return M.MAV_RESULT_DENIED
+            self.mode = PLANE_MODE_AUTO
+            if self.flight is not None and (self.landed or self.complete):
+                self.flight = None  # start again from the first item at the next launch
+            self._maybe_launch()
+            return M.MAV_RESULT_ACCEPTED
+        if command == M.MAV_CMD_DO_SET_MODE:
+            if not int(msg.param1) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+                return M.MAV_RESULT_UNSUPPORTED
+            return M.MAV_RESULT_ACCEPTED if self._set_mode(int(msg.param2)) else M.MAV_RESULT_UNSUPPORTED
+        return M.MAV_RESULT_UNSUPPORTED
+
+    def _set_mode(self, custom_mode: int) -> bool:
+        if custom_mode not in FLOWN_MODES:
+            return False
+        self.mode = custom_mode
+        self._maybe_launch()
+        return True
+
+    def _has_nav_items(self) -> bool:
+        try:
+            flight_plan_from_items(self.mission, self.scenario)
+        except Exception:  # no navigation item, or a non-global frame: nothing to fly
+            return False
+        return True
+
+    def _disarm(self) -> None:
+        self.armed = False
+        self.flight = None
+        self.landed = False
+        self.complete = False
+
+    def _maybe_launch(self) -> None:
+        if self.flight is not None or not self.armed or self.mode != PLANE_MODE_AUTO:
+            return
+        try:
+            plan = flight_plan_from_items(self.mission, self.scenario)
+        except Exception as exc:
+            self._pending.append(("text", (M.MAV_SEVERITY_WARNING, f"No mission to fly: {exc}"[:50])))
+            return
+        model = FlightModel(self.params, plan, self.options.drift)
+        self.flight = SimulatedFlight(model, flight_key(self.options.seed, self.launches))
+        self.launches += 1
+        self.reached = []
+        self.complete = False
+        self.landed = False
+        self._step_acc_s = 0.0
+        self._pending.append(("text", (M.MAV_SEVERITY_INFO, f"Launch: mission of {len(self.mission)} items")))
+        if plan.takeoff_seq >= 0:
+            self._reach(plan.takeoff_seq)
+        self._current_seq = int(plan.item_seq[1])
+        self._on_events(self.flight.initial_events())
+
+    # -- events -----------------------------------------------------------------------------------
+    def _reach(self, seq: int) -> None:
+        self.reached.append(seq)
+        self._pending.append(("reached", (seq,)))
+
+    def _on_events(self, ev: StepEvents) -> None:
+        flight = self.flight
+        if flight is None:
+            return
+        plan = flight.model.plan
+        for p in ev.reached_points:
+            self._reach(int(plan.item_seq[p]))
+        if not self.complete:
+            self._current_seq = int(plan.item_seq[min(flight.seg + 1, plan.n_points - 1)])
+        if ev.arrived:
+            self.complete = True
+            self._current_seq = int(plan.item_seq[-1])
+            self._pending.append(("text", (M.MAV_SEVERITY_INFO,
+                                           f"Mission complete ({END_NAMES[plan.end_kind]}) miss "
+                                           f"{flight.goal_miss_m:.1f} m err {flight.true_error_m:.1f} m")))
+        if ev.landed:
+            self.landed = True
+            self.armed = False
+            self._pending.append(("text", (M.MAV_SEVERITY_INFO, "Land complete, disarmed")))
+
+    def _mission_state(self) -> int:
+        if not self.mission:
+            return MISSION_STATE_NO_MISSION
+        if self.complete:
+            return MISSION_STATE_COMPLETE
+        if self.flight is not None:
+            return MISSION_STATE_ACTIVE
+        return MISSION_STATE_NOT_STARTED
+
+    @staticmethod
+    def _encode(mav: Any, kind: str, args: tuple) -> Any:
+        if kind == "reached":
+            return mav.mission_item_reached_encode(*args)
+        severity, text = args
+        return mav.statustext_encode(severity, text.encode("ascii", "replace")[:50])
