@@ -153,11 +153,13 @@ def main() -> int:
               f"{w['evaluations']:6d} {w['arrival_time_s']:9.0f} {w['straight_line_time_s']:7.0f} {w['ratio']:6.3f} "
               f"{w['max_sigma_m']:8.1f} {w['line_sigma_m']:8.1f} {w['bound_m']:5.0f} {w['feasible']}")
     two = next(w for w in rows if w["name"] == "two_towns")
-    print(f"  two_towns wall {two['wall_s']:.3f} s (target < 2 s): {'met' if two['wall_s'] < 2.0 else 'NOT met'}")
+    print(f"  two_towns wall {two['wall_s']:.3f} s median, {two['wall_min_s']:.3f} s best "
+          f"(target < 2 s): {'met' if two['wall_s'] < 2.0 else 'NOT met'}")
 
     print("\n--- Markdown for BENCHMARKS.md ---")
     print("## Planning (issue 2)\n")
-    print(f"Machine: {machine}.  Command: `python benchmarks/bench_plan.py`.\n")
+    print(f"Machine: {machine}; load average {os.getloadavg()[0]:.1f} at the end of the run "
+          "(other jobs share the 2 cores).  Command: `python benchmarks/bench_plan.py`.\n")
     print(f"Rollouts (two_towns, {r['paths']} random paths in the planner's search box, ~{r['mean_steps']:.0f} "
           f"steps each; reference on {r['reference_paths']} of them):\n")
     print("| model | rollouts/s | vehicle-steps/s |")
@@ -168,11 +170,11 @@ def main() -> int:
           f"{r['reference_steps_per_s'] / 1e3:.1f} k |")
     print(f"| ratio | {r['ratio_rollouts']:.0f}x | {r['ratio_steps']:.0f}x (target >= 50x) |\n")
     print(f"Planning, default settings, median of {args.repeats} runs after a warm-up:\n")
-    print("| scenario | km | towers | K | wall s | evaluations | arrival s | straight line s | ratio | "
+    print("| scenario | km | towers | K | wall s median (best) | evaluations | arrival s | straight line s | ratio | "
           "max sigma m | straight-line sigma m | bound m | feasible |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     for w in rows:
-        print(f"| {w['name']} | {w['length_km']:.1f} | {w['towers']} | {w['waypoints']} | {w['wall_s']:.2f} | "
+        print(f"| {w['name']} | {w['length_km']:.1f} | {w['towers']} | {w['waypoints']} | {w['wall_s']:.2f} ({w['wall_min_s']:.2f}) | "
               f"{w['evaluations']} | {w['arrival_time_s']:.0f} | {w['straight_line_time_s']:.0f} | "
               f"{w['ratio']:.3f} | {w['max_sigma_m']:.1f} | {w['line_sigma_m']:.1f} | {w['bound_m']:.0f} | "
               f"{'yes' if w['feasible'] else 'no'} |")
