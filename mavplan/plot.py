@@ -44,6 +44,7 @@ from .atomic import write_atomic
 from .errors import UsageError
 
 FIGSIZE_IN = (12.0, 6.0)
+FIGSIZE_MC_IN = (15.0, 6.0)  # with the Monte Carlo panel
 DPI = 120
 FIGURE_FORMATS = {".png": "png", ".svg": "svg", ".pdf": "pdf"}
 MAX_ELLIPSES = 12  # along the path, at most
@@ -53,7 +54,8 @@ WIDE_MAP_ASPECT = 0.4  # a map flatter than this goes above the sigma panel, not
 MAX_TOWER_LABELS = 200  # more towers than this are drawn without their ids
 COVERAGE_LABEL_PT = 7
 STRAIGHT_SIGMA_CLIP = 3.0  # the sigma axis shows the straight line's sigma up to this many times the path's
-MAX_MC_TRACKS = 500  # Monte Carlo tracks drawn at most (the final cloud has every run)
+MAX_MC_TRACKS = 200  # Monte Carlo tracks drawn at most (the final cloud has every run)
+MAX_MC_RUNS = 20_000  # flights a figure flies at most (each is recorded step by step)
 START_TOLERANCE_M = 1.0  # a mission waypoint this close to S or G is S or G itself
 HOME_TOLERANCE_M = 1000.0  # a mission's home farther than this from S: wrong --scenario
 
@@ -66,20 +68,24 @@ C_STRAIGHT = "#555555"
 C_START = "#009E73"
 C_GOAL = "#CC79A7"
 C_BOUND = "#C00000"
-C_MC = "#56B4E9"
+C_MC = "#303030"
 C_CLOUD = "#000000"
 
 
 @dataclass(frozen=True, eq=False)
 class MonteCarloView:
-    """What the map draws of a Monte Carlo verification.
+    """What the figure draws of a Monte Carlo verification.
 
-    tracks_en       list of (N_i, 2) arrays [m]: true positions of each run
-    final_true_en   (R, 2) [m]: true position of each run at its end
+    tracks_en       list of (N_i, 2) arrays [m]: true positions of the runs
+                    drawn as tracks (the first ones; may be fewer than R)
+    final_true_en   (R, 2) [m]: true position of every run at its end (where
+                    the vehicle believed it had arrived)
+    report          optional `mavplan.verify.VerifyReport` of the same flights
     """
 
     tracks_en: tuple
     final_true_en: np.ndarray
+    report: object = None
 
     def __post_init__(self) -> None:
         tracks = tuple(_check_xy(t, f"tracks_en[{i}]") for i, t in enumerate(self.tracks_en))
@@ -93,6 +99,7 @@ class RouteFigure:
 
     figure              the matplotlib Figure (with an Agg canvas)
     map_ax, sigma_ax    its two panels
+    final_ax            the third panel (Monte Carlo final true positions about G), or None
     layout              "columns" (map left, sigma right) or "rows" (a wide map on top)
     ellipse_scale       the 1-sigma ellipses are drawn this many times their size
     ellipse_interval_s  time between two drawn ellipses
@@ -102,6 +109,7 @@ class RouteFigure:
     figure: object
     map_ax: object
     sigma_ax: object
+    final_ax: object  # the Monte Carlo final-error panel, or None
     layout: str
     ellipse_scale: float
     ellipse_interval_s: float
@@ -327,30 +335,40 @@ def route_figure(
     trajectory          `mavplan.model.Trajectory` of that path
     straight_trajectory optional Trajectory of the straight line S-G, drawn
                         in the sigma panel for comparison
-    monte_carlo         optional `MonteCarloView` drawn on the map
+    monte_carlo         optional `MonteCarloView`: true tracks on the map, and a
+                        third panel with the final true positions about G
     source              what the path came from ("planned", a mission file), for the title
     """
     Figure, FigureCanvasAgg = _matplotlib()
     wps = _check_xy(waypoints_en, "waypoints_en")
+    mc = monte_carlo is not None
+    if mc and figsize_in == FIGSIZE_IN:
+        figsize_in = FIGSIZE_MC_IN  # room for the third panel
     fig = Figure(figsize=figsize_in, dpi=dpi, layout="constrained")
     FigureCanvasAgg(fig)
     x0, x1, y0, y1 = map_extent_m(scenario, wps, trajectory)
     layout = figure_layout((y1 - y0) / max(x1 - x0, 1.0))
-    if layout == "rows":  # a wide map: map on top, sigma(t) under it, legends on the right
-        grid = fig.add_gridspec(2, 1, height_ratios=(1.25, 1.0))
-        ax_map = fig.add_subplot(grid[0, 0], label="map")
+    ax_final = None
+    if layout == "rows":  # a wide map: map on top, sigma(t) (and the final cloud) under it, legends on the right
+        grid = fig.add_gridspec(2, 2 if mc else 1, height_ratios=(1.25, 1.0), width_ratios=(2.6, 1.0) if mc else None)
+        ax_map = fig.add_subplot(grid[0, :], label="map")
         ax_sigma = fig.add_subplot(grid[1, 0], label="sigma")
+        if mc:
+            ax_final = fig.add_subplot(grid[1, 1], label="final")
         outside = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "borderaxespad": 0.0}
-        map_legend, sigma_legend = outside, outside
+        map_legend = sigma_legend = outside
     else:  # side by side, the legends where they hide least
-        grid = fig.add_gridspec(1, 2, width_ratios=(1.25, 1.0))
+        grid = fig.add_gridspec(1, 3 if mc else 2, width_ratios=(1.25, 1.0, 0.75) if mc else (1.25, 1.0))
         ax_map = fig.add_subplot(grid[0, 0], label="map")
         ax_sigma = fig.add_subplot(grid[0, 1], label="sigma")
+        if mc:
+            ax_final = fig.add_subplot(grid[0, 2], label="final")
         map_legend = sigma_legend = {"loc": "best"}
 
     chosen = draw_map(ax_map, scenario, wps, trajectory)
-    if monte_carlo is not None:
+    if mc:
         draw_monte_carlo(ax_map, monte_carlo.tracks_en, monte_carlo.final_true_en)
+        draw_final_error(ax_final, scenario, monte_carlo.final_true_en, report=monte_carlo.report)
     ax_map.legend(fontsize=8, framealpha=0.9, **map_legend)
     draw_sigma(ax_sigma, scenario, trajectory, straight_trajectory=straight_trajectory)
     ax_sigma.legend(fontsize=8, framealpha=0.9, **sigma_legend)
@@ -358,7 +376,7 @@ def route_figure(
     # run the constrained layout once and freeze it, so that every render (PNG, SVG, PDF, again) is the same
     fig.draw_without_rendering()
     fig.set_layout_engine("none")
-    return RouteFigure(figure=fig, map_ax=ax_map, sigma_ax=ax_sigma, layout=layout, **chosen)
+    return RouteFigure(figure=fig, map_ax=ax_map, sigma_ax=ax_sigma, final_ax=ax_final, layout=layout, **chosen)
 
 
 def plot_route(route: Route, *, monte_carlo: MonteCarloView | None = None, figsize_in=FIGSIZE_IN, dpi=DPI):
@@ -629,7 +647,7 @@ def _label_coverage(ax, scenario, trajectory, runs, t_max_min: float) -> None:
                 fontsize=COVERAGE_LABEL_PT, color=C_TOWER, gid="coverage-label", clip_on=False)
 
 
-def draw_monte_carlo(ax, tracks_en, final_true_en, *, label_runs: bool = True) -> None:
+def draw_monte_carlo(ax, tracks_en, final_true_en) -> None:
     """Monte Carlo true tracks (thin) and the final true positions (a cloud) on a map axes in km.
 
     tracks_en: list of (N_i, 2) arrays [m]; final_true_en: (R, 2) [m].  At
@@ -639,13 +657,81 @@ def draw_monte_carlo(ax, tracks_en, final_true_en, *, label_runs: bool = True) -
     tracks = [_check_xy(t, f"tracks_en[{i}]") for i, t in enumerate(tracks_en)]
     final = _check_xy(final_true_en, "final_true_en")
     shown = tracks[:MAX_MC_TRACKS]
+    runs = max(len(final), len(tracks))
+    label = f"true tracks ({len(shown)} flights)" if len(shown) == runs else \
+        f"true tracks (first {len(shown)} of {runs} flights)"
     for i, tr in enumerate(shown):
-        ax.plot(tr[:, 0] * km, tr[:, 1] * km, color=C_MC, linewidth=0.5, alpha=0.35, gid="mc-track",
-                label=(f"true tracks ({len(tracks)} runs)" if label_runs else "true tracks") if i == 0 else None,
-                zorder=2)
+        ax.plot(tr[:, 0] * km, tr[:, 1] * km, color=C_MC, linewidth=0.5, alpha=0.3, gid="mc-track",
+                label=label if i == 0 else None, zorder=3.5)
     if len(final):
         ax.plot(final[:, 0] * km, final[:, 1] * km, linestyle="none", marker=".", markersize=2.5, color=C_CLOUD,
                 alpha=0.6, gid="mc-final", label=f"final true positions ({len(final)})", zorder=6)
+
+
+def draw_final_error(ax, scenario, final_true_en, *, report=None) -> None:
+    """Panel 3: the final true positions about G [m], the goal ball, and the share inside it."""
+    from matplotlib.patches import Circle
+
+    final = _check_xy(final_true_en, "final_true_en")
+    g = np.array([scenario.goal_east_m, scenario.goal_north_m])
+    d = final - g
+    r_goal = scenario.goal_radius_m
+    inside = float(np.mean(np.hypot(d[:, 0], d[:, 1]) <= r_goal)) if len(d) else math.nan
+    ax.add_patch(Circle((0.0, 0.0), r_goal, facecolor=_rgba(C_GOAL, 0.12), edgecolor=C_GOAL, linewidth=1.2,
+                        linestyle="--", gid="final-goal-ball"))
+    ax.annotate(f"goal ball r = {r_goal:g} m", (0.0, r_goal), xytext=(0, 3), textcoords="offset points",
+                ha="center", va="bottom", fontsize=8, color=C_GOAL)
+    ax.plot(d[:, 0], d[:, 1], linestyle="none", marker=".", markersize=3, color=C_CLOUD, alpha=0.5,
+            gid="final-cloud")
+    ax.plot([0.0], [0.0], linestyle="none", marker="*", markersize=11, color=C_GOAL, markeredgecolor="black",
+            gid="final-goal")
+    ax.annotate("G", (0.0, 0.0), xytext=(6, -12), textcoords="offset points", fontsize=10, fontweight="bold")
+    extent = max(1.3 * r_goal, float(np.max(np.abs(d))) * 1.1 if len(d) else 0.0)
+    ax.set_xlim(-extent, extent)
+    ax.set_ylim(-extent, extent)
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel("east of G [m]")
+    ax.set_ylabel("north of G [m]")
+    runs = report.runs if report is not None else len(d)
+    success = report.success_rate if report is not None else inside
+    ax.set_title(f"Monte Carlo, {runs} flights: true position at\nbelieved arrival, {success:.1%} in the goal ball",
+                 fontsize=10, pad=14)
+    ax.grid(True, linewidth=0.4, alpha=0.5)
+
+
+def monte_carlo_flights(scenario, items, runs: int, seed: int, *, drift=None, max_tracks: int = MAX_MC_TRACKS,
+                        progress=None) -> MonteCarloView:
+    """Fly `runs` Monte Carlo flights of mission `items` (mavplan.verify, the stub's vehicle) for the figure.
+
+    The flights are those of ``mavplan verify`` with the same runs and seed
+    and `drift` (a ``sitl_stub.vehicle.Drift``; None: none) (the same noise
+    keys, chunk by chunk), flown again one by one with every
+    step recorded: the first `max_tracks` keep their true track, all keep
+    their final true position.  The report is `mavplan.verify`'s own.
+    Raises UsageError when mavplan.verify (or the stub) is not available.
+    """
+    try:
+        from . import verify
+        from sitl_stub import vehicle
+    except ImportError as exc:
+        raise UsageError(f"Monte Carlo plots need mavplan.verify and sitl_stub ({exc})") from None
+    if not 1 <= runs <= MAX_MC_RUNS:
+        raise UsageError(f"--verify-runs must be 1..{MAX_MC_RUNS}, got {runs}")
+    spec = verify.spec_from_mission(scenario, items, drift)
+    report = verify.run_verification(spec, runs, seed)
+    tracks, final = [], np.empty((runs, 2))
+    done = 0
+    cols = [vehicle.R_TRUE_E, vehicle.R_TRUE_N]
+    for chunk, size in enumerate(verify.chunk_sizes(runs)):
+        for key in verify.chunk_keys(seed, chunk, size):
+            rec = vehicle.fly_record(spec.model, int(key))
+            if len(tracks) < max_tracks:
+                tracks.append(rec.rec_f[:, cols].copy())
+            final[done] = rec.rec_f[-1, cols]
+            done += 1
+            if progress is not None:
+                progress(done, runs)
+    return MonteCarloView(tracks_en=tuple(tracks), final_true_en=final, report=report)
 
 
 # ---------------------------------------------------------------- output

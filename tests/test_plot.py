@@ -34,7 +34,10 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 def run_cli(*argv):
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = main(["plot", *map(str, argv)])
+        try:
+            code = main(["plot", *map(str, argv)])
+        except SystemExit as exc:  # argparse refuses a value
+            code = exc.code
     return code, out.getvalue(), err.getvalue()
 
 
@@ -231,7 +234,7 @@ def test_map_legend_names_every_kind_of_element(drawn):
 
 def test_a_wide_map_goes_above_the_sigma_panel():
     sc = load_scenario(WIDE)
-    route = plot.route_from_plan(sc, plan_scenario(sc))
+    route = plot.route_from_mission(sc, mission_items(sc, np.array([[30000.0, 1500.0]])))
     d = plot.plot_route(route)
     assert d.layout == "rows"
     m, s = d.map_ax.get_position(), d.sigma_ax.get_position()
@@ -315,14 +318,14 @@ def test_infeasible_straight_line_mission_is_drawn_and_says_so(scenario):
 
 def test_json_parses_names_the_file_and_matches_the_summary(tmp_path):
     out = tmp_path / "route.png"
-    code, stdout, err = run_cli(SMALL, "-o", out, "--json")
+    code, stdout, err = run_cli(SMALL, "-o", out, "--json", "--seed", "11")
     assert code == 0 and err == ""
     d = json.loads(stdout)
     assert d["output"] == str(out) and out.exists() and d["bytes"] == out.stat().st_size
     assert d["format"] == "png" and (d["width_px"], d["height_px"]) == png_header(out.read_bytes())
-    assert d["input_kind"] == "scenario" and d["seed"] == 3 and d["name"] == "small-towns"
+    assert d["input_kind"] == "scenario" and d["seed"] == 11 and d["name"] == "small-towns"  # --seed overrides 3
 
-    code, text, _ = run_cli(SMALL, "-o", tmp_path / "again.png")
+    code, text, _ = run_cli(SMALL, "-o", tmp_path / "again.png", "--seed", "11")
     assert code == 0
     arrival = float(re.search(r"arrival time\s+([\d.]+) s", text).group(1))
     max_sigma, bound = map(float, re.search(r"max sigma\s+([\d.]+) m <= bound ([\d.]+) m", text).groups())
@@ -332,9 +335,6 @@ def test_json_parses_names_the_file_and_matches_the_summary(tmp_path):
     assert "1440x720 px" in text
 
 
-def test_seed_overrides_the_planner_seed(tmp_path):
-    a = json.loads(run_cli(SMALL, "-o", tmp_path / "a.png", "--json", "--seed", "11")[1])
-    assert a["seed"] == 11
 
 
 # ---------------------------------------------------------------- helpers
@@ -390,3 +390,64 @@ def test_without_matplotlib_the_error_says_how_to_install_it(monkeypatch, scenar
     code, out, err = run_cli(SMALL, "-o", tmp_path / "r.png")
     assert code == 2 and err == "mavplan: error: mavplan plot needs matplotlib: pip install 'mavplan[plot]'\n"
     assert not (tmp_path / "r.png").exists()
+
+
+# ------------------------------------------------------------ Monte Carlo
+
+
+def test_verify_runs_draw_the_flights_of_mavplan_verify(tmp_path, scenario, planned):
+    pytest.importorskip("sitl_stub.vehicle")
+    from mavplan import verify
+    from sitl_stub import vehicle as V
+
+    out = tmp_path / "mc.png"
+    code, stdout, err = run_cli(SMALL, "-o", out, "--json", "--verify-runs", "12", "--verify-seed", "4")
+    assert code == 0 and err == ""
+    d = json.loads(stdout)
+    assert png_header(out.read_bytes()) == (d["width_px"], d["height_px"]) == (1800, 720)
+    mc = d["monte_carlo"]
+    assert mc["runs"] == 12 and mc["seed"] == 4 and mc["tracks_drawn"] == 12
+
+    # the same flights as `mavplan verify --runs 12 --seed 4`: its report, and its per-flight goal miss
+    items = mission_items(scenario, planned.waypoints_en)
+    spec = verify.spec_from_mission(scenario, items)
+    report = verify.run_verification(spec, 12, 4)
+    assert mc["success_rate"] == report.success_rate and mc["max_true_error_m"] == report.max_true_error_m
+    view = plot.monte_carlo_flights(scenario, items, 12, 4)
+    out_f, _, _ = V.fly_batch(spec.model, verify.chunk_keys(4, 0, 12))
+    goal_lat_lon = items[-1].lat_deg, items[-1].lon_deg
+    g = np.array(scenario.origin.en_from_latlon(*goal_lat_lon))  # the mission's G, as the vehicle flies it
+    miss = np.hypot(*(view.final_true_en - g).T)
+    np.testing.assert_allclose(miss, out_f[:, V.O_GOAL_MISS], rtol=0, atol=1e-6)
+    for track, final in zip(view.tracks_en, view.final_true_en):
+        assert np.hypot(*(track[0] - [0.0, 0.0])) < 50.0  # starts at S (within the initial error)
+        np.testing.assert_array_equal(track[-1], final)
+
+    drawn = plot.plot_route(plot.route_from_plan(scenario, planned), monte_carlo=view)
+    assert len(drawn.figure.axes) == 3 and drawn.final_ax is not None
+    assert len(by_gid(drawn.map_ax.lines, "mc-track")) == 12
+    (cloud,) = by_gid(drawn.final_ax.lines, "final-cloud")
+    np.testing.assert_allclose(cloud.get_xdata(), view.final_true_en[:, 0] - 24000.0)
+    np.testing.assert_allclose(cloud.get_ydata(), view.final_true_en[:, 1] - 9000.0)
+    (ball,) = by_gid(drawn.final_ax.patches, "final-goal-ball")
+    assert ball.radius == 150.0
+    assert drawn.final_ax.get_xlabel() == "east of G [m]" and drawn.final_ax.get_ylabel() == "north of G [m]"
+    assert f"{report.success_rate:.1%} in the goal ball" in drawn.final_ax.get_title()
+    assert "12 flights" in drawn.final_ax.get_title()
+
+
+def test_verify_runs_out_of_range_is_a_usage_error(tmp_path):
+    code, _, err = run_cli(SMALL, "-o", tmp_path / "r.png", "--verify-runs", "-3")
+    assert code == 2 and "argument --verify-runs: must be 0..20000, got -3" in err
+    with pytest.raises(UsageError, match=r"--verify-runs must be 1\.\."):
+        plot.monte_carlo_flights(load_scenario(SMALL), [], plot.MAX_MC_RUNS + 1, 1)
+
+
+def test_more_flights_than_tracks_say_so_in_the_legend():
+    from matplotlib.figure import Figure
+
+    ax = Figure().add_subplot()
+    tracks = [np.array([[0.0, 0.0], [1000.0, 10.0 * i]]) for i in range(5)]
+    plot.draw_monte_carlo(ax, tracks, np.zeros((40, 2)))
+    labels = [ln.get_label() for ln in ax.lines if not ln.get_label().startswith("_")]
+    assert "true tracks (first 5 of 40 flights)" in labels and "final true positions (40)" in labels

@@ -15,6 +15,7 @@ examples:
   mavplan plot missions/two_towns.yaml -o route.png
   mavplan plot two_towns.waypoints --scenario missions/two_towns.yaml -o route.svg
   mavplan plot two_towns.plan --scenario missions/two_towns.yaml -o route.pdf --json
+  mavplan plot missions/two_towns.yaml -o verified.png --verify-runs 200 --wind-mps 3 --wind-deg 270
 
 A scenario (.yaml) is planned first, as `mavplan plan` would (--seed
 overrides planner.seed).  A mission file (.waypoints, .txt, .plan) has no
@@ -23,7 +24,10 @@ NAV_WAYPOINT items between S and G become the path, and the trajectory and
 sigma(t) are predicted again with the scenario's model.  The figure's
 format follows the output's extension (.png, .svg, .pdf).  An infeasible
 path is drawn too (its title says INFEASIBLE); the exit code is 0 when the
-figure was written.  Needs matplotlib: pip install 'mavplan[plot]'.
+figure was written.  --verify-runs N flies the first N flights of
+`mavplan verify --runs N --seed K` (same noise draws, same drift options)
+and adds their true tracks to the map and a third panel with their final
+true positions about G.  Needs matplotlib: pip install 'mavplan[plot]'.
 """
 
 SCENARIO_EXTENSIONS = (".yaml", ".yml")
@@ -45,8 +49,38 @@ def register(subparsers) -> None:
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="figure to write (.png, .svg or .pdf)")
     p.add_argument("--scenario", metavar="S.yaml", help="the scenario a mission file is flown in (towers, noise)")
     p.add_argument("--seed", type=int, default=None, metavar="N", help="override planner.seed (scenario input)")
+    p.add_argument("--verify-runs", type=_verify_runs, default=0, metavar="N",
+                   help="also fly N Monte Carlo flights (as `mavplan verify`) and draw their true tracks and "
+                   "final positions (default 0: none)")
+    p.add_argument("--verify-seed", type=_verify_seed, default=1, metavar="K",
+                   help="seed of the Monte Carlo noise draws (default 1, as `mavplan verify`)")
+    from .verify_cmd import add_drift_options
+
+    add_drift_options(p)
     add_common_options(p)
     p.set_defaults(func=run)
+
+
+def _verify_runs(text: str) -> int:
+    from ..plot import MAX_MC_RUNS
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not 0 <= value <= MAX_MC_RUNS:
+        raise argparse.ArgumentTypeError(f"must be 0..{MAX_MC_RUNS}, got {value}")
+    return value
+
+
+def _verify_seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not 0 <= value < 2**63:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
 
 
 def input_kind(path: str) -> str:
@@ -66,7 +100,7 @@ def input_kind(path: str) -> str:
     )
 
 
-def summary_dict(args, route, drawn, fmt: str, n_bytes: int) -> dict:
+def summary_dict(args, route, drawn, fmt: str, n_bytes: int, monte_carlo=None) -> dict:
     """The --json object (also the source of every number the human summary prints)."""
     from ..plot import coverage_runs
 
@@ -107,6 +141,12 @@ def summary_dict(args, route, drawn, fmt: str, n_bytes: int) -> dict:
         "ellipse_scale": drawn.ellipse_scale,
         "ellipse_interval_s": drawn.ellipse_interval_s,
         "ellipses": drawn.ellipses,
+        "monte_carlo": None if monte_carlo is None else {
+            **monte_carlo.report.as_dict(),
+            "tracks_drawn": len(monte_carlo.tracks_en),
+            "drift": {"gyro_bias_deg_per_s": args.gyro_bias_deg_per_s, "wind_mps": args.wind_mps,
+                      "wind_deg": args.wind_deg},
+        },
     }
 
 
@@ -135,8 +175,15 @@ def format_summary(d: dict) -> str:
         f"(straight line {d['straight_line_max_sigma_m']:.2f} m)",
         f"  feasible            {'yes' if d['feasible'] else 'no'}",
         f"  ellipses            {d['ellipses']} 1-sigma{scale}, every {d['ellipse_interval_s'] / 60.0:g} min",
-        f"  wrote               {d['output']} ({d['format'].upper()}, {_size(d)}, {d['bytes']} bytes)",
     ]
+    mc = d["monte_carlo"]
+    if mc is not None:
+        lines.append(
+            f"  monte carlo         {mc['runs']} flights (seed {mc['seed']}): {mc['success_rate']:.1%} end inside "
+            f"the goal ball; max true error {mc['max_true_error_m']:.1f} m, on-board sigma up to "
+            f"{mc['max_sigma_m']:.1f} m; {mc['tracks_drawn']} tracks drawn"
+        )
+    lines.append(f"  wrote               {d['output']} ({d['format'].upper()}, {_size(d)}, {d['bytes']} bytes)")
     return "\n".join(lines)
 
 
@@ -145,6 +192,7 @@ def run(args) -> int:
     from ..planners import plan_scenario
     from ..plot import (
         figure_format,
+        monte_carlo_flights,
         plot_route,
         require_matplotlib,
         route_from_mission,
@@ -164,6 +212,7 @@ def run(args) -> int:
         with progress_for(args, "plan") as bar:
             result = plan_scenario(scenario, seed=args.seed, progress=bar.update)
         route = route_from_plan(scenario, result)
+        items = None
     else:
         if not args.scenario:
             raise UsageError(
@@ -171,12 +220,26 @@ def run(args) -> int:
                 "name the scenario it is flown in with --scenario S.yaml"
             )
         scenario = load_scenario(args.scenario)
-        route = route_from_mission(scenario, read_mission(args.input), source=args.input)
+        items = read_mission(args.input)
+        route = route_from_mission(scenario, items, source=args.input)
 
-    drawn = plot_route(route)
+    monte_carlo = None
+    if args.verify_runs:
+        from sitl_stub.vehicle import Drift
+
+        from ..mission import mission_items
+
+        drift = Drift.from_user(args.gyro_bias_deg_per_s, args.wind_mps, args.wind_deg)
+        if items is None:
+            items = mission_items(scenario, route.waypoints_en)
+        with progress_for(args, "verify") as bar:
+            monte_carlo = monte_carlo_flights(scenario, items, args.verify_runs, args.verify_seed, drift=drift,
+                                              progress=bar.update)
+
+    drawn = plot_route(route, monte_carlo=monte_carlo)
     n_bytes = write_figure(args.output, drawn.figure)
 
-    d = summary_dict(args, route, drawn, fmt, n_bytes)
+    d = summary_dict(args, route, drawn, fmt, n_bytes, monte_carlo)
     if args.json:
         print(json.dumps(d, indent=2, allow_nan=False))
     elif not args.quiet:
