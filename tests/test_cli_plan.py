@@ -56,7 +56,7 @@ def test_json_has_the_required_fields_and_nothing_else_on_stdout(two_towns_run):
     assert d["outputs"] == [str(paths[".waypoints"]), str(paths[".plan"])]
     assert d["trajectory_csv"] == str(paths[".csv"])
     sc = load_scenario(TWO_TOWNS)
-    assert len(d["waypoints"]) == sc.planner.waypoints
+    assert 1 <= len(d["waypoints"]) <= sc.planner.waypoints
     for w in d["waypoints"]:
         lat, lon = sc.origin.latlon_from_en(w["east_m"], w["north_m"])
         assert (w["lat_deg"], w["lon_deg"]) == pytest.approx((lat, lon), abs=1e-12)

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from mavplan.errors import UsageError
-from mavplan.model import ModelParams
+from mavplan.model import ModelParams, rollout_batch
 from mavplan.model.reference import reference_rollout
 from mavplan.planners import plan_scenario
 from mavplan.planners.objectives import objective_cost, tier_ceiling
 from mavplan.planners.result import PlanResult
-from mavplan.planners.waypoint_pso import Corridor, _resample, chain_seeds, decode, search_box
+from mavplan.planners.waypoint_pso import Corridor, _resample, chain_seeds, decode, prune_waypoints, search_box
 from mavplan.scenario import load_scenario
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -86,7 +86,33 @@ def test_waypoints_are_in_flying_order_along_the_track(plans):
         corridor = Corridor.between((sc.start_east_m, sc.start_north_m), (sc.goal_east_m, sc.goal_north_m))
         along = corridor.to_corridor(plans[name].waypoints_en)[:, 0]
         assert np.all(np.diff(along) >= 0.0)
-        assert plans[name].waypoints_en.shape == (sc.planner.waypoints, 2)
+        assert 1 <= plans[name].waypoints_en.shape[0] <= sc.planner.waypoints
+
+
+@pytest.mark.parametrize("name", FEASIBLE + ("infeasible",))
+def test_every_waypoint_kept_changes_the_flight(plans, name):
+    """Pruning: dropping any one remaining waypoint makes the objective strictly worse."""
+    sc = scenario(name)
+    params = ModelParams.from_scenario(sc)
+    wp = plans[name].waypoints_en
+    kw = dict(bound_m=params.sigma_bound_m, reference_time_s=sc.straight_line_time_s,
+              max_time_s=params.max_steps * params.dt_s)
+    kept = objective_cost(sc.planner.objective, rollout_batch(params, wp[None]), **kw)[0]
+    assert kept == pytest.approx(plans[name].cost, rel=1e-12)
+    dropped = np.stack([np.delete(wp, i, axis=0) for i in range(wp.shape[0])])
+    assert np.all(objective_cost(sc.planner.objective, rollout_batch(params, dropped), **kw) > kept)
+
+
+def test_prune_keeps_needed_waypoints_and_drops_the_rest():
+    # toy cost: a path costs its number of waypoints, plus 10 if the one at (5, 5) is missing
+    def cost(paths):
+        has = np.any(np.all(np.isclose(paths, [5.0, 5.0]), axis=-1), axis=-1)
+        return paths.shape[1] + np.where(has, 0.0, 10.0)
+
+    wp = np.array([[1.0, 0.0], [5.0, 5.0], [7.0, 1.0]])
+    kept, c = prune_waypoints(cost, wp, float(cost(wp[None])[0]))
+    np.testing.assert_array_equal(kept, [[5.0, 5.0]])
+    assert c == 1.0
 
 
 def test_same_seed_same_plan_bit_for_bit_other_seed_other_plan():

@@ -85,7 +85,7 @@ def summary_dict(scenario, result, outputs: list[str], trajectory_path: str | No
 def format_summary(d: dict, verbose: int = 0) -> str:
     verdict = "feasible" if d["feasible"] else "INFEASIBLE"
     lines = [
-        f"{d['name']}: {verdict} path with {len(d['waypoints'])} waypoints "
+        f"{d['name']}: {verdict} path with {len(d['waypoints'])} waypoint{'' if len(d['waypoints']) == 1 else 's'} "
         f"({d['method']}, objective {d['objective']}, seed {d['seed']})",
     ]
     arrival = d["arrival_time_s"]

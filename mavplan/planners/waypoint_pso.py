@@ -29,6 +29,12 @@ Every iteration rolls the whole swarm out with one `rollout_batch` call;
 the swarm stops after `STALL_ITERATIONS` iterations without improvement.
 All randomness comes from one seeded Generator.
 
+Pruning.  The swarm optimises exactly K = ``planner.waypoints`` waypoints,
+but a good path rarely needs them all (two_towns' best path needs one).
+`prune_waypoints` then removes, one at a time, the waypoint whose removal
+costs least, as long as the objective's cost does not get worse: the
+mission carries only waypoints that change the flight (at most K).
+
 (A final shrinking-radius local search, `pso.refine`, was measured and
 left out: over seeds 1-6 of the bundled scenarios it changed the arrival
 time of one plan by 3 s in 4000 s, for ~3% more evaluations; the time
@@ -236,6 +242,20 @@ def decode(corridor: Corridor, x: np.ndarray, k: int) -> np.ndarray:
     return corridor.to_en(ac)
 
 
+def prune_waypoints(cost_of_paths, waypoints_en: np.ndarray, cost: float) -> tuple[np.ndarray, float]:
+    """Drop waypoints that do nothing: greedily remove the one whose removal costs least, while the
+    cost does not get worse.  `cost_of_paths` maps (P, K, 2) -> (P,).  At most K rounds of K rollouts."""
+    wp = np.asarray(waypoints_en, dtype=float)
+    while wp.shape[0] > 0:
+        candidates = np.stack([np.delete(wp, i, axis=0) for i in range(wp.shape[0])])
+        costs = cost_of_paths(candidates)
+        i = int(np.argmin(costs))
+        if not costs[i] <= cost:
+            break
+        wp, cost = candidates[i], float(costs[i])
+    return wp, cost
+
+
 def plan_pso(
     scenario, *, rng: np.random.Generator, seed: int | None, progress=None, initial_paths=None
 ) -> PlanResult:
@@ -299,6 +319,7 @@ def plan_pso(
         history = res.history
         iterations = res.iterations
         best_wp = decode(corridor, best_x[None], k)[0]
+        best_wp, best_cost = prune_waypoints(cost_of_paths, best_wp, best_cost)
 
     traj = rollout_trajectory(params, best_wp)
     return PlanResult(
