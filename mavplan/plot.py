@@ -51,6 +51,8 @@ MAX_ELLIPSES = 12  # along the path, at most
 ELLIPSE_INTERVALS_MIN = (0.5, 1, 2, 3, 5, 10, 15, 20, 30, 60, 120, 240, 480)
 ELLIPSE_TARGET_FRACTION = 0.04  # the largest drawn semi-axis, as a fraction of the map's span
 WIDE_MAP_ASPECT = 0.4  # a map flatter than this goes above the sigma panel, not beside it
+TOWER_REACH = 0.25  # towers whose coverage is this many route spans from the route set the map's extent
+TOWER_DRAW_REACH = 2.0  # and those this close are drawn
 MAX_TOWER_LABELS = 200  # more towers than this are drawn without their ids
 COVERAGE_LABEL_PT = 7
 STRAIGHT_SIGMA_CLIP = 3.0  # the sigma axis shows the straight line's sigma up to this many times the path's
@@ -393,15 +395,45 @@ def plot_route(route: Route, *, monte_carlo: MonteCarloView | None = None, figsi
     )
 
 
-def map_extent_m(scenario, waypoints_en: np.ndarray, trajectory) -> tuple[float, float, float, float]:
-    """(east min, east max, north min, north max) [m] of what the map draws: path, S, G, tower discs."""
-    xs = [trajectory.east_m, waypoints_en[:, 0], [scenario.start_east_m, scenario.goal_east_m]]
-    ys = [trajectory.north_m, waypoints_en[:, 1], [scenario.start_north_m, scenario.goal_north_m]]
+def _route_box_m(scenario, waypoints_en: np.ndarray, trajectory) -> tuple[float, float, float, float]:
+    """(east min, east max, north min, north max) [m] of the path, its waypoints, S and G."""
+    xs = np.concatenate([trajectory.east_m, waypoints_en[:, 0], [scenario.start_east_m, scenario.goal_east_m]])
+    ys = np.concatenate([trajectory.north_m, waypoints_en[:, 1], [scenario.start_north_m, scenario.goal_north_m]])
+    return float(xs.min()), float(xs.max()), float(ys.min()), float(ys.max())
+
+
+def _towers_near(scenario, box: tuple[float, float, float, float], reach_m: float) -> list:
+    """The towers whose coverage disc comes within `reach_m` of the box."""
+    x0, x1, y0, y1 = box
+    near = []
     for t in scenario.towers:
-        xs.append([t.east_m - t.range_m, t.east_m + t.range_m])
-        ys.append([t.north_m - t.range_m, t.north_m + t.range_m])
-    x_all, y_all = np.concatenate(xs), np.concatenate(ys)
-    return float(x_all.min()), float(x_all.max()), float(y_all.min()), float(y_all.max())
+        dx = max(x0 - t.east_m, 0.0, t.east_m - x1)
+        dy = max(y0 - t.north_m, 0.0, t.north_m - y1)
+        if math.hypot(dx, dy) <= t.range_m + reach_m:
+            near.append(t)
+    return near
+
+
+def map_towers(scenario, waypoints_en: np.ndarray, trajectory) -> tuple[list, list]:
+    """(towers that set the map's extent, towers drawn).
+
+    The map is about the route: towers whose coverage comes within
+    `TOWER_REACH` x the route's span of its box set the extent; those within
+    `TOWER_DRAW_REACH` x the span are drawn (they may show at the edges).  A
+    regional tower list thousands of km wide does not shrink the route to a dot.
+    """
+    box = _route_box_m(scenario, waypoints_en, trajectory)
+    span = max(box[1] - box[0], box[3] - box[2], 1.0)
+    return _towers_near(scenario, box, TOWER_REACH * span), _towers_near(scenario, box, TOWER_DRAW_REACH * span)
+
+
+def map_extent_m(scenario, waypoints_en: np.ndarray, trajectory) -> tuple[float, float, float, float]:
+    """(east min, east max, north min, north max) [m] of the map: the route and the coverage of the towers near it."""
+    x0, x1, y0, y1 = _route_box_m(scenario, waypoints_en, trajectory)
+    for t in map_towers(scenario, waypoints_en, trajectory)[0]:
+        x0, x1 = min(x0, t.east_m - t.range_m), max(x1, t.east_m + t.range_m)
+        y0, y1 = min(y0, t.north_m - t.range_m), max(y1, t.north_m + t.range_m)
+    return x0, x1, y0, y1
 
 
 def figure_layout(map_aspect: float) -> str:
@@ -441,9 +473,10 @@ def draw_map(ax, scenario, waypoints_en: np.ndarray, trajectory) -> dict:
     x0, x1, y0, y1 = map_extent_m(scenario, wps, trajectory)
     span_m = max(x1 - x0, y1 - y0, 1.0)  # for the ellipse scale and the scale bar
 
-    # towers: coverage discs (light fill), a marker and the id
-    label_towers = len(scenario.towers) <= MAX_TOWER_LABELS
-    for i, t in enumerate(scenario.towers):
+    # towers (those near the route): coverage discs (light fill), a marker and the id
+    towers = map_towers(scenario, wps, trajectory)[1]
+    label_towers = len(towers) <= MAX_TOWER_LABELS
+    for i, t in enumerate(towers):
         ax.add_patch(
             Circle(
                 (t.east_m * km, t.north_m * km),
@@ -473,9 +506,9 @@ def draw_map(ax, scenario, waypoints_en: np.ndarray, trajectory) -> dict:
                 t.id, (t.east_m * km, t.north_m * km), xytext=(5, -11), textcoords="offset points",
                 fontsize=8, color=C_TOWER, zorder=4, path_effects=halo, gid=f"tower-label:{t.id}",
             )
-    if scenario.towers:
-        te = np.array([t.east_m for t in scenario.towers]) * km
-        tn = np.array([t.north_m for t in scenario.towers]) * km
+    if towers:
+        te = np.array([t.east_m for t in towers]) * km
+        tn = np.array([t.north_m for t in towers]) * km
         ax.plot(te, tn, linestyle="none", marker="^", markersize=6, color=C_TOWER, label="tower", gid="towers",
                 zorder=4)
 
@@ -487,7 +520,8 @@ def draw_map(ax, scenario, waypoints_en: np.ndarray, trajectory) -> dict:
     if len(wps):
         ax.plot(wps[:, 0] * km, wps[:, 1] * km, linestyle="none", marker="o", markersize=5,
                 markerfacecolor="white", markeredgecolor=C_PATH, markeredgewidth=1.3,
-                label=f"waypoints W1\u2013W{len(wps)}", gid="waypoints", zorder=5)
+                label="waypoint W1" if len(wps) == 1 else f"waypoints W1\u2013W{len(wps)}", gid="waypoints",
+                zorder=5)
         poly = np.vstack([s, wps, g])
         for k, (e, n) in enumerate(wps, start=1):
             # beside the path (along the normal of the turn's mean direction), alternating sides so
@@ -534,7 +568,11 @@ def draw_map(ax, scenario, waypoints_en: np.ndarray, trajectory) -> dict:
         ax.annotate(name, (p[0] * km, p[1] * km), xytext=(-12, dy), textcoords="offset points", fontsize=10,
                     fontweight="bold", zorder=8, path_effects=halo)
 
-    ax.margins(0.03)  # the limits follow the drawn data (discs, path, S, G), equal scale on both axes
+    # the limits: the map's extent (not every drawn disc), a small margin, equal scale on both axes
+    ax.ignore_existing_data_limits = True
+    ax.update_datalim([(x0 * km, y0 * km), (x1 * km, y1 * km)])
+    ax.margins(0.03)
+    ax.autoscale_view()
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("east [km]")
     ax.set_ylabel("north [km]")

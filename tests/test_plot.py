@@ -223,11 +223,12 @@ def test_sigma_panel_line_bound_and_coverage_spans(drawn, planned, scenario):
     assert any(t.startswith("straight line S\u2013G (max 154.8 m)") for t in legend)
 
 
-def test_map_legend_names_every_kind_of_element(drawn):
+def test_map_legend_names_every_kind_of_element(drawn, planned):
     legend = [t.get_text() for t in drawn.map_ax.get_legend().get_texts()]
     for entry in ("tower coverage", "tower", "straight line S\u2013G", "predicted path", "start S"):
         assert entry in legend
-    assert any(t.startswith("waypoints W1") for t in legend)
+    k = len(planned.waypoints_en)
+    assert ("waypoint W1" if k == 1 else f"waypoints W1\u2013W{k}") in legend
     assert any(t.startswith("goal G (ball r = 150 m)") for t in legend)
     assert by_gid(drawn.map_ax.artists, "scale-bar")  # the km scale bar
 
@@ -451,3 +452,19 @@ def test_more_flights_than_tracks_say_so_in_the_legend():
     plot.draw_monte_carlo(ax, tracks, np.zeros((40, 2)))
     labels = [ln.get_label() for ln in ax.lines if not ln.get_label().startswith("_")]
     assert "true tracks (first 5 of 40 flights)" in labels and "final true positions (40)" in labels
+
+
+def test_towers_far_from_the_route_do_not_shrink_the_map(scenario, planned):
+    import dataclasses
+
+    from mavplan.scenario import Tower
+
+    far = Tower(id="FAR", east_m=900_000.0, north_m=-400_000.0, range_m=5000.0)
+    edge = Tower(id="EDGE", east_m=32_000.0, north_m=9000.0, range_m=4000.0)  # its disc 4 km past G: near
+    sc = dataclasses.replace(scenario, towers=scenario.towers + (far, edge))
+    d = plot.route_figure(sc, planned.waypoints_en, planned.trajectory)
+    gids = {p.get_gid() for p in d.map_ax.patches}
+    assert "tower-disc:EDGE" in gids and "tower-disc:FAR" not in gids
+    x0, x1 = d.map_ax.get_xlim()
+    y0, y1 = d.map_ax.get_ylim()
+    assert x1 >= 36.0 and x1 - x0 < 80.0 and y1 - y0 < 80.0  # EDGE's disc shown, FAR is 900 km away
