@@ -61,7 +61,7 @@ towers:
 planner:
   objective: time
   method: pso
-  waypoints: 6
+  waypoints: 4                # either detour needs at most 4 (the fastest needs 1)
   particles: 64
   iterations: 200
   seed: 1
