@@ -44,6 +44,9 @@ MAX_POPS = 2_000_000
 DOMINANCE_TOL = 1e-9
 # the graph planner searches under bound * (1 - margin) for each margin
 MARGINS = (0.0, 0.05, 0.1, 0.2, 0.35)
+# the planners keep at most this many labels per node (the search is exact without a cap)
+PLANNER_LABELS_PER_NODE = 12
+PLANNER_MAX_POPS = 200_000
 
 
 @njit(cache=True, inline="always")
@@ -237,11 +240,19 @@ class GraphPlan:
 
 
 def graph_candidates(roadmap: Roadmap, bound_m: float, margins=MARGINS) -> list[Route]:
-    """Routes found under bound_m * (1 - m) for each margin m (duplicates removed)."""
+    """Routes found under bound_m * (1 - m) for each margin m (duplicates removed).
+
+    None at all when the certified lower bound already proves the bound infeasible.
+    """
+    from .bounds import lower_bound
+
+    if lower_bound(roadmap.params, bound_m).infeasible:
+        return []
     seen = set()
     out = []
     for m in margins:
-        r = search_route(roadmap, bound_m * (1.0 - m))
+        r = search_route(roadmap, bound_m * (1.0 - m), max_labels_per_node=PLANNER_LABELS_PER_NODE,
+                         max_pops=PLANNER_MAX_POPS)
         if r is None:
             break  # a tighter bound finds nothing either
         if r.nodes not in seen:

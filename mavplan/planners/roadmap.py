@@ -34,13 +34,15 @@ This is exact (the same covariance as stepping the filter, up to rounding)
 and composes without re-simulating: a route's covariance is the entry
 covariance pushed through its legs' elements.  Every leg stores the element
 from its start to a few *checkpoint* rows: the last row of each run of
-steps without fixes, the last row of each run with fixes, and the leg's
-last row.  On a straight run without fixes the position covariance is a
-matrix-convex (quadratic + cubic, PSD coefficients) function of the step
+steps without fixes, the last row of each run with fixes and every
+`FIX_RUN_STRIDE` rows inside it, and the leg's last row.  On a straight
+run without fixes the position covariance is a matrix-convex (quadratic + cubic, PSD coefficients) function of the step
 count, so its largest eigenvalue peaks at an end of the run: the checkpoint
-maxima are the exact maxima there.  Inside runs with fixes the filter
-contracts toward its steady state and the maximum is taken at the run's
-ends only (an approximation).
+maxima are the exact maxima there.  Inside runs with fixes sigma
+can rise too (one distant tower fixes the range well and the cross-range
+poorly), so it is checked every `FIX_RUN_STRIDE` rows there: a peak
+between two of those rows is missed by at most the rise over 10 s (an
+approximation of the edge model; the tests measure it).
 
 What is approximate (the real rollout decides feasibility, never this):
 the legs are straight polylines with instantaneous turns at the nodes,
@@ -66,6 +68,8 @@ S_NODE = 0
 G_NODE = 1
 MAX_NODES = 200_000
 MAX_LEG_STEPS = 5_000_000
+# inside a run of rows with fixes, sigma is checked every this many rows (and at the run's ends)
+FIX_RUN_STRIDE = 10
 
 _JIT = dict(cache=True, fastmath=False, error_model="numpy")
 
@@ -212,6 +216,7 @@ def _leg_kernel(e0, n0, e1, n1, n_steps, dt, qv, qw, towers, cand, info_scale):
     j_out = np.empty((n_steps, 3, 3))
     k_out = 0
     prev_fixed = -1  # run kind of the previous row: 1 fixes, 0 none
+    run_len = 0
     for k in range(1, n_steps + 1):
         # predict: A <- F A, C <- F C F' + Q (F = I + f02 e0 e2' + f12 e1 e2')
         for col in range(3):
@@ -262,6 +267,10 @@ def _leg_kernel(e0, n0, e1, n1, n_steps, dt, qv, qw, towers, cand, info_scale):
         if prev_fixed >= 0 and fixed != prev_fixed:
             # row k - 1 ended a run: keep its slot as a checkpoint
             k_out += 1
+            run_len = 0
+        elif fixed == 1 and run_len > 0 and run_len % FIX_RUN_STRIDE == 0:
+            k_out += 1  # inside a run with fixes: a checkpoint every FIX_RUN_STRIDE rows
+        run_len += 1
         rows[k_out] = k
         a_out[k_out] = a
         c_out[k_out] = cc
