@@ -1,0 +1,109 @@
+"""`mavplan batch`: plan and verify many scenarios, missions and a summary table out."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+EPILOG = """\
+examples:
+  mavplan batch missions/*.yaml --out out/batch --runs 1000 --seed 1
+  mavplan batch missions/*.yaml --out out/batch --workers 1            (in this process)
+  mavplan batch missions/*.yaml --out out/batch --scheduler tcp://10.0.0.5:8786 --json
+
+Every scenario is planned (its own planner.seed, as `mavplan plan` does) and
+each feasible plan is written as OUT/<name>.waypoints with
+OUT/<name>_trajectory.csv, read back and flown --runs times through the SITL
+stub's vehicle (as `mavplan verify OUT/<name>.waypoints --scenario ...`).
+OUT/summary.csv and OUT/summary.json hold one row per scenario: status (ok,
+infeasible, verify_failed, error), planned arrival and sigma vs bound,
+success rate, NEES, max true error, times and files.  A scenario that cannot
+be loaded or planned is an error row; the others go on.
+
+Work runs on a local cluster of processes (one per core) unless --scheduler
+names a Dask scheduler (pip install 'mavplan[cluster]').  The numbers are
+the same for the same --seed whatever the workers.
+
+exit codes: 0 all feasible and verified; 14 any verification below
+--min-success; else 4 any scenario infeasible; else the code of the first
+error row (2 bad scenario, ...).  Summary files are written in every case.
+"""
+
+
+def _workers(text: str) -> int:
+    from ..cluster import MAX_WORKERS
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not 1 <= value <= MAX_WORKERS:
+        raise argparse.ArgumentTypeError(f"must be 1..{MAX_WORKERS}, got {value}")
+    return value
+
+
+def add_cluster_options(p: argparse.ArgumentParser) -> None:
+    """--scheduler and --workers (shared with `mavplan verify`)."""
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on the Dask distributed scheduler at ADDRESS (tcp://host:8786; needs "
+                   "pip install 'mavplan[cluster]'); default: a local cluster of processes")
+    p.add_argument("--workers", type=_workers, default=None, metavar="N",
+                   help="processes of the local cluster (default: one per core; 1 = in this process)")
+
+
+def backend_from_args(args):
+    """The backend `--scheduler` / `--workers` ask for (a context manager)."""
+    from ..cluster import make_backend
+
+    return make_backend(getattr(args, "scheduler", None), getattr(args, "workers", None))
+
+
+def register(subparsers) -> None:
+    from . import add_common_options
+    from ..verify import DEFAULT_MIN_SUCCESS
+    from .verify_cmd import _fraction, _runs, _seed, add_drift_options
+
+    p = subparsers.add_parser(
+        "batch",
+        help="plan and Monte-Carlo-verify many scenarios; missions and a summary table (CSV, JSON)",
+        description="Plan every SCENARIO, write each feasible mission, fly it N times through the SITL "
+        "stub's vehicle and write OUT/summary.csv and OUT/summary.json.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("scenarios", nargs="+", metavar="SCENARIO.yaml", help="scenario files")
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for the missions and the summary")
+    p.add_argument("--runs", type=_runs, default=1000, metavar="N", help="flights per scenario (default 1000)")
+    p.add_argument("--seed", type=_seed, default=1, metavar="K", help="seed of the noise draws (default 1)")
+    p.add_argument("--min-success", type=_fraction, default=DEFAULT_MIN_SUCCESS, metavar="F",
+                   help=f"a verification fails below this success rate (default {DEFAULT_MIN_SUCCESS})")
+    add_drift_options(p)
+    add_cluster_options(p)
+    add_common_options(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from sitl_stub.vehicle import Drift
+
+    from ..batch import format_summary, output_stems, run_batch
+    from ..progress import progress_for
+
+    output_stems(args.scenarios)  # name clashes fail before a cluster starts
+    drift = Drift.from_user(args.gyro_bias_deg_per_s, args.wind_mps, args.wind_deg)
+    with backend_from_args(args) as backend, progress_for(args, "plan") as plan_bar, \
+            progress_for(args, "verify") as verify_bar:
+        summary = run_batch(args.scenarios, args.out, backend, runs=args.runs, seed=args.seed,
+                            min_success=args.min_success, drift=drift, plan_progress=plan_bar.update,
+                            verify_progress=lambda done, total: (plan_bar.close(), verify_bar.update(done, total)))
+    if args.json:
+        print(json.dumps(summary.as_dict(), indent=2, allow_nan=False))
+    elif not args.quiet:
+        print(format_summary(summary))
+    sys.stdout.flush()
+    code = summary.exit_code
+    if code and not args.quiet:
+        print(f"mavplan: batch: {sum(r.status != 'ok' for r in summary.rows)} of {len(summary.rows)} "
+              f"scenarios not ok (exit {code}); see {args.out}/summary.csv", file=sys.stderr)
+    return code
