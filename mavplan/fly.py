@@ -277,7 +277,8 @@ class FlightLink:
             if ended and end_seen_at is None:
                 end_seen_at = time.monotonic()
             # after the end, wait a moment for the last telemetry (GOAL_MISS, TRUE_ERR) to arrive
-            if end_seen_at is not None and (math.isfinite(s.arrival_error_m) or time.monotonic() - end_seen_at > 1.0):
+            arrival_known = all(math.isfinite(x) for x in (s.goal_miss_m, s.arrival_error_m, s.arrival_time_s))
+            if end_seen_at is not None and (arrival_known or time.monotonic() - end_seen_at > 1.0):
                 return
 
 

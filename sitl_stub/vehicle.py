@@ -241,13 +241,17 @@ def advance_segment(e, n, path_e, path_n, seg_len, accept_m, seg):
 
 @njit(**_JIT)
 def circle_turn_rate(e, n, psi, ce, cn, radius_m, clockwise, cfg):
-    """Turn rate [rad/s] that flies a circle of `radius_m` about (ce, cn) (carrot on the circle)."""
-    ang = math.atan2(n - cn, e - ce)
-    lead = cfg[C_CARROT] / radius_m
-    ang += -lead if clockwise else lead
-    tx = ce + radius_m * math.cos(ang)
-    ty = cn + radius_m * math.sin(ang)
-    u = cfg[C_GAIN] * wrap_pi_scalar(math.atan2(ty - n, tx - e) - psi)
+    """Turn rate [rad/s] that flies a circle of `radius_m` about (ce, cn).
+
+    Vector-field loiter: the desired course is the circle's tangent turned
+    towards the circle by ``atan(k (d - R))``, ``k = 4 / R`` (d: distance
+    from the centre); at ``d >> R`` it points at the centre.
+    """
+    d = math.sqrt((e - ce) ** 2 + (n - cn) ** 2)
+    gamma = math.atan2(n - cn, e - ce)
+    turn_in = math.pi / 2.0 + math.atan(4.0 * (d - radius_m) / radius_m)
+    psi_d = gamma - turn_in if clockwise else gamma + turn_in
+    u = cfg[C_GAIN] * wrap_pi_scalar(psi_d - psi)
     u_max = cfg[C_UMAX]
     if u > u_max:
         u = u_max

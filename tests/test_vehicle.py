@@ -1,0 +1,201 @@
+"""The stub's flying vehicle: noise draws, noise-free flight = the plan, filterpy EKF = compiled EKF."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from filterpy.kalman import ExtendedKalmanFilter
+from scipy import stats
+
+from mavplan.errors import ScenarioError
+from mavplan.mission import mission_items
+from mavplan.mission_item import MissionItem
+from mavplan.model.params import ModelParams
+from mavplan.model.rollout import rollout_trajectory
+from mavplan.scenario import load_scenario
+from sitl_stub import vehicle as V
+
+SCENARIO = "missions/two_towns.yaml"
+PLAN_WAYPOINTS = np.loadtxt("tests/data/vehicle/two_towns_waypoints.txt")  # fixed: planner changes do not move it
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario(SCENARIO)
+
+
+@pytest.fixture(scope="module")
+def params(scenario):
+    return ModelParams.from_scenario(scenario)
+
+
+def test_fixed_plan_is_feasible(params):
+    traj = rollout_trajectory(params, PLAN_WAYPOINTS)
+    assert traj.feasible and traj.max_sigma_m <= params.sigma_bound_m
+
+
+def test_normal_draws_are_standard_normal_and_pure():
+    key = np.uint64(0x1234_5678_9ABC_DEF0)
+    draws = np.array([V.normal_draw(key, c) for c in range(20000)])
+    assert stats.kstest(draws, "norm").pvalue > 1e-3
+    assert abs(draws.mean()) < 0.03 and abs(draws.std() - 1.0) < 0.03
+    again = np.array([V.normal_draw(key, c) for c in range(100)])
+    assert np.array_equal(draws[:100], again)  # a pure function of (key, counter)
+    other = np.array([V.normal_draw(np.uint64(0x1234_5678_9ABC_DEF1), c) for c in range(100)])
+    assert abs(np.corrcoef(draws[:100], other)[0, 1]) < 0.3
+
+
+def test_noise_free_flight_is_the_planned_trajectory(params):
+    """Drift off: truth = estimate = plan; on-board covariance = the planner's prediction."""
+    plan = V.flight_plan_from_waypoints(params, PLAN_WAYPOINTS)
+    model = V.FlightModel(params, plan, V.Drift(noise_scale=0.0))
+    rec = V.fly_record(model, key=7)
+    traj = rollout_trajectory(params, PLAN_WAYPOINTS)
+    assert rec.rec_f.shape[0] == traj.n_rows  # arrives at the same step
+    f = rec.rec_f
+    np.testing.assert_allclose(f[:, V.R_TRUE_E], traj.east_m, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(f[:, V.R_TRUE_N], traj.north_m, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(f[:, V.R_EST_E], f[:, V.R_TRUE_E], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(f[:, V.R_EST_N], f[:, V.R_TRUE_N], rtol=0, atol=1e-9)
+    scale = np.abs(traj.covariance).max()
+    np.testing.assert_allclose(rec.covariance, traj.covariance, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_array_equal(rec.rec_i[:, 2], traj.fixes)
+
+
+def test_noise_free_flight_of_the_mission_items(scenario, params):
+    """The mission (degE7 positions, loiter end) flies the plan to centimetres."""
+    items = mission_items(scenario, PLAN_WAYPOINTS)
+    plan = V.flight_plan_from_items(items, scenario)
+    np.testing.assert_allclose(plan.waypoints_en, PLAN_WAYPOINTS, atol=0.02)
+    model = V.FlightModel(params, plan, V.Drift(noise_scale=0.0))
+    rec = V.fly_record(model, key=7)
+    traj = rollout_trajectory(params, PLAN_WAYPOINTS)
+    n = min(rec.rec_f.shape[0], traj.n_rows)
+    d = np.hypot(rec.rec_f[:n, V.R_TRUE_E] - traj.east_m[:n], rec.rec_f[:n, V.R_TRUE_N] - traj.north_m[:n])
+    assert d.max() < 0.5
+    # loiter end: arrival on reaching the 120 m loiter circle, a couple of steps after the 150 m ball
+    assert 0 <= rec.rec_f.shape[0] - traj.n_rows <= 4
+
+
+def _fly_filterpy(model, key, max_steps=None):
+    sim = V.SimulatedFlight(model, key)
+    est, cov, truth = [sim.estimate], [sim.covariance], [sim.truth.copy()]
+    cap = model.params.max_steps if max_steps is None else max_steps
+    while not sim.arrived and sim.t < cap:
+        sim.step()
+        est.append(sim.estimate)
+        cov.append(sim.covariance)
+        truth.append(sim.truth.copy())
+    return sim, np.array(est), np.array(cov), np.array(truth)
+
+
+@pytest.mark.parametrize("drift", [V.Drift(), V.Drift.from_user(0.05, 4.0, 250.0)])
+def test_filterpy_ekf_equals_compiled_ekf(scenario, params, drift):
+    """Same flight, same draws: filterpy's EKF and the compiled one agree to 1e-9."""
+    plan = V.flight_plan_from_items(mission_items(scenario, PLAN_WAYPOINTS), scenario)
+    model = V.FlightModel(params, plan, drift)
+    key = 0xC0FFEE
+    sim, est, cov, truth = _fly_filterpy(model, key)
+    rec = V.fly_record(model, key)
+    assert est.shape[0] == rec.rec_f.shape[0]
+    assert sim.arrival_step == rec.out_i[V.O_ARRIVAL_STEP]
+    assert rec.rec_i[:, 2].sum() > 100  # fixes were taken
+    np.testing.assert_allclose(truth[:, :2], rec.rec_f[:, V.R_TRUE_E:V.R_TRUE_N + 1], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(est[:, :2], rec.rec_f[:, V.R_EST_E:V.R_EST_N + 1], rtol=1e-9, atol=1e-9 * 3e4)
+    np.testing.assert_allclose(est[:, 2], rec.rec_f[:, V.R_EST_PSI], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(cov, rec.covariance, rtol=0, atol=1e-9 * np.abs(cov).max())
+    assert math.isclose(sim.goal_miss_m, rec.out_f[V.O_GOAL_MISS], rel_tol=1e-9)
+
+
+def test_compiled_fix_update_equals_filterpy_joint_update():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        x = rng.normal(0, 1000, 3)
+        x[2] = rng.uniform(-math.pi, math.pi)
+        a = rng.normal(size=(3, 3))
+        P = a @ a.T * rng.uniform(1, 500) + np.eye(3)
+        te, tn = x[0] + rng.normal(0, 2000), x[1] + rng.normal(0, 2000)
+        z = np.array([rng.uniform(10, 4000), rng.uniform(-math.pi, math.pi)])
+        rs, bs = 15.0, math.radians(3.0)
+        ekf = ExtendedKalmanFilter(3, 2)
+        ekf.x, ekf.P = x.copy(), P.copy()
+        ekf.update(z, V._h_jacobian, V._hx, R=np.diag([rs**2, bs**2]), args=(te, tn), hx_args=(te, tn),
+                   residual=V._bearing_residual)
+        out = V.ekf_fix_update(x[0], x[1], x[2], P[0, 0], P[0, 1], P[0, 2], P[1, 1], P[1, 2], P[2, 2],
+                               te, tn, rs, bs, z[0], z[1])
+        np.testing.assert_allclose(out[:2], ekf.x[:2], rtol=1e-9, atol=1e-9)
+        assert abs(math.remainder(out[2] - ekf.x[2], 2 * math.pi)) < 1e-9
+        np.testing.assert_allclose(V._cov_from_sym(np.array(out[3:])), ekf.P, rtol=1e-9, atol=1e-9 * np.abs(P).max())
+
+
+def test_flight_plan_from_items_points_and_ends(scenario):
+    items = mission_items(scenario, PLAN_WAYPOINTS)
+    plan = V.flight_plan_from_items(items, scenario)
+    assert plan.takeoff_seq == 1  # the default mission has a takeoff at seq 1
+    assert list(plan.item_seq) == [-1, 2, 3, 4, 5, 6, 7, 8]
+    assert plan.end_kind == V.END_LOITER and plan.loiter_radius_m == 120.0
+    assert plan.accept_m[1] == scenario.guidance.switch_radius_m
+    assert plan.accept_m[-1] == 120.0  # on the loiter circle (inside the 150 m goal ball)
+    np.testing.assert_allclose(plan.goal_en, (scenario.goal_east_m, scenario.goal_north_m), atol=0.02)
+    for end, kind, radius in (("waypoint", V.END_WAYPOINT, scenario.goal_radius_m),
+                              ("land", V.END_LAND, scenario.goal_radius_m)):
+        sc = dataclasses.replace(scenario, mission=dataclasses.replace(scenario.mission, end=end))
+        p = V.flight_plan_from_items(mission_items(sc, PLAN_WAYPOINTS), sc)
+        assert p.end_kind == kind and p.accept_m[-1] == pytest.approx(radius)
+    with pytest.raises(ScenarioError, match="no navigation item"):
+        V.flight_plan_from_items([items[0], MissionItem(seq=1, frame=3, command=22)], scenario)
+
+
+def test_mission_ends_as_the_last_item_says(scenario, params):
+    plans = {}
+    for end in ("loiter", "land"):
+        sc = dataclasses.replace(scenario, mission=dataclasses.replace(scenario.mission, end=end))
+        plans[end] = V.flight_plan_from_items(mission_items(sc, PLAN_WAYPOINTS), sc)
+    # loiter: after arrival the vehicle circles G at the loiter radius
+    sim = V.SimulatedFlight(V.FlightModel(params, plans["loiter"]), 5)
+    while not sim.arrived:
+        sim.step()
+    radii = []
+    for _ in range(400):
+        sim.step()
+        radii.append(math.hypot(sim.estimate[0] - scenario.goal_east_m, sim.estimate[1] - scenario.goal_north_m))
+    assert sim.phase == V.PHASE_CIRCLING
+    assert 100.0 < np.median(radii[100:]) < 140.0 and max(radii[100:]) < scenario.goal_radius_m
+    # land: it stops where it believes G is
+    sim = V.SimulatedFlight(V.FlightModel(params, plans["land"]), 5)
+    while not sim.arrived:
+        sim.step()
+    landed_at = sim.truth.copy()
+    events = sim.step()
+    assert sim.phase == V.PHASE_LANDED and events == V.StepEvents()
+    np.testing.assert_array_equal(sim.truth, landed_at)
+
+
+def test_reached_points_in_order(scenario, params):
+    plan = V.flight_plan_from_items(mission_items(scenario, PLAN_WAYPOINTS), scenario)
+    sim = V.SimulatedFlight(V.FlightModel(params, plan), 11)
+    reached = list(sim.initial_events().reached_points)
+    while not sim.arrived:
+        reached += sim.step().reached_points
+    assert reached == list(range(1, plan.n_points))
+
+
+def test_drift_from_user_units():
+    d = V.Drift.from_user(gyro_bias_deg_per_s=0.1, wind_mps=5.0, wind_deg=270.0)  # wind FROM the west
+    assert d.wind_e_mps == pytest.approx(5.0) and d.wind_n_mps == pytest.approx(0.0, abs=1e-12)
+    assert d.gyro_bias_rad_s == pytest.approx(math.radians(0.1))
+    with pytest.raises(ScenarioError, match="wind-mps"):
+        V.Drift.from_user(wind_mps=-1.0)
+    with pytest.raises(ScenarioError, match="out of range"):
+        V.Drift(wind_e_mps=500.0)
+
+
+def test_wind_moves_the_truth_not_the_estimate(params):
+    plan = V.flight_plan_from_waypoints(params, np.zeros((0, 2)))
+    calm = V.fly_record(V.FlightModel(params, plan, V.Drift(noise_scale=0.0)), 1, max_steps=50)
+    windy = V.fly_record(V.FlightModel(params, plan, V.Drift(wind_n_mps=3.0, noise_scale=0.0)), 1, max_steps=50)
+    # same commanded path believed, truth pushed 3 m/s north until the fixes pull the estimate along
+    assert windy.rec_f[10, V.R_TRUE_N] - calm.rec_f[10, V.R_TRUE_N] > 25.0
