@@ -21,6 +21,7 @@ COMMAND_MODULES = (
     "convert_cmd",
     "plot_cmd",
     "verify_cmd",
+    "batch_cmd",
     "fly_cmd",
     "demo_cmd",
 )

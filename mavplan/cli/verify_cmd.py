@@ -1,4 +1,4 @@
-"""`mavplan verify`: Monte Carlo flights of a mission through the stub's vehicle, in process."""
+"""`mavplan verify`: Monte Carlo flights of a mission through the stub's vehicle (local cluster or Dask)."""
 
 from __future__ import annotations
 
@@ -18,7 +18,9 @@ scenario's noise model (plus the optional gyro bias and wind the planner did
 not know), takes tower fixes where its TRUE position is in range, estimates
 its position with the on-board EKF and steers on that estimate.  Success: the
 true position is inside the goal ball when the vehicle believes it arrived.
-The same --seed gives the same numbers whatever the number of cores.
+The same --seed gives the same numbers whatever the number of cores, and
+whether the flights run in process (--workers 1), on the local cluster of
+processes (the default) or on a Dask cluster (--scheduler tcp://host:8786).
 
 exit codes: 0 success rate >= --min-success, 14 below it, 2 bad input,
 3 malformed mission file, 4 (scenario given as MISSION) no feasible plan.
@@ -97,6 +99,9 @@ def register(subparsers) -> None:
     p.add_argument("--min-success", type=_fraction, default=DEFAULT_MIN_SUCCESS, metavar="F",
                    help=f"exit 14 when the success rate is below this (default {DEFAULT_MIN_SUCCESS})")
     add_drift_options(p)
+    from .batch_cmd import add_cluster_options
+
+    add_cluster_options(p)
     add_common_options(p)
     p.set_defaults(func=run)
 
@@ -128,13 +133,16 @@ def run(args) -> int:
     from sitl_stub.vehicle import Drift
 
     from ..progress import progress_for
-    from ..verify import check_success, format_report, run_verification, spec_from_mission
+    from ..verify import check_success, format_report, spec_from_mission
 
     scenario, items = load_mission_and_scenario(args.mission, args.scenario)
     drift = Drift.from_user(args.gyro_bias_deg_per_s, args.wind_mps, args.wind_deg)
     spec = spec_from_mission(scenario, items, drift)
-    with progress_for(args, "verify") as bar:
-        report = run_verification(spec, args.runs, args.seed, progress=bar.update)
+    from ..cluster import verify_on
+    from .batch_cmd import backend_from_args
+
+    with backend_from_args(args) as backend, progress_for(args, "verify") as bar:
+        report = verify_on(backend, spec, args.runs, args.seed, progress=bar.update)
     d = report.as_dict()
     d.update(mission=args.mission, scenario=scenario.source, min_success=args.min_success,
              passed=report.success_rate >= args.min_success,
