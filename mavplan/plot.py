@@ -1,6 +1,8 @@
 """Route figures: a planned (or loaded) path on a map, and sigma(t) against the bound.
 
-`route_figure` builds a `matplotlib.figure.Figure` with two panels:
+`route_figure` builds a `matplotlib.figure.Figure` (12 x 6 in, 120 dpi) with
+two panels, side by side, or stacked when the map is wide and flat (north
+span under `WIDE_MAP_ASPECT` x east span):
 
     map     east/north in km about the scenario origin, equal aspect, a km
             scale bar: tower coverage discs with their ids, S, G and the
@@ -8,11 +10,18 @@
             and its numbered waypoints W1..WK, and 1-sigma position error
             ellipses from the trajectory covariance every few minutes
             (magnified by a stated factor when they would be too small to
-            see); optionally Monte Carlo true tracks and their final cloud.
+            see); optionally Monte Carlo true tracks.  The extent is the
+            route and the coverage of the towers near it (`map_towers`).
     sigma   the predicted sigma(t) [m] against time [min], the bound as a
-            horizontal line, steps with tower fixes shaded (with the ids of
-            the towers in range), and the straight line's sigma(t) for
-            comparison.
+            horizontal line, what is over it shaded red, steps with tower
+            fixes shaded (with the ids of the towers in range), and the
+            straight line's sigma(t) for comparison.
+    final   (with Monte Carlo results only; the figure is then 15 in wide)
+            the flights' true positions at believed arrival, in metres
+            about G, with the goal ball and the share inside it.
+
+`monte_carlo_flights` flies the flights of ``mavplan verify`` again with
+every step recorded (same noise keys, same report) for that panel.
 
 The figure is built with ``Figure`` and ``FigureCanvasAgg`` only, never
 with pyplot, so nothing global changes and nothing opens a window.

@@ -283,6 +283,8 @@ def test_scenario_input_with_scenario_option_and_unknown_input_are_usage_errors(
     assert code == 2 and "--scenario is for mission-file input" in err
     code, _, err = run_cli(tmp_path / "m.geojson", "-o", tmp_path / "r.png")
     assert code == 2 and "cannot plot '.geojson'" in err
+    code, _, err = run_cli(tmp_path / "m.plan", "--scenario", SMALL, "--seed", "2", "-o", tmp_path / "r.png")
+    assert code == 2 and "--seed is the planner's seed" in err
 
 
 def test_mission_waypoints_skip_home_takeoff_end_and_points_at_s_or_g(scenario):
@@ -334,6 +336,16 @@ def test_json_parses_names_the_file_and_matches_the_summary(tmp_path):
     assert max_sigma == pytest.approx(d["max_sigma_m"], abs=0.005) and bound == d["bound_m"]
     assert f"{d['waypoints']} waypoints" in text and f"x{d['ellipse_scale']:g}" in text
     assert "1440x720 px" in text
+    # the coverage intervals are the runs of steps with fixes, and name the towers in range
+    sc = load_scenario(SMALL)
+    tr = plan_scenario(sc, seed=11).trajectory
+    runs = independent_runs(tr.fixes)
+    assert [(c["start_s"], c["end_s"]) for c in d["coverage_intervals"]] == [(tr.t_s[a], tr.t_s[b]) for a, b in runs]
+    for c, (a, b) in zip(d["coverage_intervals"], runs):
+        for tower in sc.towers:
+            dist = np.hypot(tr.east_m[a : b + 1] - tower.east_m, tr.north_m[a : b + 1] - tower.north_m)
+            assert (tower.id in c["towers"]) == bool(np.any((dist <= tower.range_m) & (dist >= 1.0)))
+    assert d["coverage_intervals"][0]["towers"] == ["TA"] and d["coverage_intervals"][-1]["towers"] == ["TB"]
 
 
 

@@ -102,7 +102,7 @@ def input_kind(path: str) -> str:
 
 def summary_dict(args, route, drawn, fmt: str, n_bytes: int, monte_carlo=None) -> dict:
     """The --json object (also the source of every number the human summary prints)."""
-    from ..plot import coverage_runs
+    from ..plot import coverage_runs, towers_in_range
 
     sc = route.scenario
     tr = route.trajectory
@@ -137,7 +137,12 @@ def summary_dict(args, route, drawn, fmt: str, n_bytes: int, monte_carlo=None) -
         "max_sigma_m": float(tr.max_sigma_m),
         "straight_line_max_sigma_m": float(st.max_sigma_m),
         "bound_m": sc.navigation.max_position_sigma_m,
-        "coverage_intervals": len(coverage_runs(tr.fixes)),
+        "coverage_intervals": [
+            {"start_s": float(tr.t_s[a]), "end_s": float(tr.t_s[b]),
+             "towers": towers_in_range(sc, tr.east_m[a : b + 1], tr.north_m[a : b + 1])}
+            for a, b in coverage_runs(tr.fixes)
+        ],
+        "waypoints_en": [{"east_m": float(e), "north_m": float(n)} for e, n in route.waypoints_en],
         "ellipse_scale": drawn.ellipse_scale,
         "ellipse_interval_s": drawn.ellipse_interval_s,
         "ellipses": drawn.ellipses,
@@ -162,7 +167,7 @@ def _size(d: dict) -> str:
     return f"{d['width_in']:g}x{d['height_in']:g} in"
 
 
-def format_summary(d: dict) -> str:
+def format_summary(d: dict, verbose: int = 0) -> str:
     verdict = "feasible" if d["feasible"] else "INFEASIBLE"
     extra = f" ({(d['time_ratio'] - 1.0) * 100.0:+.1f}%)" if d["time_ratio"] is not None else ""
     relation = "<=" if d["max_sigma_m"] <= d["bound_m"] else ">"
@@ -176,6 +181,12 @@ def format_summary(d: dict) -> str:
         f"  feasible            {'yes' if d['feasible'] else 'no'}",
         f"  ellipses            {d['ellipses']} 1-sigma{scale}, every {d['ellipse_interval_s'] / 60.0:g} min",
     ]
+    if verbose:
+        for i, w in enumerate(d["waypoints_en"], start=1):
+            lines.append(f"  W{i:<3d} east {w['east_m']:10.1f} m  north {w['north_m']:10.1f} m")
+        for c in d["coverage_intervals"]:
+            lines.append(f"  fixes {c['start_s'] / 60.0:6.1f} - {c['end_s'] / 60.0:6.1f} min  "
+                         f"from {', '.join(c['towers']) or '-'}")
     mc = d["monte_carlo"]
     if mc is not None:
         lines.append(
@@ -214,6 +225,9 @@ def run(args) -> int:
         route = route_from_plan(scenario, result)
         items = None
     else:
+        if args.seed is not None:
+            raise UsageError(f"--seed is the planner's seed and {args.input} is not planned; "
+                             "--verify-seed seeds the Monte Carlo flights")
         if not args.scenario:
             raise UsageError(
                 f"{args.input}: a mission file has no towers or noise model; "
@@ -243,6 +257,6 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(d, indent=2, allow_nan=False))
     elif not args.quiet:
-        print(format_summary(d))
+        print(format_summary(d, args.verbose))
     sys.stdout.flush()
     return 0
