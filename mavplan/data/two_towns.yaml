@@ -1,15 +1,18 @@
 # two_towns: the README's demo.  An emergency delivery at night from a
 # hospital in town A (start, 0/0) to town B, 25.6 km away (the paper's
 # scenario, Fig. 1).  Without GPS the aircraft dead-reckons on airspeed and
-# gyro; each town has a cellular macro cell, and three villages north of the
-# straight line have their own towers.  South of the line there is one more
-# village (V4) that does not help.
+# gyro; each town has a cellular macro cell, three villages north of the
+# straight line have their own towers, and one more village (V4) lies south.
 #
 # Why the straight line fails: it leaves town A's coverage 5 km out and does
 # not meet another tower for ~16 km; dead reckoning over that gap grows the
-# 1-sigma position error to ~155 m, far over the 60 m bound.  Flying ~2-3 km
-# north through the villages' coverage keeps sigma under ~50 m for a path
-# ~4% longer than the straight line.
+# 1-sigma position error to ~155 m, far over the 60 m bound.  There are two
+# ways round: north through the three villages (~4% longer, sigma <= ~50 m),
+# or south, just clipping the northern edge of V4's coverage to split the
+# gap in two (~2.6% longer, sigma just under the bound).  The time
+# objective finds the southern one; `objective: covariance` prefers the
+# northern one.  Both need the heading that the towers' fixes estimate: the
+# compass's 2 deg alone would drift 60 m in under 2 km.
 #
 # Numbers and where they come from:
 # - vehicle: small fixed-wing delivery UAV (Skywalker X8 / Zipline-class
@@ -58,7 +61,7 @@ towers:
 planner:
   objective: time
   method: pso
-  waypoints: 6
+  waypoints: 4                # either detour needs at most 4 (the fastest needs 1)
   particles: 64
   iterations: 200
   seed: 1
