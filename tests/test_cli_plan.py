@@ -236,3 +236,24 @@ def test_trajectory_csv_without_an_origin_has_the_model_columns_only():
     last = lines[-1].split(",")
     assert float(last[0]) == tr.t_s[-1] and int(last[5]) == tr.fixes[-1]
     assert float(last[4]) == pytest.approx(tr.sigma_m[-1], abs=1e-6)
+
+
+@pytest.mark.parametrize("bad", ["-1", "x", str(2**63)])
+def test_bad_seed_is_a_usage_error(capsys, bad):
+    with pytest.raises(SystemExit) as info:
+        main(["plan", TWO_TOWNS, f"--seed={bad}"])
+    assert info.value.code == 2
+    assert "--seed" in capsys.readouterr().err
+
+
+def test_a_path_that_never_arrives_is_reported_as_such(tmp_path, capsys):
+    text = pathlib.Path(ROOT / "missions" / "latlon.yaml").read_text()
+    text = text.replace("  waypoints: 6\n", "  waypoints: 2\n  iterations: 3\n  max_time_s: 60\n")
+    path = tmp_path / "short.yaml"
+    path.write_text(text)
+    code, out, err = run(capsys, path, "--json", "-o", tmp_path / "x.waypoints")
+    d = json.loads(out)
+    assert code == 4 and d["arrival_time_s"] is None and d["arrived"] is False and d["time_ratio"] is None
+    assert "never reaches the goal ball" in err and not (tmp_path / "x.waypoints").exists()
+    code, out, err = run(capsys, path)
+    assert code == 4 and re.search(r"arrival time\s+never", out)
