@@ -24,6 +24,7 @@ COMMAND_MODULES = (
     "batch_cmd",
     "fly_cmd",
     "demo_cmd",
+    "pareto_cmd",
 )
 
 
