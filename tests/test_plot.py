@@ -114,6 +114,11 @@ def test_svg_and_pdf_follow_the_extension_and_the_bytes_are_deterministic(drawn,
     assert plot.render_figure(again.figure, "svg") == svg.read_bytes()  # a new figure of the same route
 
 
+def test_missing_output_folder_is_a_file_error_before_planning(tmp_path):
+    code, out, err = run_cli(SMALL, "-o", tmp_path / "no" / "route.png", "--json")
+    assert code == 5 and out == "" and "folder" in err and "does not exist" in err
+
+
 @pytest.mark.parametrize("name", ["route.jpg", "route", "route.waypoints"])
 def test_bad_output_extension_is_refused_before_any_work(tmp_path, name):
     code, out, err = run_cli(SMALL, "-o", tmp_path / name)
@@ -334,7 +339,7 @@ def test_json_parses_names_the_file_and_matches_the_summary(tmp_path):
     max_sigma, bound = map(float, re.search(r"max sigma\s+([\d.]+) m <= bound ([\d.]+) m", text).groups())
     assert arrival == pytest.approx(d["arrival_time_s"], abs=0.05)
     assert max_sigma == pytest.approx(d["max_sigma_m"], abs=0.005) and bound == d["bound_m"]
-    assert f"{d['waypoints']} waypoints" in text and f"x{d['ellipse_scale']:g}" in text
+    assert re.search(rf"path with {d['waypoints']} waypoints? ", text) and f"x{d['ellipse_scale']:g}" in text
     assert "1440x720 px" in text
     # the coverage intervals are the runs of steps with fixes, and name the towers in range
     sc = load_scenario(SMALL)

@@ -8,7 +8,7 @@ import math
 import os
 import sys
 
-from ..errors import UsageError
+from ..errors import FileError, UsageError
 
 EPILOG = """\
 examples:
@@ -173,7 +173,8 @@ def format_summary(d: dict, verbose: int = 0) -> str:
     relation = "<=" if d["max_sigma_m"] <= d["bound_m"] else ">"
     scale = f" x{d['ellipse_scale']:g}" if d["ellipse_scale"] != 1.0 else ""
     lines = [
-        f"{d['name']}: {verdict} path with {d['waypoints']} waypoints ({d['source']})",
+        f"{d['name']}: {verdict} path with {d['waypoints']} waypoint{'' if d['waypoints'] == 1 else 's'} "
+        f"({d['source']})",
         f"  arrival time        {_seconds(d['arrival_time_s'])}{extra}",
         f"  straight-line time  {_seconds(d['straight_line_time_s'])}",
         f"  max sigma           {d['max_sigma_m']:.2f} m {relation} bound {d['bound_m']:.2f} m "
@@ -215,6 +216,9 @@ def run(args) -> int:
 
     require_matplotlib()  # refuse before any work
     fmt = figure_format(args.output)
+    folder = os.path.dirname(os.path.abspath(args.output))
+    if not os.path.isdir(folder):
+        raise FileError(f"{args.output}: cannot write: folder {folder} does not exist")
     kind = input_kind(args.input)
     if kind == "scenario":
         if args.scenario:
