@@ -168,6 +168,8 @@ def parse_scenario(text: str, source: str = "<scenario>") -> Scenario:
         where = f":{mark.line + 1}" if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise ScenarioError(f"{source}{where}: invalid YAML: {problem}") from None
+    except RecursionError:
+        raise ScenarioError(f"{source}: invalid YAML: nested too deeply") from None
     return scenario_from_dict(data, source=source)
 
 

@@ -164,6 +164,10 @@ def test_bad_yaml_names_the_line(tmp_path, capsys):
     assert "bad.yaml:" in msg
 
 
+def test_yaml_nested_too_deeply_is_bad_input_not_a_crash(tmp_path, capsys):
+    expect_rejected(tmp_path, capsys, "a: " + "[" * 3000 + "]" * 3000 + "\n", "invalid YAML: nested too deeply")
+
+
 def test_duplicate_yaml_key_is_an_error_not_a_silent_override(tmp_path, capsys):
     text = yaml.safe_dump(BASE, sort_keys=False).replace("speed_mps: 18", "speed_mps: 18\n  speed_mps: 30")
     expect_rejected(tmp_path, capsys, text, "duplicate key 'speed_mps'")
