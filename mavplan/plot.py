@@ -69,6 +69,7 @@ MAX_MC_TRACKS = 200  # Monte Carlo tracks drawn at most (the final cloud has eve
 MAX_MC_RUNS = 20_000  # flights a figure flies at most (each is recorded step by step)
 START_TOLERANCE_M = 1.0  # a mission waypoint this close to S or G is S or G itself
 HOME_TOLERANCE_M = 1000.0  # a mission's home farther than this from S: wrong --scenario
+MISSION_LOITERS = (17, 18, 19, 31)  # MAV_CMD_NAV_LOITER_UNLIM, _TURNS, _TIME, _TO_ALT: the mission ends there
 
 INSTALL_HINT = "mavplan plot needs matplotlib: pip install 'mavplan[plot]'"
 
@@ -157,15 +158,19 @@ def _matplotlib():
 def mission_waypoints_en(items, scenario, *, source: str = "<mission>") -> np.ndarray:
     """The waypoints W1..WK ((K, 2) east/north [m]) of a mission, for `scenario`.
 
-    Takes the NAV_WAYPOINT items in order, without the home item (seq 0 in
-    an ArduPilot list) and without any that sit on S or G (within
-    `START_TOLERANCE_M`: a mission ending with a waypoint at G).  Other
-    items (takeoff, loiter, land) are not waypoints of the planner's
-    polyline.  A home item farther than `HOME_TOLERANCE_M` from S, or a
-    waypoint in a local frame, raises `UsageError`.
+    Takes the NAV_WAYPOINT items in order up to the first loiter or land
+    (which ends the mission, as the vehicle flies it), without the home item
+    (seq 0 in an ArduPilot list) and without any that sit on S or G (within
+    `START_TOLERANCE_M`: a mission ending with a waypoint at G).  Takeoff
+    and DO_* items are not points of the planner's polyline.  A home item
+    farther than `HOME_TOLERANCE_M` from S, a mission whose last point is
+    outside the goal ball, or a waypoint in a local frame raises `UsageError`:
+    that is a mission for another scenario.
     """
     from .mission import is_home_item
-    from .mission_item import GLOBAL_FRAMES, MAV_CMD_NAV_WAYPOINT
+    from .mission_item import GLOBAL_FRAMES, MAV_CMD_NAV_LAND, MAV_CMD_NAV_WAYPOINT
+
+    ends = {MAV_CMD_NAV_LAND, *MISSION_LOITERS}
 
     items = list(items)
     origin = scenario.origin
@@ -181,19 +186,28 @@ def mission_waypoints_en(items, scenario, *, source: str = "<mission>") -> np.nd
             )
         items = items[1:]
     points = []
+    last = None
     for it in items:
-        if it.command != MAV_CMD_NAV_WAYPOINT:
+        if it.command != MAV_CMD_NAV_WAYPOINT and it.command not in ends:
             continue
         if it.frame not in GLOBAL_FRAMES:
             raise UsageError(
-                f"{source}: item {it.seq} is a waypoint in MAV_FRAME {it.frame}; "
+                f"{source}: item {it.seq} is a navigation item in MAV_FRAME {it.frame}; "
                 "mavplan plot draws missions in global (latitude/longitude) frames only"
             )
         e, n = origin.en_from_latlon(it.lat_deg, it.lon_deg)
-        p = np.array([e, n], dtype=float)
-        if np.hypot(*(p - start)) <= START_TOLERANCE_M or np.hypot(*(p - goal)) <= START_TOLERANCE_M:
+        last = np.array([e, n], dtype=float)
+        if it.command in ends:
+            break
+        if np.hypot(*(last - start)) <= START_TOLERANCE_M or np.hypot(*(last - goal)) <= START_TOLERANCE_M:
             continue
-        points.append(p)
+        points.append(last)
+    if last is not None and np.hypot(*(last - goal)) > scenario.goal_radius_m:
+        miss = float(np.hypot(*(last - goal)))
+        raise UsageError(
+            f"{source}: the mission ends {miss:.0f} m from the goal of scenario {scenario.source} (more than its "
+            f"{scenario.goal_radius_m:g} m radius); is --scenario the scenario this mission was planned for?"
+        )
     return np.array(points, dtype=float).reshape(-1, 2)
 
 

@@ -3,6 +3,7 @@ figure object (checked against the trajectory and the scenario, not against
 what the plot module computed), mission-file input, and the errors."""
 
 import contextlib
+import dataclasses
 import io
 import json
 import math
@@ -304,12 +305,26 @@ def test_mission_waypoints_skip_home_takeoff_end_and_points_at_s_or_g(scenario):
 
 def test_mission_for_another_place_or_in_a_local_frame_is_refused(scenario):
     items = mission_items(scenario, np.array([[3000.0, 2000.0]]))
-    far = [type(items[0])(**{**items[0].__dict__, "x": items[0].x + 10**6})] + items[1:]  # home 11 km north
+    far = [dataclasses.replace(items[0], x=items[0].x + 10**6)] + items[1:]  # home 11 km north
     with pytest.raises(UsageError, match=r"home is 11\.\d km from the start .*--scenario"):
         plot.mission_waypoints_en(far, scenario, source="x.waypoints")
     local = items[:2] + [MissionItem(seq=2, frame=MAV_FRAME_LOCAL_NED, command=MAV_CMD_NAV_WAYPOINT)]
     with pytest.raises(UsageError, match=r"x\.waypoints: item 2 .*MAV_FRAME 1"):
         plot.mission_waypoints_en(local, scenario, source="x.waypoints")
+    # a mission that ends 2 km short of G (the loiter moved) is for another goal
+    lat, lon = scenario.origin.latlon_from_en(22000.0, 9000.0)
+    short = items[:-1] + [dataclasses.replace(items[-1], x=deg_to_e7(float(lat)), y=deg_to_e7(float(lon)))]
+    with pytest.raises(UsageError, match=r"x\.waypoints: the mission ends 2000 m from the goal"):
+        plot.mission_waypoints_en(short, scenario, source="x.waypoints")
+
+
+def test_mission_points_after_the_loiter_are_not_flown(scenario):
+    wps = np.array([[3000.0, 2000.0]])
+    items = mission_items(scenario, wps)  # ..., W1, loiter at G
+    lat, lon = scenario.origin.latlon_from_en(5000.0, 5000.0)
+    after = MissionItem(seq=len(items), frame=3, command=MAV_CMD_NAV_WAYPOINT, x=deg_to_e7(float(lat)),
+                        y=deg_to_e7(float(lon)), z=120.0)
+    np.testing.assert_allclose(plot.mission_waypoints_en(items + [after], scenario), wps, atol=0.01)
 
 
 def test_infeasible_straight_line_mission_is_drawn_and_says_so(scenario):
@@ -472,8 +487,6 @@ def test_more_flights_than_tracks_say_so_in_the_legend():
 
 
 def test_towers_far_from_the_route_do_not_shrink_the_map(scenario, planned):
-    import dataclasses
-
     from mavplan.scenario import Tower
 
     far = Tower(id="FAR", east_m=900_000.0, north_m=-400_000.0, range_m=5000.0)
