@@ -63,7 +63,7 @@ def format_demo(r) -> str:
     items = max(f["total_items"] - 1, 0)
     lines = [
         f"mavplan demo: {p['name']} in {r.wall_s:.1f} s",
-        f"  plan     feasible, {p['waypoints']} waypoints, arrival {p['arrival_time_s']:.0f} s ({ratio:+.1f}% vs "
+        f"  plan     feasible, {p['waypoints']} waypoint{'' if p['waypoints'] == 1 else 's'}, arrival {p['arrival_time_s']:.0f} s ({ratio:+.1f}% vs "
         f"straight line), max sigma {p['max_sigma_m']:.1f} m <= bound {p['bound_m']:g} m",
         f"  upload   {u['items']} items to the SITL stub on udp 127.0.0.1:{r.port}, "
         f"{'verified by read-back' if u['verified'] else 'NOT verified'}",
