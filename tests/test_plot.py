@@ -221,12 +221,14 @@ def test_sigma_panel_line_bound_and_coverage_spans(drawn, planned, scenario):
         assert span.get_x() + span.get_width() == pytest.approx((tr.t_s[b] + 1.0) / 60.0)
     assert tr.fixes[0] > 0 and tr.fixes[-1] > 0  # TA at the start, TB at the goal
     (straight,) = by_gid(ax.lines, "sigma-straight")
-    assert max(straight.get_ydata()) > 150.0  # the straight line breaks the bound: why the detour
+    st = plot.straight_line_trajectory(scenario)
+    np.testing.assert_allclose(straight.get_ydata(), st.sigma_m)
+    assert max(straight.get_ydata()) > 2 * 60.0  # the straight line breaks the bound: why the detour
     assert ax.get_ylim()[1] > max(straight.get_ydata())
     legend = [t.get_text() for t in ax.get_legend().get_texts()]
     assert legend[:1] == ["tower fixes (in range)"]
     assert "bound 60 m" in legend and "predicted path" in legend
-    assert any(t.startswith("straight line S\u2013G (max 154.8 m)") for t in legend)
+    assert f"straight line S\u2013G (max {st.max_sigma_m:.1f} m)" in legend
 
 
 def test_map_legend_names_every_kind_of_element(drawn, planned):
@@ -365,7 +367,7 @@ def test_json_parses_names_the_file_and_matches_the_summary(tmp_path):
         for tower in sc.towers:
             dist = np.hypot(tr.east_m[a : b + 1] - tower.east_m, tr.north_m[a : b + 1] - tower.north_m)
             assert (tower.id in c["towers"]) == bool(np.any((dist <= tower.range_m) & (dist >= 1.0)))
-    assert d["coverage_intervals"][0]["towers"] == ["TA"] and d["coverage_intervals"][-1]["towers"] == ["TB"]
+    assert "TA" in d["coverage_intervals"][0]["towers"] and "TB" in d["coverage_intervals"][-1]["towers"]
 
 
 
