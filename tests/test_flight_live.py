@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import json
+import socket
+
 import numpy as np
 
-from mavplan.fly import check_outcome, fly_mission
+from mavplan.cli import main
+from mavplan.fly import FlightOutcome, check_outcome
 from mavplan.link.client import LinkOptions, MissionClient
 from mavplan.link.transport import MavlinkTransport
 from mavplan.mission import mission_items
@@ -18,7 +22,7 @@ SCENARIO = "missions/two_towns.yaml"
 PLAN_WAYPOINTS = np.loadtxt("tests/data/vehicle/two_towns_waypoints.txt")
 
 
-def test_live_flight_over_udp():
+def test_live_flight_over_udp(capsys):
     scenario = load_scenario(SCENARIO)
     items = mission_items(scenario, PLAN_WAYPOINTS)
     vehicle = FlyingVehicle(scenario, FlightOptions(speedup=1000.0, telemetry_hz=20.0, seed=3))
@@ -30,11 +34,16 @@ def test_live_flight_over_udp():
         report = MissionClient(transport, LinkOptions(heartbeat_timeout_s=5.0)).upload(items, verify=True)
         assert report.verified
         transport.close()
-        outcome = fly_mission(f"udpin:127.0.0.1:{port}", timeout_s=40.0, heartbeat_timeout_s=5.0)
+        # `mavplan fly` itself: arm, AUTO, MISSION_START, follow, report (--json)
+        code = main(["fly", "--connect", f"udpin:127.0.0.1:{port}", "--timeout-s", "40", "--goal-radius-m",
+                     str(scenario.goal_radius_m), "--json"])
         armed_in_auto = vehicle.armed and vehicle.mode == PLANE_MODE_AUTO
     finally:
         stub.stop()
         transport.close()
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    outcome = FlightOutcome(**{k: tuple(v) if isinstance(v, list) else v for k, v in json.loads(out).items()})
     assert stub.stats.internal_errors == 0
     assert armed_in_auto
     every_item = tuple(range(1, len(items)))  # takeoff, W1..W6, the loiter at G
@@ -50,3 +59,12 @@ def test_live_flight_over_udp():
     rec = fly_record(model, flight_key(3, 0))
     assert outcome.flight_time_s == rec.out_i[O_ARRIVAL_STEP] * model.params.dt_s
     assert abs(outcome.goal_miss_m - rec.out_f[O_GOAL_MISS]) < 1e-3  # float32 on the wire
+
+
+def test_fly_without_a_vehicle_is_no_heartbeat(capsys):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    code = main(["fly", "--connect", f"udpin:127.0.0.1:{port}", "--heartbeat-timeout-s", "0.5"])
+    err = capsys.readouterr().err
+    assert code == 10 and "no HEARTBEAT" in err and err.count("\n") == 1

@@ -100,3 +100,15 @@ def test_flies_to_the_end_and_reports(scenario):
     t = _telemetry(v)
     assert t["MISSION_CURRENT"].mission_state == 5 and t["MISSION_CURRENT"].seq == len(items) - 1
     assert t["NAMED_VALUE_FLOAT:GOAL_MISS"].value <= scenario.goal_radius_m
+
+
+def test_set_mode_message(scenario):
+    v = FlyingVehicle(scenario)
+    v.on_mission_changed(tuple(mission_items(scenario, PLAN_WAYPOINTS)))
+    v.armed = True
+    msg = M.MAVLink_set_mode_message(1, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PLANE_MODE_AUTO)
+    assert v.handle_message(msg, 0.0) == []
+    assert v.mode == PLANE_MODE_AUTO and v.flight is not None
+    other = M.MAVLink_set_mode_message(2, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0)
+    v.handle_message(other, 0.0)
+    assert v.mode == PLANE_MODE_AUTO  # for another system
