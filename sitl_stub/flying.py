@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from mavplan.errors import ScenarioError
 from mavplan.mission_item import MissionItem, deg_to_e7
 from mavplan.model.params import ModelParams
 
@@ -254,7 +255,7 @@ class FlyingVehicle:
     def _has_nav_items(self) -> bool:
         try:
             flight_plan_from_items(self.mission, self.scenario)
-        except Exception:  # no navigation item, or a non-global frame: nothing to fly
+        except (ScenarioError, ValueError):  # no navigation item, or a non-global frame: nothing to fly
             return False
         return True
 
@@ -269,7 +270,7 @@ class FlyingVehicle:
             return
         try:
             plan = flight_plan_from_items(self.mission, self.scenario)
-        except Exception as exc:
+        except (ScenarioError, ValueError) as exc:
             self._pending.append(("text", (M.MAV_SEVERITY_WARNING, f"No mission to fly: {exc}"[:50])))
             return
         model = FlightModel(self.params, plan, self.options.drift)

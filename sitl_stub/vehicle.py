@@ -560,8 +560,9 @@ def flight_plan_from_items(items: Sequence[MissionItem], scenario) -> FlightPlan
 
     S is the scenario's start (the vehicle launches there, airborne, on the
     start heading: NAV_TAKEOFF counts as reached at launch and is not a
-    point, the way ArduPlane climbs out on its current heading).  Seq 0 is
-    home, not a point.  Every NAV_WAYPOINT, loiter and NAV_LAND in a global
+    point, the way ArduPlane climbs out on its current heading).  A
+    NAV_WAYPOINT at seq 0 in an absolute-altitude frame is ArduPilot's home,
+    not a point (PX4 missions have no home item).  Every NAV_WAYPOINT, loiter and NAV_LAND in a global
     frame is a point, up to the first loiter or land, which ends the mission;
     other commands (DO_*, ...) are skipped.  The acceptance radius is param2,
     or ``guidance.switch_radius_m`` where param2 is 0.  At the last point
@@ -580,8 +581,8 @@ def flight_plan_from_items(items: Sequence[MissionItem], scenario) -> FlightPlan
     loiter_r = scenario.vehicle.min_turn_radius_m
     last_cmd = None
     for it in items:
-        if it.seq == 0:
-            continue  # home
+        if it.seq == 0 and it.command == CMD_WAYPOINT and it.frame in (0, 5):
+            continue  # ArduPilot's home at seq 0 (absolute altitude); a PX4 mission has none
         if it.command == CMD_TAKEOFF:
             if takeoff < 0 and len(seqs) == 1:
                 takeoff = it.seq

@@ -145,6 +145,10 @@ def test_flight_plan_from_items_points_and_ends(scenario):
         sc = dataclasses.replace(scenario, mission=dataclasses.replace(scenario.mission, end=end))
         p = V.flight_plan_from_items(mission_items(sc, PLAN_WAYPOINTS), sc)
         assert p.end_kind == kind and p.accept_m[-1] == pytest.approx(radius)
+    px4 = dataclasses.replace(scenario, mission=dataclasses.replace(scenario.mission, autopilot="px4"))
+    p = V.flight_plan_from_items(mission_items(px4, PLAN_WAYPOINTS), px4)
+    assert p.takeoff_seq == 0 and list(p.item_seq) == [-1, *range(1, 8)]  # no home item: seq 0 is the takeoff
+    np.testing.assert_allclose(p.path_e, plan.path_e) and np.testing.assert_allclose(p.path_n, plan.path_n)
     with pytest.raises(ScenarioError, match="no navigation item"):
         V.flight_plan_from_items([items[0], MissionItem(seq=1, frame=3, command=22)], scenario)
 
