@@ -48,6 +48,8 @@ from .model.params import ModelParams
 from .model.rollout import rollout_trajectory
 
 CHUNK_RUNS = 256
+SUB_BATCH_RUNS = 64  # flights flown at once inside a chunk (their NEES rows are kept until summed)
+MAX_FLIGHT_STEPS = 1_000_000  # 64 x 1e6 x 8 bytes = 512 MB of NEES rows at most
 MAX_RUNS = 10_000_000
 NEES_DOF = 2
 DEFAULT_MIN_SUCCESS = 0.95
@@ -109,16 +111,31 @@ def chunk_keys(seed: int, chunk_index: int, n_runs: int) -> np.ndarray:
 
 def run_chunk(spec: VerifySpec, seed: int, chunk_index: int, n_runs: int) -> ChunkResult:
     """Fly `n_runs` flights of chunk `chunk_index` (a pure function of its arguments)."""
-    from sitl_stub.vehicle import fly_batch
+    from sitl_stub.vehicle import N_OUT_F, N_OUT_I, fly_batch
 
     if not 0 <= n_runs <= MAX_RUNS:
         raise UsageError(f"n_runs must be 0..{MAX_RUNS}, got {n_runs}")
     if seed < 0 or chunk_index < 0:
         raise UsageError(f"seed and chunk_index must be >= 0, got {seed}, {chunk_index}")
-    out_f, out_i, nees = fly_batch(spec.model, chunk_keys(seed, chunk_index, n_runs))
-    valid = ~np.isnan(nees)
-    return ChunkResult(chunk_index=int(chunk_index), out_f=out_f, out_i=out_i,
-                       nees_sum=np.where(valid, nees, 0.0).sum(axis=0), nees_count=valid.sum(axis=0))
+    rows = spec.model.params.max_steps + 1
+    if rows > MAX_FLIGHT_STEPS:
+        raise UsageError(f"{spec.source}: flights of up to {rows - 1} steps are more than the {MAX_FLIGHT_STEPS} "
+                         "verify records; lower planner.max_time_s or raise navigation.dt_s")
+    keys = chunk_keys(seed, chunk_index, n_runs)
+    out_f, out_i = [], []
+    nees_sum = np.zeros(rows)
+    nees_count = np.zeros(rows, dtype=np.int64)
+    for start in range(0, n_runs, SUB_BATCH_RUNS):  # bounded memory; a fixed order, so sums are reproducible
+        f, i, nees = fly_batch(spec.model, keys[start:start + SUB_BATCH_RUNS])
+        valid = ~np.isnan(nees)
+        nees_sum += np.where(valid, nees, 0.0).sum(axis=0)
+        nees_count += valid.sum(axis=0)
+        out_f.append(f)
+        out_i.append(i)
+    return ChunkResult(chunk_index=int(chunk_index),
+                       out_f=np.concatenate(out_f) if out_f else np.zeros((0, N_OUT_F)),
+                       out_i=np.concatenate(out_i) if out_i else np.zeros((0, N_OUT_I), dtype=np.int64),
+                       nees_sum=nees_sum, nees_count=nees_count)
 
 
 def chunk_sizes(runs: int, chunk_runs: int = CHUNK_RUNS) -> list[int]:

@@ -293,7 +293,8 @@ def guidance_command(e, n, psi, phase, seg, path_e, path_n, seg_len, accept_m, c
 
 
 @njit(inline="always", **_JIT)
-def _scalar_update(xe, xn, xp, p00, p01, p02, p11, p12, p22, h0, h1, h2, r, y):
+def _scalar_update(p00, p01, p02, p11, p12, p22, h0, h1, h2, r, y):
+    """Scalar Kalman update with residual `y`: returns the state correction and the Joseph-updated P."""
     g0 = p00 * h0 + p01 * h1 + p02 * h2
     g1 = p01 * h0 + p11 * h1 + p12 * h2
     g2 = p02 * h0 + p12 * h1 + p22 * h2
@@ -324,10 +325,10 @@ def ekf_fix_update(xe, xn, xp, p00, p01, p02, p11, p12, p22, te, tn, range_sigma
     hb0 = dn / r2
     hb1 = -de / r2
     d0, d1, d2, p00, p01, p02, p11, p12, p22 = _scalar_update(
-        xe, xn, xp, p00, p01, p02, p11, p12, p22, hr0, hr1, 0.0, range_sigma * range_sigma, y_r)
+        p00, p01, p02, p11, p12, p22, hr0, hr1, 0.0, range_sigma * range_sigma, y_r)
     y_b -= hb0 * d0 + hb1 * d1 - d2
     e0, e1, e2, p00, p01, p02, p11, p12, p22 = _scalar_update(
-        xe, xn, xp, p00, p01, p02, p11, p12, p22, hb0, hb1, -1.0, bearing_sigma * bearing_sigma, y_b)
+        p00, p01, p02, p11, p12, p22, hb0, hb1, -1.0, bearing_sigma * bearing_sigma, y_b)
     return xe + d0 + e0, xn + d1 + e1, wrap_pi_scalar(xp + d2 + e2), p00, p01, p02, p11, p12, p22
 
 
