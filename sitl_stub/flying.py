@@ -6,7 +6,7 @@ mission:
 * commands (COMMAND_LONG, answered with COMMAND_ACK): MAV_CMD_COMPONENT_ARM_DISARM,
   MAV_CMD_MISSION_START (sets AUTO and starts the mission; a mission in
   progress resumes, as ArduPlane does with its default MIS_RESTART = 0; a
-  finished one starts again at the next launch),
+  finished one is flown again, from home),
   MAV_CMD_DO_SET_MODE; and the SET_MODE message.  Modes are ArduPlane's
   custom mode numbers: MANUAL (0) and AUTO (10) are flown; the others are
   answered MAV_RESULT_UNSUPPORTED.
