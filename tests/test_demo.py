@@ -25,7 +25,8 @@ def _running(pid: int) -> bool:
 
 
 def test_bundled_demo_scenario_is_missions_two_towns():
-    assert demo_scenario_path().read_bytes() == Path("missions/two_towns.yaml").read_bytes()
+    root = Path(__file__).resolve().parent.parent
+    assert demo_scenario_path().read_bytes() == (root / "missions" / "two_towns.yaml").read_bytes()
 
 
 def test_demo_end_to_end(tmp_path):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import socket
+from pathlib import Path
 
 import numpy as np
 
@@ -18,8 +19,9 @@ from sitl_stub import StubConfig, StubRunner
 from sitl_stub.flying import PLANE_MODE_AUTO, FlightOptions, FlyingVehicle, flight_key
 from sitl_stub.vehicle import O_ARRIVAL_STEP, O_GOAL_MISS, FlightModel, flight_plan_from_items, fly_record
 
-SCENARIO = "missions/two_towns.yaml"
-PLAN_WAYPOINTS = np.loadtxt("tests/data/vehicle/two_towns_waypoints.txt")
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIO = str(ROOT / "missions" / "two_towns.yaml")
+PLAN_WAYPOINTS = np.loadtxt(ROOT / "tests" / "data" / "vehicle" / "two_towns_waypoints.txt")
 
 
 def test_live_flight_over_udp(capsys):

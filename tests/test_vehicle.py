@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,8 +19,9 @@ from mavplan.model.rollout import rollout_trajectory
 from mavplan.scenario import load_scenario
 from sitl_stub import vehicle as V
 
-SCENARIO = "missions/two_towns.yaml"
-PLAN_WAYPOINTS = np.loadtxt("tests/data/vehicle/two_towns_waypoints.txt")  # fixed: planner changes do not move it
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIO = str(ROOT / "missions" / "two_towns.yaml")
+PLAN_WAYPOINTS = np.loadtxt(ROOT / "tests" / "data" / "vehicle" / "two_towns_waypoints.txt")  # fixed plan
 
 
 @pytest.fixture(scope="module")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
@@ -10,8 +12,9 @@ from mavplan.mission import mission_items
 from mavplan.scenario import load_scenario
 from sitl_stub.flying import FORCE_DISARM_MAGIC, PLANE_MODE_AUTO, FlightOptions, FlyingVehicle
 
-SCENARIO = "missions/two_towns.yaml"
-PLAN_WAYPOINTS = np.loadtxt("tests/data/vehicle/two_towns_waypoints.txt")
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIO = str(ROOT / "missions" / "two_towns.yaml")
+PLAN_WAYPOINTS = np.loadtxt(ROOT / "tests" / "data" / "vehicle" / "two_towns_waypoints.txt")
 
 
 class _Buf:

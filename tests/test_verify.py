@@ -7,6 +7,7 @@ import dataclasses
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -29,8 +30,9 @@ from mavplan.verify import (
 )
 from sitl_stub.vehicle import Drift
 
-SCENARIO = "missions/two_towns.yaml"
-PLAN_WAYPOINTS = np.loadtxt("tests/data/vehicle/two_towns_waypoints.txt")  # fixed: planner changes do not move it
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIO = str(ROOT / "missions" / "two_towns.yaml")
+PLAN_WAYPOINTS = np.loadtxt(ROOT / "tests" / "data" / "vehicle" / "two_towns_waypoints.txt")  # fixed plan
 
 RUNS = 300
 
