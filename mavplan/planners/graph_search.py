@@ -46,7 +46,8 @@ DOMINANCE_TOL = 1e-9
 MARGINS = (0.0, 0.05, 0.1, 0.2, 0.35)
 # the planners keep at most this many labels per node (the search is exact without a cap)
 PLANNER_LABELS_PER_NODE = 12
-PLANNER_MAX_POPS = 200_000
+PLANNER_MAX_POPS = 2_000_000
+PLANNER_NEIGHBOUR_DISCS = 10
 
 
 @njit(cache=True, inline="always")
@@ -107,7 +108,16 @@ def search_route(
     max_labels_per_node: int | None = None,
     max_pops: int = MAX_POPS,
 ) -> Route | None:
-    """Fastest route S -> G whose sigma stays <= bound_m at every checkpoint, or None."""
+    """Fastest route S -> G whose sigma stays <= bound_m at every checkpoint, or None.
+
+    Lazy label setting: a leg's time is known from its length, so the queue
+    holds *tentative* extensions ``(t + leg time + h, parent label, node)``;
+    the leg's covariance transfer is computed and pushed only when the
+    extension is popped, where the bound and dominance are checked.  The
+    pop order is that of the labels themselves (key ``t + h``), so the
+    first label materialised at G is the fastest, as in the eager search,
+    while legs that never come up are never simulated.
+    """
     params = roadmap.params
     if not bound_m > 0.0:
         raise ValueError("bound_m must be > 0")
@@ -123,42 +133,48 @@ def search_route(
     store = _LabelStore()
     store.add(S_NODE, 0.0, p0, sigma0, -1)
     at_node: dict[int, np.ndarray] = {S_NODE: np.array([0], dtype=np.int64)}
-    heap = [(h[S_NODE], 0.0, 0)]
+    heap: list = []
+    counter = 0
+
+    def expand(label: int, node: int, t: float) -> None:
+        nonlocal counter
+        nb = roadmap.neighbours[node]
+        tt = roadmap.neighbour_time_s[node]
+        keys = t + tt + h[nb]
+        for q in range(nb.shape[0]):
+            counter += 1
+            heapq.heappush(heap, (float(keys[q]), counter, label, int(nb[q]), float(t + tt[q])))
+
+    expand(0, S_NODE, 0.0)
     pops = 0
     while heap:
-        _, _, li = heapq.heappop(heap)
-        if not store.alive[li]:
-            continue
+        _, _, parent, nxt, t_new = heapq.heappop(heap)
         pops += 1
         if pops > max_pops:
             break
-        node = int(store.node[li])
-        if node == G_NODE:
-            return _route_of(roadmap, store, li, pops)
-        p_here = store.p[li].copy()
-        t_here = float(store.t[li])
-        s_here = float(store.sigma[li])
-        for nxt in roadmap.neighbours[node]:
-            nxt = int(nxt)
-            leg = roadmap.leg(node, nxt)
-            p_new, sig = leg.push(p_here)
-            max_sig = max(s_here, sig)
-            if max_sig > bound_m:
+        if not store.alive[parent]:
+            continue
+        node = int(store.node[parent])
+        leg = roadmap.leg(node, nxt)
+        p_new, sig = leg.push(store.p[parent], bound_m)
+        max_sig = max(float(store.sigma[parent]), sig)
+        if max_sig > bound_m:
+            continue
+        bucket = at_node.get(nxt)
+        if bucket is not None:
+            alive = _scan(t_new, p_new, bucket, store.t, store.p, store.alive, DOMINANCE_TOL)
+            if alive < 0:
                 continue
-            t_new = t_here + leg.time_s
-            bucket = at_node.get(nxt)
-            if bucket is not None:
-                alive = _scan(t_new, p_new, bucket, store.t, store.p, store.alive, DOMINANCE_TOL)
-                if alive < 0:
-                    continue
-                if max_labels_per_node is not None and alive >= max_labels_per_node:
-                    continue
-                bucket = bucket[store.alive[bucket]]
-            else:
-                bucket = np.zeros(0, dtype=np.int64)
-            k = store.add(nxt, t_new, p_new, max_sig, li)
-            at_node[nxt] = np.append(bucket, k)
-            heapq.heappush(heap, (t_new + h[nxt], t_new, k))
+            if max_labels_per_node is not None and alive >= max_labels_per_node:
+                continue
+            bucket = bucket[store.alive[bucket]]
+        else:
+            bucket = np.zeros(0, dtype=np.int64)
+        k = store.add(nxt, t_new, p_new, max_sig, parent)
+        at_node[nxt] = np.append(bucket, k)
+        if nxt == G_NODE:
+            return _route_of(roadmap, store, k, pops)
+        expand(k, nxt, t_new)
     return None
 
 
@@ -224,7 +240,7 @@ def default_roadmap(params: ModelParams, scenario) -> Roadmap:
 
     return build_roadmap(
         params, max_gap_m=admissible_gap_m(params, params.sigma_bound_m),
-        min_turn_radius_m=scenario.vehicle.min_turn_radius_m,
+        min_turn_radius_m=scenario.vehicle.min_turn_radius_m, max_neighbour_discs=PLANNER_NEIGHBOUR_DISCS,
     )
 
 

@@ -11,7 +11,8 @@ flown at cruise speed: ``n = ceil(L / (v dt))`` steps of ``ds = L / n``
 ``L / v``).  Legs into G stop at the goal ball (``L - goal_radius_m``),
 as arrival does in the model.  Candidate legs join nodes of the same tower,
 nodes of towers whose coverage gap (``|T_i - T_j| - r_i - r_j``) is at most
-`max_gap_m`, S and G to such towers, and S to G; legs shorter than
+`max_gap_m` (optionally only the `max_neighbour_discs` nearest of them),
+S and G to such towers, and S to G; legs shorter than
 `min_leg_m` (default 2 R_min) are left out, so that the carrot guidance
 (switch radius R_min) can fly every vertex as a real turn.
 
@@ -281,15 +282,54 @@ def _leg_kernel(e0, n0, e1, n1, n_steps, dt, qv, qw, towers, cand, info_scale):
 
 
 @njit(**_JIT)
-def push_through(p, a_cp, c_cp, j_cp):
-    """Covariance after the leg and its max sigma over the checkpoints; p (3, 3)."""
+def push_through(p, a_cp, c_cp, j_cp, bound_m=np.inf):
+    """Covariance after the leg and its max sigma over the checkpoints; p (3, 3).
+
+    Stops early (returning the sigma that broke it) once a checkpoint's
+    sigma exceeds `bound_m`; the covariance returned is then meaningless.
+    """
+    x = np.empty((3, 3))
+    xi = np.empty((3, 3))
+    m = np.empty((3, 3))
     max_sigma = 0.0
-    out = p
-    for k in range(a_cp.shape[0]):
-        out = apply_element(p, a_cp[k], c_cp[k], j_cp[k])
-        sig = position_sigma(out)
+    n_cp = a_cp.shape[0]
+    for k in range(n_cp):
+        jk = j_cp[k]
+        # X = I + J P, M = P X^-1
+        _mm3(jk, p, x)
+        for r in range(3):
+            x[r, r] += 1.0
+        _inv3_into(x, xi)
+        _mm3(p, xi, m)
+        ak = a_cp[k]
+        ck = c_cp[k]
+        if k < n_cp - 1:
+            # position block only: A[:2] M A[:2]' + C[:2, :2]
+            b00 = 0.0
+            b01 = 0.0
+            b10 = 0.0
+            b11 = 0.0
+            for r in range(3):
+                for c in range(3):
+                    mrc = m[r, c]
+                    b00 += ak[0, r] * mrc * ak[0, c]
+                    b01 += ak[0, r] * mrc * ak[1, c]
+                    b10 += ak[1, r] * mrc * ak[0, c]
+                    b11 += ak[1, r] * mrc * ak[1, c]
+            p00 = b00 + ck[0, 0]
+            p11 = b11 + ck[1, 1]
+            p01 = 0.5 * (b01 + b10) + ck[0, 1]
+            half_sum = 0.5 * (p00 + p11)
+            half_diff = 0.5 * (p00 - p11)
+            sig = math.sqrt(max(half_sum + math.sqrt(half_diff * half_diff + p01 * p01), 0.0))
+        else:
+            out = ak @ m @ ak.T + ck
+            out = 0.5 * (out + out.T)
+            sig = position_sigma(out)
         if sig > max_sigma:
             max_sigma = sig
+        if max_sigma > bound_m:
+            return p, max_sigma
     return out, max_sigma
 
 
@@ -312,9 +352,12 @@ class Leg:
     c: np.ndarray
     j: np.ndarray
 
-    def push(self, p: np.ndarray) -> tuple[np.ndarray, float]:
-        """(covariance at the leg's end, max sigma over its checkpoints) from entry covariance p."""
-        return push_through(p, self.a, self.c, self.j)
+    def push(self, p: np.ndarray, bound_m: float = math.inf) -> tuple[np.ndarray, float]:
+        """(covariance at the leg's end, max sigma over its checkpoints) from entry covariance p.
+
+        With `bound_m`, stops at the first checkpoint above it (the covariance is then not the end's).
+        """
+        return push_through(p, self.a, self.c, self.j, bound_m)
 
 
 @dataclass(eq=False)
@@ -322,7 +365,8 @@ class Roadmap:
     """Nodes and candidate legs of the belief roadmap (see the module doc).
 
     nodes_en (N, 2) [m]; node_tower (N,) tower index or -1; neighbours[i]:
-    candidate successors of node i (int array).  Leg transfers are computed
+    candidate successors of node i (int array), neighbour_time_s[i] their
+    legs' times (known from the geometry alone).  Leg transfers are computed
     on first use and cached (`leg`), so a search pays only for legs it flies.
     """
 
@@ -332,6 +376,7 @@ class Roadmap:
     neighbours: list
     min_leg_m: float
     max_gap_m: float
+    neighbour_time_s: list  # neighbour_time_s[i][q]: time of the leg i -> neighbours[i][q] [s]
     _legs: dict = field(default_factory=dict)
 
     @property
@@ -363,6 +408,12 @@ def initial_covariance(params: ModelParams) -> np.ndarray:
     return p0
 
 
+def leg_steps(params: ModelParams, length_m):
+    """Steps of a leg of `length_m` (already cut at the goal ball for legs into G): ceil(L / (v dt)), >= 1."""
+    step_m = params.speed_mps * params.dt_s
+    return np.maximum(1, np.ceil(np.asarray(length_m) / step_m - 1e-9)).astype(np.int64)[()]
+
+
 def leg_transfer(params: ModelParams, start_en, end_en, *, to_goal: bool = False) -> Leg:
     """The transfer of the straight leg start_en -> end_en (each (2,) [m])."""
     p0 = np.asarray(start_en, dtype=float)
@@ -375,8 +426,7 @@ def leg_transfer(params: ModelParams, start_en, end_en, *, to_goal: bool = False
         cut = max(0.0, length - params.goal_radius_m)
         p1 = p0 + (d / length) * cut if length > 0.0 else p0
         length = cut
-    step_m = params.speed_mps * params.dt_s
-    n_steps = max(1, math.ceil(length / step_m - 1e-9))
+    n_steps = leg_steps(params, length)
     if n_steps > MAX_LEG_STEPS:
         raise ValueError(f"leg of {length:.0f} m needs {n_steps} steps, more than {MAX_LEG_STEPS}")
     cand = _towers_near_segment(params.towers, p0, p1)
@@ -419,6 +469,7 @@ def build_roadmap(
     min_leg_m: float | None = None,
     min_turn_radius_m: float | None = None,
     centres: bool = True,
+    max_neighbour_discs: int | None = None,
 ) -> Roadmap:
     """The roadmap of `params` (see the module doc); `max_gap_m` limits legs between discs."""
     if ring_points < 0 or not 0.0 < ring_fraction <= 1.0:
@@ -447,6 +498,14 @@ def build_roadmap(
     disc = np.where(node_tower >= 0, node_tower + 2, np.arange(nodes.shape[0]).clip(max=1))
     disc[0], disc[1] = 0, 1
     near = gaps <= max_gap_m
+    if max_neighbour_discs is not None and near.shape[0] > 2:
+        # keep, for each disc, only its nearest `max_neighbour_discs` tower discs (and S, G if near)
+        order = np.argsort(np.where(near, gaps, np.inf)[:, 2:], axis=1, kind="stable")[:, :max_neighbour_discs] + 2
+        keep = np.zeros_like(near)
+        np.put_along_axis(keep, order, True, axis=1)
+        keep[:, :2] = True
+        keep[:2, :] = True
+        near &= keep | keep.T
     np.fill_diagonal(near, True)
     dist = np.hypot(nodes[:, None, 0] - nodes[None, :, 0], nodes[:, None, 1] - nodes[None, :, 1])
     allowed = near[disc[:, None], disc[None, :]] & (dist >= min_leg)
@@ -456,4 +515,7 @@ def build_roadmap(
     allowed[S_NODE, G_NODE] = True  # the straight line is always a candidate
     np.fill_diagonal(allowed, False)
     neighbours = [np.flatnonzero(allowed[i]).astype(np.int64) for i in range(nodes.shape[0])]
-    return Roadmap(params, nodes, node_tower, neighbours, min_leg, float(max_gap_m))
+    lengths = dist.copy()
+    lengths[:, G_NODE] = np.maximum(0.0, dist[:, G_NODE] - params.goal_radius_m)
+    times = [leg_steps(params, lengths[i, nb]) * params.dt_s for i, nb in enumerate(neighbours)]
+    return Roadmap(params, nodes, node_tower, neighbours, min_leg, float(max_gap_m), times)
