@@ -152,7 +152,8 @@ class SerialBackend(_ContextMixin):
 class ProcessPoolBackend(_ContextMixin):
     """`workers` local processes (started on first use, kept until `close`)."""
 
-    def __init__(self, workers: int, *, threads: int | None = None, retries: int = DEFAULT_RETRIES):
+    def __init__(self, workers: int, *, threads: int | None = None, retries: int = DEFAULT_RETRIES,
+                 timeout_s: float | None = None):
         if not 1 <= workers <= MAX_WORKERS:
             raise UsageError(f"--workers must be 1..{MAX_WORKERS}, got {workers}")
         if retries < 0:
@@ -160,6 +161,7 @@ class ProcessPoolBackend(_ContextMixin):
         self.workers = int(workers)
         self.threads = threads_per_worker(self.workers) if threads is None else max(1, int(threads))
         self.retries = int(retries)
+        self.timeout_s = timeout_s  # for one `map`; None: no limit (a Monte Carlo may run for hours)
         self.restarts = 0  # pools rebuilt after a worker died (for tests and logs)
         self.description = f"local pool of {self.workers} processes x {self.threads} numba threads"
         self._pool = None
@@ -173,10 +175,16 @@ class ProcessPoolBackend(_ContextMixin):
                                              mp_context=multiprocessing.get_context("spawn"))
         return self._pool
 
-    def _drop_pool(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
+    def _drop_pool(self, kill: bool = False) -> None:
+        """Shut the pool down; `kill` terminates the workers first (timeout, Ctrl-C: tasks still running)."""
+        pool, self._pool = self._pool, None
+        if pool is None:
+            return
+        if kill:  # concurrent.futures has no public way to stop running tasks before Python 3.14
+            processes = getattr(pool, "_processes", None) or {}
+            for process in list(processes.values()):
+                process.terminate()
+        pool.shutdown(wait=not kill, cancel_futures=True)
 
     def map(self, fn, tasks, *, weights=None, progress=None) -> list:
         from concurrent.futures import FIRST_COMPLETED, wait
@@ -185,6 +193,7 @@ class ProcessPoolBackend(_ContextMixin):
         if len(tasks) == 1 and self._pool is None:  # a pool would only add its start-up
             return SerialBackend().map(fn, tasks, weights=weights, progress=progress)
         tally = _Tally(_check_tasks(tasks, weights), progress)
+        deadline = None if self.timeout_s is None else time.monotonic() + self.timeout_s
         missing = object()
         results: list = [missing] * len(tasks)
         for attempt in range(self.retries + 1):
@@ -199,7 +208,12 @@ class ProcessPoolBackend(_ContextMixin):
             broken = not futures
             not_done = set(futures)
             while not_done and not broken:
-                done, not_done = wait(not_done, return_when=FIRST_COMPLETED)
+                left = None if deadline is None else max(0.0, deadline - time.monotonic())
+                done, not_done = wait(not_done, timeout=left, return_when=FIRST_COMPLETED)
+                if not done:
+                    self._drop_pool(kill=True)
+                    raise MavplanError(f"the local pool did not finish {len(tasks)} tasks within "
+                                       f"{self.timeout_s:g} s")
                 for future in done:
                     index = futures[future]
                     try:
@@ -208,7 +222,7 @@ class ProcessPoolBackend(_ContextMixin):
                         broken = True
                         continue
                     except BaseException:
-                        self._drop_pool()
+                        self._drop_pool(kill=True)
                         raise
                     if results[index] is not missing:  # cannot happen: one future per missing index
                         raise RuntimeError(f"task {index} returned twice")
@@ -231,7 +245,7 @@ class DaskBackend(_ContextMixin):
     """Tasks on the Dask distributed scheduler at `address` (``tcp://host:port``)."""
 
     def __init__(self, address: str, *, retries: int = DEFAULT_RETRIES, threads_per_task: int = 1,
-                 connect_timeout_s: float = CONNECT_TIMEOUT_S):
+                 connect_timeout_s: float = CONNECT_TIMEOUT_S, timeout_s: float | None = None):
         if not isinstance(address, str) or not address.strip() or len(address) > 512:
             raise UsageError(f"--scheduler: expected an address like tcp://127.0.0.1:8786, got {address!r}")
         try:
@@ -242,6 +256,7 @@ class DaskBackend(_ContextMixin):
         self.address = address.strip()
         self.retries = int(retries)
         self.threads_per_task = int(threads_per_task)
+        self.timeout_s = timeout_s  # for one `map`; None: no limit
         try:
             self._client = distributed.Client(self.address, timeout=connect_timeout_s, set_as_default=False)
         except (OSError, TimeoutError, ValueError) as exc:
@@ -282,7 +297,7 @@ class DaskBackend(_ContextMixin):
             futures.append(future)
             index_of.setdefault(future.key, []).append(index)
         try:
-            for future in distributed.as_completed(futures, loop=client.loop):
+            for future in distributed.as_completed(futures, loop=client.loop, timeout=self.timeout_s):
                 if future.status == "error":
                     break  # gather below raises the task's own exception
                 for index in index_of.get(future.key, ()):
@@ -293,6 +308,8 @@ class DaskBackend(_ContextMixin):
             return client.gather(futures)
         except distributed.KilledWorker as exc:
             raise MavplanError(f"Dask gave up on a task after its workers died repeatedly: {exc}") from None
+        except TimeoutError:
+            raise MavplanError(f"the Dask cluster did not finish {len(tasks)} tasks within {self.timeout_s:g} s") from None
         finally:
             client.cancel(futures + list(shared.values()))
 
@@ -312,8 +329,8 @@ def _is_plain(value: Any) -> bool:
     return value is None or isinstance(value, (bool, int, float, str, bytes))
 
 
-def make_backend(scheduler: str | None = None, workers: int | None = None, *,
-                 retries: int = DEFAULT_RETRIES) -> SerialBackend | ProcessPoolBackend | DaskBackend:
+def make_backend(scheduler: str | None = None, workers: int | None = None, *, retries: int = DEFAULT_RETRIES,
+                 timeout_s: float | None = None) -> SerialBackend | ProcessPoolBackend | DaskBackend:
     """The backend the CLI means: Dask at `scheduler`; else `workers` local processes.
 
     `workers` None means one per core; 1 runs in this process (a pool of one
@@ -324,13 +341,13 @@ def make_backend(scheduler: str | None = None, workers: int | None = None, *,
         if workers is not None:
             raise UsageError("--workers is for the local cluster; with --scheduler the Dask cluster's "
                              "workers are used (start more with `dask worker ADDRESS`)")
-        return DaskBackend(scheduler, retries=retries)
+        return DaskBackend(scheduler, retries=retries, timeout_s=timeout_s)
     n = available_cores() if workers is None else int(workers)
     if not 1 <= n <= MAX_WORKERS:
         raise UsageError(f"--workers must be 1..{MAX_WORKERS}, got {n}")
     if n == 1:
         return SerialBackend()
-    return ProcessPoolBackend(n, retries=retries)
+    return ProcessPoolBackend(n, retries=retries, timeout_s=timeout_s)
 
 
 # ----------------------------------------------------------- Monte Carlo

@@ -34,6 +34,7 @@ RUNS = 600
 CHUNK_RUNS = 128  # 5 chunks, the last one short
 SEED = 7
 KILLED_CHUNK = 2
+TIMEOUT_S = 120.0  # a hang fails the test instead of the CI run
 
 
 def _numbers(report) -> dict:
@@ -117,7 +118,7 @@ def test_serial_backend_equals_run_verification(spec, reference):
 
 
 def test_local_pool_default_same_numbers_and_survives_a_killed_worker(spec, reference, tmp_path):
-    with make_backend() as backend:  # the CLI default: a local pool, one process per core
+    with make_backend(timeout_s=TIMEOUT_S) as backend:  # the CLI default: a local pool, one process per core
         if isinstance(backend, SerialBackend):
             pytest.skip("one core: the default runs in process")
         assert _numbers(verify_on(backend, spec, RUNS, SEED, chunk_runs=CHUNK_RUNS)) == reference
@@ -131,15 +132,25 @@ def test_local_pool_default_same_numbers_and_survives_a_killed_worker(spec, refe
 
 
 def test_local_pool_task_error_propagates(spec):
-    with ProcessPoolBackend(2) as backend:
+    with ProcessPoolBackend(2, timeout_s=TIMEOUT_S) as backend:
         with pytest.raises(UsageError, match="n_runs must be"):
             backend.map(timed_chunk, [(spec, SEED, 0, 2), (spec, SEED, 1, -1)])
 
 
 def test_local_pool_gives_up_after_its_retries(spec, tmp_path):
-    with ProcessPoolBackend(2, retries=0) as backend:
+    with ProcessPoolBackend(2, retries=0, timeout_s=TIMEOUT_S) as backend:
         with pytest.raises(MavplanError, match="tasks lost: worker processes died in all 1 attempts"):
             backend.map(kill_once, [(str(tmp_path), *t) for t in _tasks(spec)])
+
+
+def test_local_pool_timeout_stops_running_tasks():
+    import time
+
+    start = time.monotonic()
+    with ProcessPoolBackend(2, timeout_s=1.0) as backend:
+        with pytest.raises(MavplanError, match="did not finish 2 tasks within 1 s"):
+            backend.map(time.sleep, [(60,), (60,)])
+    assert time.monotonic() - start < 30  # the sleeping workers were stopped, not waited for
 
 
 # ---------------------------------------------------------------- Dask
@@ -157,7 +168,7 @@ def dask_cluster():
 
 
 def test_dask_local_cluster_same_numbers_as_in_process(dask_cluster, spec, reference):
-    with DaskBackend(dask_cluster.scheduler_address) as backend:
+    with DaskBackend(dask_cluster.scheduler_address, timeout_s=TIMEOUT_S) as backend:
         assert backend.workers == 2
         progress = []
         report = verify_on(backend, spec, RUNS, SEED, chunk_runs=CHUNK_RUNS,
@@ -167,14 +178,14 @@ def test_dask_local_cluster_same_numbers_as_in_process(dask_cluster, spec, refer
 
 
 def test_dask_killed_worker_loses_and_duplicates_nothing(dask_cluster, spec, reference, tmp_path):
-    with DaskBackend(dask_cluster.scheduler_address) as backend:
+    with DaskBackend(dask_cluster.scheduler_address, timeout_s=TIMEOUT_S) as backend:
         outcomes = backend.map(kill_once, [(str(tmp_path), *t) for t in _tasks(spec)])
     assert (tmp_path / f"killed-{KILLED_CHUNK}").exists()  # a worker died running it, the retry ran it
     assert _reduced(spec, outcomes) == reference
 
 
 def test_dask_task_error_reaches_the_caller(dask_cluster, spec):
-    with DaskBackend(dask_cluster.scheduler_address, retries=0) as backend:
+    with DaskBackend(dask_cluster.scheduler_address, retries=0, timeout_s=TIMEOUT_S) as backend:
         with pytest.raises(UsageError, match="n_runs must be"):
             backend.map(timed_chunk, [(spec, SEED, 0, 2), (spec, SEED, 1, -1)])
 
