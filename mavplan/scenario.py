@@ -89,6 +89,7 @@ class Planner:
     seed: int = 1
     sigma_weight: float = 0.5  # objective "weighted": 0 = pure time, 1 = pure sigma
     max_time_s: float | None = None  # None: 4 x straight-line time
+    coverage_margin_m: float = 0.0  # plan on fixes only this far inside each tower's range
 
 
 @dataclass(frozen=True)
@@ -263,6 +264,7 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
         seed=p.integer("seed", default=1, ge=0, le=2**63 - 1),
         sigma_weight=p.number("sigma_weight", default=0.5, ge=0.0, le=1.0),
         max_time_s=p.number("max_time_s", default=None, gt=0.0, le=10 * 86_400.0),
+        coverage_margin_m=p.number("coverage_margin_m", default=0.0, ge=0.0, le=1_000_000.0),
     )
     p.finish()
 

@@ -73,7 +73,7 @@ def spec_from_mission(scenario, items: Sequence[MissionItem], drift=None) -> Ver
     """The spec for flying `items` (a mission) in `scenario`'s world, with optional `drift`."""
     from sitl_stub.vehicle import Drift, FlightModel, flight_plan_from_items
 
-    params = ModelParams.from_scenario(scenario)
+    params = ModelParams.from_scenario(scenario, coverage_margin_m=0.0)  # the world: towers reach their full range
     plan = flight_plan_from_items(items, scenario)
     ge, gn = plan.goal_en
     miss = math.hypot(ge - scenario.goal_east_m, gn - scenario.goal_north_m)
@@ -81,7 +81,7 @@ def spec_from_mission(scenario, items: Sequence[MissionItem], drift=None) -> Ver
         raise UsageError(f"the mission ends {miss:.0f} m from {scenario.source}'s goal (more than its "
                          f"{scenario.goal_radius_m:g} m radius): is it the mission of this scenario?")
     model = FlightModel(params, plan, drift if drift is not None else Drift())
-    planned = rollout_trajectory(params, plan.waypoints_en)
+    planned = rollout_trajectory(ModelParams.from_scenario(scenario), plan.waypoints_en)  # what the planner promised
     return VerifySpec(model=model, bound_m=params.sigma_bound_m, goal_radius_m=params.goal_radius_m,
                       planned_max_sigma_m=float(planned.max_sigma_m), planned_arrival_time_s=float(planned.arrival_time_s),
                       source=scenario.source)

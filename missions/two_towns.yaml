@@ -65,3 +65,10 @@ planner:
   particles: 64
   iterations: 200
   seed: 1
+  # Plan on fixes only 200 m inside each tower's range (~3.3 x the 60 m
+  # bound): a vehicle that drifts off the line must still get the fixes the
+  # plan counts on.  Monte Carlo (mavplan verify, 500 flights): with 0 m,
+  # 39% of flights see their on-board sigma go over the bound (up to 157 m)
+  # because the plan grazes V4's coverage edge; with 200 m none do, for
+  # 7 s (0.5%) more flight time.
+  coverage_margin_m: 200

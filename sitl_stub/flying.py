@@ -100,7 +100,7 @@ class FlyingVehicle:
     def __init__(self, scenario, options: FlightOptions | None = None) -> None:
         self.scenario = scenario
         self.options = options or FlightOptions()
-        self.params = ModelParams.from_scenario(scenario)
+        self.params = ModelParams.from_scenario(scenario, coverage_margin_m=0.0)  # towers reach their full range
         lat, lon = scenario.origin.latlon_from_en(scenario.start_east_m, scenario.start_north_m)
         home_alt = scenario.mission.home_altitude_m
         self.home_lat_deg = float(lat)

@@ -93,7 +93,10 @@ def test_mission_file_holds_the_planned_waypoints(two_towns_run):
 
 
 def _fixes_and_ekf(rows, sc):
-    """Recompute fixes and sigma from the CSV alone (MODEL.md's F, Q, H, R; Joseph update)."""
+    """Recompute fixes and sigma from the CSV alone (MODEL.md's F, Q, H, R; Joseph update).
+
+    The plan counts on fixes only `planner.coverage_margin_m` inside each tower's range.
+    """
     nav = sc.navigation
     v, dt = sc.vehicle.speed_mps, nav.dt_s
     qv, qw = nav.speed_noise_m_per_sqrt_s**2, math.radians(nav.gyro_noise_deg_per_sqrt_s) ** 2
@@ -112,7 +115,7 @@ def _fixes_and_ekf(rows, sc):
         for tw in sc.towers:
             de, dn = tw.east_m - e, tw.north_m - n
             r = math.hypot(de, dn)
-            if 1.0 <= r <= tw.range_m:
+            if 1.0 <= r <= tw.range_m - sc.planner.coverage_margin_m:
                 H = np.array([[-de / r, -dn / r, 0.0], [dn / r**2, -de / r**2, -1.0]])
                 R = np.diag([tw.range_sigma_m**2, math.radians(tw.bearing_sigma_deg) ** 2])
                 K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)

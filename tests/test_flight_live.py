@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import json
 import socket
-from pathlib import Path
 
-import numpy as np
 
 from mavplan.cli import main
 from mavplan.fly import FlightOutcome, check_outcome
@@ -14,18 +12,15 @@ from mavplan.link.client import LinkOptions, MissionClient
 from mavplan.link.transport import MavlinkTransport
 from mavplan.mission import mission_items
 from mavplan.model.params import ModelParams
-from mavplan.scenario import load_scenario
 from sitl_stub import StubConfig, StubRunner
 from sitl_stub.flying import PLANE_MODE_AUTO, FlightOptions, FlyingVehicle, flight_key
 from sitl_stub.vehicle import O_ARRIVAL_STEP, O_GOAL_MISS, FlightModel, flight_plan_from_items, fly_record
 
-ROOT = Path(__file__).resolve().parent.parent
-SCENARIO = str(ROOT / "missions" / "two_towns.yaml")
-PLAN_WAYPOINTS = np.loadtxt(ROOT / "tests" / "data" / "vehicle" / "two_towns_waypoints.txt")
+from fixed_plan import PLAN_WAYPOINTS, fixed_plan_scenario  # tests/fixed_plan.py
 
 
 def test_live_flight_over_udp(capsys):
-    scenario = load_scenario(SCENARIO)
+    scenario = fixed_plan_scenario()
     items = mission_items(scenario, PLAN_WAYPOINTS)
     vehicle = FlyingVehicle(scenario, FlightOptions(speedup=1000.0, telemetry_hz=20.0, seed=3))
     transport = MavlinkTransport("udpin:127.0.0.1:0")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,17 +15,14 @@ from mavplan.mission import mission_items
 from mavplan.mission_item import MissionItem
 from mavplan.model.params import ModelParams
 from mavplan.model.rollout import rollout_trajectory
-from mavplan.scenario import load_scenario
 from sitl_stub import vehicle as V
 
-ROOT = Path(__file__).resolve().parent.parent
-SCENARIO = str(ROOT / "missions" / "two_towns.yaml")
-PLAN_WAYPOINTS = np.loadtxt(ROOT / "tests" / "data" / "vehicle" / "two_towns_waypoints.txt")  # fixed plan
+from fixed_plan import PLAN_WAYPOINTS, fixed_plan_scenario  # tests/fixed_plan.py
 
 
 @pytest.fixture(scope="module")
 def scenario():
-    return load_scenario(SCENARIO)
+    return fixed_plan_scenario()
 
 
 @pytest.fixture(scope="module")

@@ -2,19 +2,14 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 
-import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
 
 from mavplan.mission import mission_items
-from mavplan.scenario import load_scenario
 from sitl_stub.flying import FORCE_DISARM_MAGIC, PLANE_MODE_AUTO, FlightOptions, FlyingVehicle
 
-ROOT = Path(__file__).resolve().parent.parent
-SCENARIO = str(ROOT / "missions" / "two_towns.yaml")
-PLAN_WAYPOINTS = np.loadtxt(ROOT / "tests" / "data" / "vehicle" / "two_towns_waypoints.txt")
+from fixed_plan import PLAN_WAYPOINTS, fixed_plan_scenario  # tests/fixed_plan.py
 
 
 class _Buf:
@@ -27,7 +22,7 @@ MAV = M.MAVLink(_Buf(), srcSystem=1, srcComponent=1)
 
 @pytest.fixture(scope="module")
 def scenario():
-    return load_scenario(SCENARIO)
+    return fixed_plan_scenario()
 
 
 def _cmd(vehicle, command, *params, target=1):

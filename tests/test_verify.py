@@ -7,7 +7,6 @@ import dataclasses
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numba
 import numpy as np
@@ -17,7 +16,6 @@ from scipy import stats
 from mavplan.errors import UsageError, VerificationError
 from mavplan.formats import write_mission
 from mavplan.mission import mission_items
-from mavplan.scenario import load_scenario
 from mavplan.verify import (
     VerifySpec,
     check_success,
@@ -30,16 +28,14 @@ from mavplan.verify import (
 )
 from sitl_stub.vehicle import Drift
 
-ROOT = Path(__file__).resolve().parent.parent
-SCENARIO = str(ROOT / "missions" / "two_towns.yaml")
-PLAN_WAYPOINTS = np.loadtxt(ROOT / "tests" / "data" / "vehicle" / "two_towns_waypoints.txt")  # fixed plan
+from fixed_plan import PLAN_WAYPOINTS, SCENARIO, fixed_plan_scenario  # tests/fixed_plan.py
 
 RUNS = 300
 
 
 @pytest.fixture(scope="module")
 def scenario():
-    return load_scenario(SCENARIO)
+    return fixed_plan_scenario()
 
 
 @pytest.fixture(scope="module")

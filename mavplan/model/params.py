@@ -113,12 +113,25 @@ class ModelParams:
         object.__setattr__(self, "towers", towers)
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario) -> ModelParams:
-        """Convert a validated scenario (degrees, per-sqrt-second noise) to kernel units."""
+    def from_scenario(cls, scenario: Scenario, *, coverage_margin_m: float | None = None) -> ModelParams:
+        """Convert a validated scenario (degrees, per-sqrt-second noise) to kernel units.
+
+        This is the planner's model: each tower's range is shrunk by the
+        scenario's ``planner.coverage_margin_m`` (default 0, MODEL.md's
+        model), so that a plan counts only on fixes the vehicle still gets
+        when it flies off the planned line by about that much.  The flight
+        simulator's truth passes ``coverage_margin_m=0``: real towers reach
+        their full range.  A tower whose range is not more than the margin
+        gives no fix in the plan at all (its range becomes 0.5 m, inside the
+        1 m no-fix zone; rows stay aligned with ``scenario.towers``).
+        """
         nav = scenario.navigation
+        margin_m = scenario.planner.coverage_margin_m if coverage_margin_m is None else float(coverage_margin_m)
+        if not margin_m >= 0.0:
+            raise ScenarioError(f"coverage_margin_m must be >= 0, got {margin_m}")
         towers = np.array(
             [
-                (t.east_m, t.north_m, t.range_m, t.range_sigma_m, math.radians(t.bearing_sigma_deg))
+                (t.east_m, t.north_m, max(t.range_m - margin_m, 0.5), t.range_sigma_m, math.radians(t.bearing_sigma_deg))
                 for t in scenario.towers
             ],
             dtype=np.float64,

@@ -1,0 +1,25 @@
+"""The fixed two_towns plan that the flight tests fly, and the scenario it was planned in.
+
+The waypoints are fixed so that planner changes do not move the flight tests.
+They were planned without a coverage margin, so the scenario they belong to is
+missions/two_towns.yaml with ``planner.coverage_margin_m = 0``: the planner's
+model and the flight's world are then the same (towers at full range).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from mavplan.scenario import Scenario, load_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIO = str(ROOT / "missions" / "two_towns.yaml")
+PLAN_WAYPOINTS = np.loadtxt(ROOT / "tests" / "data" / "vehicle" / "two_towns_waypoints.txt")
+
+
+def fixed_plan_scenario() -> Scenario:
+    sc = load_scenario(SCENARIO)
+    return dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, coverage_margin_m=0.0))
