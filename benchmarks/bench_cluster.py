@@ -1,0 +1,123 @@
+"""Monte Carlo throughput on 1 vs 2 workers: in process, local process pool, Dask LocalCluster.
+
+Run: ``python benchmarks/bench_cluster.py [--runs 8192] [--repeats 3] [--scenario missions/two_towns.yaml]``
+
+Plans the scenario once, then flies the same `--runs` flights (same seed) on
+every backend of `mavplan.cluster` and checks that every reduced report is
+bit-for-bit the one computed in process.  For each backend it prints the
+start-up (first call on a fresh pool/cluster: process start, imports, numba
+cache load, first chunk), the best of `--repeats` warm runs in flights/s,
+and the ratio of 2 workers to 1 worker of the same kind.  The Dask part is
+skipped when dask is not installed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+if ROOT not in sys.path:
+    sys.path.insert(0, ROOT)
+
+from mavplan.cluster import DaskBackend, ProcessPoolBackend, SerialBackend, available_cores, verify_on  # noqa: E402
+from mavplan.mission import mission_items  # noqa: E402
+from mavplan.planners import plan_scenario  # noqa: E402
+from mavplan.scenario import load_scenario  # noqa: E402
+from mavplan.verify import run_verification, spec_from_mission  # noqa: E402
+
+
+def _numbers(report) -> dict:
+    d = report.as_dict()
+    d.pop("wall_s")
+    return d
+
+
+def measure(label: str, backend, spec, runs: int, seed: int, repeats: int, reference: dict) -> dict:
+    t0 = time.perf_counter()
+    first = verify_on(backend, spec, runs, seed)
+    startup_s = time.perf_counter() - t0
+    walls = []
+    same = _numbers(first) == reference
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        report = verify_on(backend, spec, runs, seed)
+        walls.append(time.perf_counter() - t0)
+        same = same and _numbers(report) == reference
+    best = min(walls)
+    return {"label": label, "startup_s": startup_s, "best_s": best, "median_s": sorted(walls)[len(walls) // 2],
+            "flights_per_s": runs / best, "identical": same}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default=os.path.join(ROOT, "missions", "two_towns.yaml"))
+    ap.add_argument("--runs", type=int, default=8192)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--no-dask", action="store_true", help="skip the Dask LocalCluster rows")
+    args = ap.parse_args(argv)
+
+    import numba
+    import numpy
+
+    scenario = load_scenario(args.scenario)
+    plan = plan_scenario(scenario)
+    spec = spec_from_mission(scenario, mission_items(scenario, plan.waypoints_en))
+    cores = available_cores()
+    print(f"{os.path.basename(args.scenario)}: {args.runs} flights, seed {args.seed}, planned arrival "
+          f"{plan.arrival_time_s:.0f} s; {cores} cores, Python {sys.version.split()[0]}, numpy {numpy.__version__}, "
+          f"numba {numba.__version__}, "
+          f"load average {os.getloadavg()[0]:.1f}")
+    reference = _numbers(run_verification(spec, args.runs, args.seed))
+
+    rows = []
+    with SerialBackend() as b:
+        rows.append(measure(f"in process, numba {cores} threads", b, spec, args.runs, args.seed, args.repeats,
+                            reference))
+    for workers, threads in ((1, 1), (1, cores), (2, max(1, cores // 2))):
+        with ProcessPoolBackend(workers, threads=threads) as b:
+            rows.append(measure(f"local pool, {workers} process x {threads} threads", b, spec, args.runs,
+                                args.seed, args.repeats, reference))
+    if not args.no_dask:
+        try:
+            from distributed import LocalCluster
+        except ImportError:
+            print("(dask not installed: no Dask rows; pip install 'mavplan[cluster]')")
+        else:
+            for workers, threads in ((1, 1), (1, cores), (2, max(1, cores // 2))):
+                t0 = time.perf_counter()
+                with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  host="127.0.0.1") as cluster:
+                    cluster_s = time.perf_counter() - t0
+                    with DaskBackend(cluster.scheduler_address, threads_per_task=threads) as b:
+                        row = measure(f"Dask LocalCluster, {workers} worker x {threads} threads", b, spec,
+                                      args.runs, args.seed, args.repeats, reference)
+                row["startup_s"] += cluster_s
+                rows.append(row)
+
+    print(f"\n| backend | start-up s | best s | median s | flights/s | identical to in process |")
+    print("|---|---:|---:|---:|---:|---|")
+    for r in rows:
+        print(f"| {r['label']} | {r['startup_s']:.2f} | {r['best_s']:.3f} | {r['median_s']:.3f} | "
+              f"{r['flights_per_s']:.0f} | {'yes' if r['identical'] else 'NO'} |")
+    by = {r["label"]: r for r in rows}
+
+    def ratio(two: str, one: str) -> None:
+        if two in by and one in by:
+            print(f"  {two} / {one}: {by[two]['flights_per_s'] / by[one]['flights_per_s']:.2f}x")
+
+    print("\nratios (flights/s):")
+    half = max(1, cores // 2)
+    for kind in ("local pool, {w} process x {t} threads", "Dask LocalCluster, {w} worker x {t} threads"):
+        ratio(kind.format(w=2, t=half), kind.format(w=1, t=1))
+        ratio(kind.format(w=2, t=half), kind.format(w=1, t=cores))
+    ratio(f"local pool, 2 process x {half} threads", f"in process, numba {cores} threads")
+    print(f"load average at the end {os.getloadavg()[0]:.1f}")
+    return 0 if all(r["identical"] for r in rows) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
