@@ -22,11 +22,11 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-from mavplan.cluster import DaskBackend, ProcessPoolBackend, SerialBackend, available_cores, verify_on  # noqa: E402
-from mavplan.mission import mission_items  # noqa: E402
-from mavplan.planners import plan_scenario  # noqa: E402
-from mavplan.scenario import load_scenario  # noqa: E402
-from mavplan.verify import run_verification, spec_from_mission  # noqa: E402
+from mavplan.cluster import DaskBackend, ProcessPoolBackend, SerialBackend, available_cores, verify_on
+from mavplan.mission import mission_items
+from mavplan.planners import plan_scenario
+from mavplan.scenario import load_scenario
+from mavplan.verify import run_verification, spec_from_mission
 
 
 def _numbers(report) -> dict:
@@ -98,7 +98,7 @@ def main(argv=None) -> int:
                 row["startup_s"] += cluster_s
                 rows.append(row)
 
-    print(f"\n| backend | start-up s | best s | median s | flights/s | identical to in process |")
+    print("\n| backend | start-up s | best s | median s | flights/s | identical to in process |")
     print("|---|---:|---:|---:|---:|---|")
     for r in rows:
         print(f"| {r['label']} | {r['startup_s']:.2f} | {r['best_s']:.3f} | {r['median_s']:.3f} | "

@@ -202,10 +202,10 @@ def run_batch(paths: Sequence[str], out_dir: str, backend, *, runs: int, seed: i
                                exit_code=result.exit_code)
             continue
         arrival = result.arrival_time_s if math.isfinite(result.arrival_time_s) else None
-        planned = dict(scenario=path, name=scenario.name, feasible=bool(result.feasible), arrival_time_s=arrival,
-                       straight_line_time_s=float(result.straight_line_time_s),
-                       max_sigma_m=float(result.max_sigma_m), bound_m=float(result.bound_m),
-                       plan_wall_s=float(result.wall_s))
+        planned = {"scenario": path, "name": scenario.name, "feasible": bool(result.feasible),
+                   "arrival_time_s": arrival, "straight_line_time_s": float(result.straight_line_time_s),
+                   "max_sigma_m": float(result.max_sigma_m), "bound_m": float(result.bound_m),
+                   "plan_wall_s": float(result.wall_s)}
         if not result.feasible:
             why = "never reaches the goal ball" if arrival is None else \
                 f"best max sigma {result.max_sigma_m:.2f} m > bound {result.bound_m:.2f} m"
@@ -268,8 +268,8 @@ def write_summary(summary: BatchSummary, out_dir: str) -> tuple[str, str]:
 
 def format_summary(summary: BatchSummary) -> str:
     """The human table the CLI prints."""
-    lines = [f"{len(summary.rows)} scenarios, {summary.runs} flights each (seed {summary.seed}) on "
-             f"{summary.backend} in {summary.wall_s:.1f} s"]
+    lines = [(f"{len(summary.rows)} scenarios, {summary.runs} flights each (seed {summary.seed}) on "
+              f"{summary.backend} in {summary.wall_s:.1f} s")]
     header = f"  {'scenario':<28} {'status':<13} {'arrival s':>9} {'sigma/bound m':>14} {'success':>8} {'NEES':>6}"
     lines.append(header)
 

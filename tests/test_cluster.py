@@ -132,9 +132,8 @@ def test_local_pool_default_same_numbers_and_survives_a_killed_worker(spec, refe
 
 
 def test_local_pool_task_error_propagates(spec):
-    with ProcessPoolBackend(2, timeout_s=TIMEOUT_S) as backend:
-        with pytest.raises(UsageError, match="n_runs must be"):
-            backend.map(timed_chunk, [(spec, SEED, 0, 2), (spec, SEED, 1, -1)])
+    with ProcessPoolBackend(2, timeout_s=TIMEOUT_S) as backend, pytest.raises(UsageError, match="n_runs must be"):
+        backend.map(timed_chunk, [(spec, SEED, 0, 2), (spec, SEED, 1, -1)])
 
 
 def test_local_pool_gives_up_after_its_retries(spec, tmp_path):

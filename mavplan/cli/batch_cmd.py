@@ -60,8 +60,8 @@ def backend_from_args(args):
 
 
 def register(subparsers) -> None:
-    from . import add_common_options
     from ..verify import DEFAULT_MIN_SUCCESS
+    from . import add_common_options
     from .verify_cmd import _fraction, _runs, _seed, add_drift_options
 
     p = subparsers.add_parser(
