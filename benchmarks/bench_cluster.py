@@ -7,13 +7,17 @@ every backend of `mavplan.cluster` and checks that every reduced report is
 bit-for-bit the one computed in process.  For each backend it prints the
 start-up (first call on a fresh pool/cluster: process start, imports, numba
 cache load, first chunk), the best of `--repeats` warm runs in flights/s,
-and the ratio of 2 workers to 1 worker of the same kind.  The Dask part is
+and the ratio of 2 workers to 1 worker of the same kind.  "flights per
+CPU-s" divides by the CPU time of this process and its worker processes
+(psutil): on a machine shared with other jobs it shows the overhead of each
+backend where the wall times show the contention.  The Dask part is
 skipped when dask is not installed.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -35,20 +39,39 @@ def _numbers(report) -> dict:
     return d
 
 
+def tree_cpu_s() -> float:
+    """CPU seconds (user + system) of this process and all its live children (pool / Dask workers)."""
+    try:
+        import psutil
+    except ImportError:
+        return math.nan
+    me = psutil.Process()
+    total = 0.0
+    for proc in [me, *me.children(recursive=True)]:
+        try:
+            t = proc.cpu_times()
+        except psutil.Error:
+            continue
+        total += t.user + t.system
+    return total
+
+
 def measure(label: str, backend, spec, runs: int, seed: int, repeats: int, reference: dict) -> dict:
     t0 = time.perf_counter()
     first = verify_on(backend, spec, runs, seed)
     startup_s = time.perf_counter() - t0
-    walls = []
+    walls, cpus = [], []
     same = _numbers(first) == reference
     for _ in range(repeats):
+        c0 = tree_cpu_s()
         t0 = time.perf_counter()
         report = verify_on(backend, spec, runs, seed)
         walls.append(time.perf_counter() - t0)
+        cpus.append(tree_cpu_s() - c0)
         same = same and _numbers(report) == reference
     best = min(walls)
     return {"label": label, "startup_s": startup_s, "best_s": best, "median_s": sorted(walls)[len(walls) // 2],
-            "flights_per_s": runs / best, "identical": same}
+            "flights_per_s": runs / best, "flights_per_cpu_s": runs / min(cpus), "identical": same}
 
 
 def main(argv=None) -> int:
@@ -98,11 +121,11 @@ def main(argv=None) -> int:
                 row["startup_s"] += cluster_s
                 rows.append(row)
 
-    print("\n| backend | start-up s | best s | median s | flights/s | identical to in process |")
-    print("|---|---:|---:|---:|---:|---|")
+    print("\n| backend | start-up s | best s | median s | flights/s | flights per CPU-s | identical to in process |")
+    print("|---|---:|---:|---:|---:|---:|---|")
     for r in rows:
         print(f"| {r['label']} | {r['startup_s']:.2f} | {r['best_s']:.3f} | {r['median_s']:.3f} | "
-              f"{r['flights_per_s']:.0f} | {'yes' if r['identical'] else 'NO'} |")
+              f"{r['flights_per_s']:.0f} | {r['flights_per_cpu_s']:.0f} | {'yes' if r['identical'] else 'NO'} |")
     by = {r["label"]: r for r in rows}
 
     def ratio(two: str, one: str) -> None:
