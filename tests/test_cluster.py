@@ -118,10 +118,11 @@ def test_serial_backend_equals_run_verification(spec, reference):
 
 
 def test_local_pool_default_same_numbers_and_survives_a_killed_worker(spec, reference, tmp_path):
-    with make_backend(timeout_s=TIMEOUT_S) as backend:  # the CLI default: a local pool, one process per core
-        if isinstance(backend, SerialBackend):
-            pytest.skip("one core: the default runs in process")
-        assert _numbers(verify_on(backend, spec, RUNS, SEED, chunk_runs=CHUNK_RUNS)) == reference
+    default = make_backend(timeout_s=TIMEOUT_S)  # the CLI default: a local pool, one process per core
+    # (a one-core machine runs the default in process: the kill needs a pool, take one of 2)
+    pool = default if isinstance(default, ProcessPoolBackend) else ProcessPoolBackend(2, timeout_s=TIMEOUT_S)
+    with default, pool as backend:
+        assert _numbers(verify_on(default, spec, RUNS, SEED, chunk_runs=CHUNK_RUNS)) == reference
         progress = []
         outcomes = backend.map(kill_once, [(str(tmp_path), *t) for t in _tasks(spec)],
                                progress=lambda done, total: progress.append((done, total)))
