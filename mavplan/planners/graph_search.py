@@ -48,6 +48,8 @@ MARGINS = (0.0, 0.05, 0.1, 0.2, 0.35)
 PLANNER_LABELS_PER_NODE = 12
 PLANNER_MAX_POPS = 2_000_000
 PLANNER_NEIGHBOUR_DISCS = 10
+MARGIN_MIN_POPS = 5_000
+MARGIN_POPS_FACTOR = 5
 
 
 @njit(cache=True, inline="always")
@@ -266,11 +268,14 @@ def graph_candidates(roadmap: Roadmap, bound_m: float, margins=MARGINS) -> list[
         return []
     seen = set()
     out = []
+    budget = PLANNER_MAX_POPS
     for m in margins:
         r = search_route(roadmap, bound_m * (1.0 - m), max_labels_per_node=PLANNER_LABELS_PER_NODE,
-                         max_pops=PLANNER_MAX_POPS)
+                         max_pops=budget)
         if r is None:
             break  # a tighter bound finds nothing either
+        # the tightened searches are a heuristic: give them a budget like the first one's
+        budget = min(budget, max(MARGIN_MIN_POPS, MARGIN_POPS_FACTOR * r.pops))
         if r.nodes not in seen:
             seen.add(r.nodes)
             out.append(r)

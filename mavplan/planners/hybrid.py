@@ -7,8 +7,10 @@
    routes (resampled to K waypoints, K = max(planner.waypoints, the
    longest route's inner nodes)) among its seeds, and refines them against
    the real rollout: it rounds the corners the carrot guidance flies and
-   cuts what the polyline model overpays.  The swarm runs at most
-   `HYBRID_ITERATIONS` iterations (the seeds start it near the answer).
+   cuts what the polyline model overpays.  When a route is rollout-feasible
+   the swarm runs at most `HYBRID_ITERATIONS` iterations (the seeds start
+   it near the answer); when none is, it runs the scenario's full
+   `planner.iterations`, as the plain PSO would (and from the same seeds).
 3. The better of the two under the scenario's objective (by the rollout)
    is returned, so hybrid is never worse than the graph route it started from.
 """
@@ -29,8 +31,13 @@ from .waypoint_pso import _resample
 HYBRID_ITERATIONS = 60
 
 
-def plan_hybrid(scenario, *, rng: np.random.Generator, seed: int | None, progress=None) -> PlanResult:
-    """Graph route, then PSO seeded with it; see the module doc."""
+def plan_hybrid(
+    scenario, *, rng: np.random.Generator, seed: int | None, progress=None, pso_iterations: int | None = None
+) -> PlanResult:
+    """Graph route, then PSO seeded with it; see the module doc.
+
+    `pso_iterations` overrides the swarm's iteration cap (the benchmark's long runs).
+    """
     from .waypoint_pso import plan_pso
 
     t0 = time.perf_counter()
@@ -40,16 +47,23 @@ def plan_hybrid(scenario, *, rng: np.random.Generator, seed: int | None, progres
     routes = graph_candidates(roadmap, params.sigma_bound_m)
     evaluations = 0
     graph_wp = None
+    graph_ok = False
     if routes:
-        i, _, evals = best_by_rollout(params, [r.waypoints_en for r in routes])
+        i, graph_traj, evals = best_by_rollout(params, [r.waypoints_en for r in routes])
         evaluations += evals
         graph_wp = routes[i].waypoints_en
+        graph_ok = bool(graph_traj.feasible)
     k = max([planner.waypoints] + [r.waypoints_en.shape[0] for r in routes])
     seeds = []
     for r in routes:
         poly = np.vstack([params.start[:2], r.waypoints_en, params.goal])
         seeds.append(_resample(poly, k))
-    iterations = min(planner.iterations, HYBRID_ITERATIONS)
+    if pso_iterations is not None:
+        iterations = int(pso_iterations)
+    elif graph_ok:
+        iterations = min(planner.iterations, HYBRID_ITERATIONS)  # refine a flyable route
+    else:
+        iterations = planner.iterations  # no flyable route to start from: the full swarm
     sub = dataclasses.replace(scenario, planner=dataclasses.replace(planner, waypoints=k, iterations=iterations))
     pso = plan_pso(sub, rng=rng, seed=seed, progress=progress, initial_paths=seeds)
     evaluations += pso.evaluations
