@@ -59,7 +59,7 @@ SEED_FRACTION = 0.5
 MAX_CHAINS = 12
 MAX_SEED_TOWERS = 300
 CHAIN_LADDER = 16
-STALL_ITERATIONS = 40
+STALL_ITERATIONS = 30
 PSO_OPTIONS = PsoOptions(
     inertia_start=0.9, inertia_end=0.4, cognitive=1.5, social=1.5,
     max_velocity_fraction=0.2, stall_iterations=STALL_ITERATIONS,
