@@ -89,6 +89,21 @@ def summary_dict(scenario, result, outputs: list[str], trajectory_path: str | No
         ],
         "outputs": list(outputs),
         "trajectory_csv": trajectory_path,
+        **certificate_dict(result),
+    }
+
+
+def certificate_dict(result) -> dict:
+    """The quality certificate of a plan (issue 6; planners.bounds.certify), JSON-safe."""
+    lb = getattr(result, "lower_bound_s", None)
+    bn = getattr(result, "bottleneck", None)
+    return {
+        "lower_bound_s": lb if lb is not None and math.isfinite(lb) else None,
+        "optimality_gap": getattr(result, "gap", None),
+        "certified_infeasible": lb is not None and not math.isfinite(lb),
+        "min_feasible_bound_m": getattr(result, "min_feasible_bound_m", None),
+        "certified_min_bound_m": getattr(result, "certified_min_bound_m", None),
+        "bottleneck": None if bn is None else {"from": bn[0], "to": bn[1], "uncovered_m": bn[2]},
     }
 
 
@@ -107,6 +122,16 @@ def format_summary(d: dict, verbose: int = 0) -> str:
     lines.append(f"  feasible            {'yes' if d['feasible'] else 'no'}")
     lines.append(f"  evaluations         {d['evaluations']} ({d['iterations']} iterations, {d['particles']} particles)")
     lines.append(f"  wall time           {d['wall_s']:.3f} s")
+    if d.get("certified_infeasible"):
+        lines.append("  lower bound         none: no flight of any shape meets the bound (certified)")
+    elif d.get("lower_bound_s") is not None:
+        gap = f" (optimality gap {d['optimality_gap'] * 100.0:.1f}%)" if d.get("optimality_gap") is not None else ""
+        lines.append(f"  lower bound         {_seconds(d['lower_bound_s'])}{gap}")
+    if d.get("min_feasible_bound_m") is not None:
+        lines.append(f"  smallest bound met  {d['min_feasible_bound_m']:.2f} m (a path meets it)")
+    if d.get("bottleneck"):
+        b = d["bottleneck"]
+        lines.append(f"  bottleneck          {b['from']} -> {b['to']}, {b['uncovered_m'] / 1000.0:.1f} km without fixes")
     if verbose:
         for i, w in enumerate(d["waypoints"], start=1):
             lines.append(
@@ -160,5 +185,9 @@ def run(args) -> int:
             why = f"best max sigma reached {result.max_sigma_m:.2f} m > bound {result.bound_m:.2f} m"
         files = "files written anyway (--allow-infeasible)" if write else \
             "no file written (--allow-infeasible writes the best path anyway)"
+        if getattr(result, "min_feasible_bound_m", None) is not None:
+            why += f"; the smallest bound a path meets is {result.min_feasible_bound_m:.2f} m"
+        if getattr(result, "bottleneck", None):
+            why += f" (bottleneck: {result.bottleneck[0]} -> {result.bottleneck[1]})"
         raise InfeasibleError(f"{scenario.source}: no feasible path: {why}; {files}")
     return 0

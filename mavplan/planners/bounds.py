@@ -273,7 +273,8 @@ def _reach(adm: np.ndarray, src: int) -> np.ndarray:
 
 def certify(scenario, result):
     """`result` with its quality certificate (see `PlanResult`): lower bound and gap, and
-    for an infeasible plan the smallest bound the graph planner meets and the bottleneck."""
+    for an infeasible plan the smallest bound a path meets (the graph planner's bisection,
+    or the plan's own max sigma when lower) and the bottleneck gap of that path."""
     import dataclasses
 
     from .graph_search import bottleneck_of, minimal_feasible_bound
@@ -286,8 +287,13 @@ def certify(scenario, result):
     fields = dict(lower_bound_s=float(lb.time_s), gap=gap, certified_min_bound_m=certified_min_bound_m(params))
     if not result.feasible:
         mb = minimal_feasible_bound(params, scenario)
-        if mb is not None:
+        ids = [t.id for t in scenario.towers]
+        # the plan's own path is feasible under a bound of its own max sigma, if it arrives
+        own = result.max_sigma_m if result.trajectory.arrived else math.inf
+        if mb is not None and mb.bound_m <= own:
             fields["min_feasible_bound_m"] = float(mb.bound_m)
-            ids = [t.id for t in scenario.towers]
             fields["bottleneck"] = bottleneck_of(params, mb.trajectory, ids)
+        elif math.isfinite(own):
+            fields["min_feasible_bound_m"] = float(own)
+            fields["bottleneck"] = bottleneck_of(params, result.trajectory, ids)
     return dataclasses.replace(result, **fields)

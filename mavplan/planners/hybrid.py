@@ -9,7 +9,9 @@
    the real rollout: it rounds the corners the carrot guidance flies and
    cuts what the polyline model overpays.  When a route is rollout-feasible
    the swarm runs at most `HYBRID_ITERATIONS` iterations (the seeds start
-   it near the answer); when none is, it runs the scenario's full
+   it near the answer), and as long when the certified lower bound proves
+   that no flight meets the bound (the swarm then only looks for the
+   best-effort path); otherwise it runs the scenario's full
    `planner.iterations`, as the plain PSO would (and from the same seeds).
 3. The better of the two under the scenario's objective (by the rollout)
    is returned, so hybrid is never worse than the graph route it started from.
@@ -23,7 +25,8 @@ import time
 import numpy as np
 
 from ..model import ModelParams, rollout_batch, rollout_trajectory
-from .graph_search import default_roadmap, graph_candidates, best_by_rollout
+from .bounds import lower_bound
+from .graph_search import best_by_rollout, default_roadmap, graph_candidates
 from .objectives import objective_cost
 from .result import PlanResult
 from .waypoint_pso import _resample
@@ -60,8 +63,10 @@ def plan_hybrid(
         seeds.append(_resample(poly, k))
     if pso_iterations is not None:
         iterations = int(pso_iterations)
-    elif graph_ok:
-        iterations = min(planner.iterations, HYBRID_ITERATIONS)  # refine a flyable route
+    elif graph_ok or lower_bound(params).infeasible:
+        # refine a flyable route; or, when no flight can meet the bound (certified), a short
+        # swarm for the best-effort path
+        iterations = min(planner.iterations, HYBRID_ITERATIONS)
     else:
         iterations = planner.iterations  # no flyable route to start from: the full swarm
     sub = dataclasses.replace(scenario, planner=dataclasses.replace(planner, waypoints=k, iterations=iterations))

@@ -40,7 +40,7 @@ class PlanResult:
     # quality certificate (planners.bounds.certify); None when not computed
     lower_bound_s: float | None = None  # no flight meeting bound_m arrives sooner (inf: none can meet it)
     gap: float | None = None  # arrival_time_s / lower_bound_s - 1, for feasible plans
-    min_feasible_bound_m: float | None = None  # infeasible plans: smallest bound the graph planner meets
+    min_feasible_bound_m: float | None = None  # infeasible plans: smallest bound a path is known to meet
     certified_min_bound_m: float | None = None  # no flight at all meets a smaller bound
     bottleneck: tuple | None = None  # infeasible plans: (from tower id, to tower id, uncovered_m)
 
