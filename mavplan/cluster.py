@@ -196,7 +196,7 @@ class ProcessPoolBackend(_ContextMixin):
         deadline = None if self.timeout_s is None else time.monotonic() + self.timeout_s
         missing = object()
         results: list = [missing] * len(tasks)
-        for attempt in range(self.retries + 1):
+        for _attempt in range(self.retries + 1):
             pending_indices = [i for i, r in enumerate(results) if r is missing]
             if not pending_indices:
                 break
@@ -239,6 +239,9 @@ class ProcessPoolBackend(_ContextMixin):
 
     def close(self) -> None:
         self._drop_pool()
+
+    def __exit__(self, exc_type, *exc) -> None:
+        self._drop_pool(kill=exc_type is not None)  # Ctrl-C or an error: do not wait for running tasks
 
 
 class DaskBackend(_ContextMixin):
