@@ -7,8 +7,10 @@ loose to tight, some certified infeasible) each method plans once (seed 1,
 the scenario's planner settings: 64 particles, 200 iterations for pso);
 every reported figure is the real rollout's.  Then:
 
-* best known: the best feasible arrival of all methods and of a *long run*
-  (hybrid with 20x the swarm iterations, `LONG_FACTOR`);
+* best known: the best feasible arrival of all methods and of a *long run*:
+  `LONG_RUNS` independent hybrid runs with seeds 1..R, R = 20 (20x the
+  hybrid's work; R = `LONG_RUNS_LARGE` on the 100-tower instances, to keep
+  the suite under ~15 minutes: the table says which);
 * truth: "infeasible" when the certified lower bound proves no flight meets
   the bound, "feasible" when any run found a feasible path, else "unknown";
 * per method: success rate on feasible instances, correct verdicts on the
@@ -42,13 +44,14 @@ from scenario_gen import generate, suite  # noqa: E402
 from mavplan.model import ModelParams  # noqa: E402
 from mavplan.planners import plan_scenario  # noqa: E402
 from mavplan.planners.bounds import lower_bound  # noqa: E402
-from mavplan.planners.hybrid import HYBRID_ITERATIONS, plan_hybrid  # noqa: E402
+from mavplan.planners.hybrid import plan_hybrid  # noqa: E402
 from mavplan.scenario import scenario_from_dict  # noqa: E402
 
 METHODS = ("pso", "graph", "hybrid")
-LONG_FACTOR = 20
+LONG_RUNS = 20
+LONG_RUNS_LARGE = 8
 QUICK_SIZES = ((5, 20), (10, 30), (20, 30), (20, 60))
-TIGHTNESS = (0.5, 0.9, -0.4)
+TIGHTNESS = (0.3, 0.7, -0.4)
 
 
 def with_method(sc, method):
@@ -62,12 +65,17 @@ def run_method(sc, method):
             "sigma_m": float(res.max_sigma_m), "wall_s": time.perf_counter() - t0}
 
 
-def run_long(sc):
+def run_long(sc, runs):
     t0 = time.perf_counter()
-    res = plan_hybrid(sc, rng=np.random.default_rng(sc.planner.seed), seed=sc.planner.seed,
-                      pso_iterations=LONG_FACTOR * HYBRID_ITERATIONS)
+    best = None
+    for s in range(1, runs + 1):
+        res = plan_hybrid(sc, rng=np.random.default_rng(s), seed=s)
+        key = (not res.feasible, res.arrival_time_s)
+        if best is None or key < best[0]:
+            best = (key, res)
+    res = best[1]
     return {"feasible": bool(res.feasible), "arrival_s": float(res.arrival_time_s),
-            "sigma_m": float(res.max_sigma_m), "wall_s": time.perf_counter() - t0}
+            "sigma_m": float(res.max_sigma_m), "wall_s": time.perf_counter() - t0, "runs": runs}
 
 
 def bench_suite(seed: int, sizes, long_runs: bool) -> list[dict]:
@@ -84,7 +92,7 @@ def bench_suite(seed: int, sizes, long_runs: bool) -> list[dict]:
         for m in METHODS:
             row[m] = run_method(sc, m)
         if long_runs and not lb.infeasible:
-            row["long"] = run_long(sc)
+            row["long"] = run_long(sc, LONG_RUNS if len(sc.towers) < 100 else LONG_RUNS_LARGE)
         feas = [row[k]["arrival_s"] for k in (*METHODS, "long") if k in row and row[k]["feasible"]]
         row["best_s"] = min(feas) if feas else math.inf
         row["truth"] = "infeasible" if lb.infeasible else ("feasible" if feas else "unknown")
@@ -121,7 +129,8 @@ def summarise(rows: list[dict]) -> str:
     if longs:
         ratio = [r["long"]["wall_s"] / r["hybrid"]["wall_s"] for r in longs]
         out.append("")
-        out.append(f"long run (hybrid, {LONG_FACTOR}x swarm iterations, stall stop kept): wall "
+        runs = sorted({r["long"]["runs"] for r in longs})
+        out.append(f"long run: best of {' or '.join(map(str, runs))} hybrid runs (seeds 1..R); wall "
                    f"{np.median(ratio):.1f}x hybrid's (median)")
     out.append("")
     out.append("| instance | towers | km | bound m | lower bound s | best known s | " +
