@@ -9,7 +9,8 @@ Measured in one run, on this machine:
    the plain-Python `reference_rollout` on the first few of the same paths.
    Rollouts/s and vehicle-steps/s (one step = one model time step of one
    vehicle) and their ratio (target >= 50x).
-2. Planning each bundled scenario with its default settings (after one
+2. Planning each bundled scenario with the PSO (``method: pso``) and the
+   scenario's other settings (after one
    warm-up run that loads the numba cache): median wall time, evaluations,
    arrival time vs straight-line time, max sigma vs bound.  Target for
    two_towns: < 2 s.
@@ -21,6 +22,7 @@ BENCHMARKS.md.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import pathlib
 import platform
@@ -100,6 +102,9 @@ def bench_plans(repeats: int) -> list[dict]:
     rows = []
     for name in SCENARIOS:
         sc = load_scenario(ROOT / "missions" / f"{name}.yaml")
+        # issue 2's planner, the waypoint PSO, whatever the scenario or the default names
+        # (benchmarks/bench_planners.py compares the planners)
+        sc = dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, method="pso"))
         plan_scenario(sc)  # warm-up: numba cache, first-touch allocations
         walls, res = [], None
         for _ in range(repeats):

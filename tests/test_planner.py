@@ -21,8 +21,10 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 FEASIBLE = ("two_towns", "tower_chain", "latlon")
 
 
-def scenario(name):
-    return load_scenario(ROOT / "missions" / f"{name}.yaml")
+def scenario(name, method="pso"):
+    """A bundled scenario, planned with `method` (this file tests the PSO, whatever the default)."""
+    sc = load_scenario(ROOT / "missions" / f"{name}.yaml")
+    return dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, method=method))
 
 
 def with_planner(sc, **changes):
