@@ -11,7 +11,7 @@ import yaml
 from mavplan.cli import main
 from mavplan.errors import ScenarioError
 from mavplan.geo import LocalFrame
-from mavplan.scenario import MAX_FILE_BYTES, load_scenario, parse_scenario
+from mavplan.scenario import MAX_FILE_BYTES, Planner, load_scenario, parse_scenario
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 MISSIONS = sorted((ROOT / "missions").glob("*.yaml"))
@@ -75,7 +75,8 @@ def test_base_scenario_is_valid_and_defaults_are_filled_in(tmp_path):
     sc = load_scenario(_write(tmp_path, BASE, "ok.yaml"))
     assert sc.vehicle.speed_mps == 18.0 and sc.navigation.max_position_sigma_m == 60.0
     assert sc.guidance.carrot_distance_m == 240.0 and sc.guidance.switch_radius_m == 120.0
-    assert sc.planner.objective == "time" and sc.planner.method == "pso" and sc.planner.seed == 1
+    assert sc.planner.objective == "time" and sc.planner.seed == 1
+    assert sc.planner == Planner()  # the parser's defaults are the dataclass's
     assert [t.id for t in sc.towers] == ["T1", "T2"]
     assert sc.straight_line_time_s == pytest.approx((math.hypot(24000, 9000) - 150) / 18)
     assert sc.max_time_s == pytest.approx(4 * sc.straight_line_time_s)
