@@ -149,7 +149,7 @@ def main() -> int:
     print(f"  speed-up  {r['ratio_steps']:.0f}x per step, {r['ratio_rollouts']:.0f}x per rollout (target >= 50x)")
 
     rows = bench_plans(args.repeats)
-    print("\nplanning (default settings, median of", args.repeats, "runs after a warm-up):")
+    print("\nplanning with the PSO (scenario settings), median of", args.repeats, "runs after a warm-up:")
     head = f"  {'scenario':12s} {'km':>5s} {'towers':>6s} {'K':>3s} {'wall s':>7s} {'evals':>6s} " \
            f"{'arrival s':>9s} {'line s':>7s} {'ratio':>6s} {'sigma m':>8s} {'line sig':>8s} {'bound':>5s} feasible"
     print(head)
@@ -174,7 +174,7 @@ def main() -> int:
     print(f"| reference (plain Python) | {r['reference_rollouts_per_s']:.1f} | "
           f"{r['reference_steps_per_s'] / 1e3:.1f} k |")
     print(f"| ratio | {r['ratio_rollouts']:.0f}x | {r['ratio_steps']:.0f}x (target >= 50x) |\n")
-    print(f"Planning, default settings, median of {args.repeats} runs after a warm-up:\n")
+    print(f"Planning with the PSO (scenario settings), median of {args.repeats} runs after a warm-up:\n")
     print("| scenario | km | towers | K | wall s median (best) | evaluations | arrival s | straight line s | ratio | "
           "max sigma m | straight-line sigma m | bound m | feasible |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
