@@ -82,7 +82,7 @@ class Guidance:
 @dataclass(frozen=True)
 class Planner:
     objective: str = "time"
-    method: str = "pso"
+    method: str = "hybrid"  # issue 6: better than pso on benchmarks/bench_planners.py
     waypoints: int = 6
     particles: int = 64
     iterations: int = 200
@@ -257,7 +257,7 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
     p = top.section("planner", optional=True)
     planner = Planner(
         objective=p.choice("objective", OBJECTIVES, default="time"),
-        method=p.choice("method", PLANNER_METHODS, default="pso"),
+        method=p.choice("method", PLANNER_METHODS, default="hybrid"),
         waypoints=p.integer("waypoints", default=6, ge=0, le=MAX_PLANNER_WAYPOINTS),
         particles=p.integer("particles", default=64, ge=2, le=100_000),
         iterations=p.integer("iterations", default=200, ge=0, le=1_000_000),
