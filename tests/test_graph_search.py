@@ -304,3 +304,26 @@ def test_minimal_bound_is_feasible_and_a_smaller_one_is_not():
     assert res.certified_min_bound_m <= mb.bound_m
     assert res.bottleneck[:2] == ("WEST-SHORE", "EAST-SHORE") and res.bottleneck[2] > 20000.0
     assert math.isinf(res.lower_bound_s)  # certified: no flight meets 40 m
+
+
+def test_plan_command_reports_the_certificate(capsys):
+    import json
+
+    from mavplan.cli import main
+
+    assert main(["plan", str(MISSIONS / "infeasible.yaml"), "--json", "-q"]) == 4
+    out, err = capsys.readouterr()
+    d = json.loads(out)
+    assert d["certified_infeasible"] is True and d["lower_bound_s"] is None
+    assert d["bottleneck"]["from"] == "WEST-SHORE" and d["bottleneck"]["to"] == "EAST-SHORE"
+    assert d["min_feasible_bound_m"] <= d["max_sigma_m"]  # the plan's own path meets its own sigma
+    assert d["certified_min_bound_m"] <= d["min_feasible_bound_m"]
+    assert "smallest bound a path meets" in err and "WEST-SHORE -> EAST-SHORE" in err
+    assert main(["plan", str(MISSIONS / "latlon.yaml"), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["method"] == "hybrid"  # the default since issue 6
+    assert d["feasible"] and d["lower_bound_s"] <= d["arrival_time_s"]
+    assert d["optimality_gap"] == pytest.approx(d["arrival_time_s"] / d["lower_bound_s"] - 1.0)
+    assert main(["plan", str(MISSIONS / "latlon.yaml")]) == 0
+    text = capsys.readouterr().out
+    assert "lower bound" in text and "optimality gap" in text

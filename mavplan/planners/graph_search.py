@@ -321,7 +321,11 @@ def graph_plan(params: ModelParams, scenario, roadmap: Roadmap | None = None) ->
 
 
 def plan_graph(scenario, *, rng: np.random.Generator, seed: int | None, progress=None) -> PlanResult:
-    """`planner.method: graph`: the roadmap route, flown by the real model (see module doc)."""
+    """`planner.method: graph`: the roadmap route, flown by the real model (see module doc).
+
+    The search minimises arrival time under the bound whatever `planner.objective` says
+    (the covariance and weighted objectives need the swarm: use pso or hybrid).
+    """
     t0 = time.perf_counter()
     params = ModelParams.from_scenario(scenario)
     gp = graph_plan(params, scenario)
