@@ -39,13 +39,13 @@ for p in (ROOT, os.path.dirname(os.path.abspath(__file__))):
     if p not in sys.path:
         sys.path.insert(0, p)
 
-from scenario_gen import generate, suite  # noqa: E402
+from scenario_gen import generate, suite
 
-from mavplan.model import ModelParams  # noqa: E402
-from mavplan.planners import plan_scenario  # noqa: E402
-from mavplan.planners.bounds import lower_bound  # noqa: E402
-from mavplan.planners.hybrid import plan_hybrid  # noqa: E402
-from mavplan.scenario import scenario_from_dict  # noqa: E402
+from mavplan.model import ModelParams
+from mavplan.planners import plan_scenario
+from mavplan.planners.bounds import lower_bound
+from mavplan.planners.hybrid import plan_hybrid
+from mavplan.scenario import scenario_from_dict
 
 METHODS = ("pso", "graph", "hybrid")
 LONG_RUNS = 20
@@ -108,10 +108,10 @@ def summarise(rows: list[dict]) -> str:
     feasible = [r for r in rows if r["truth"] == "feasible"]
     infeasible = [r for r in rows if r["truth"] == "infeasible"]
     unknown = [r for r in rows if r["truth"] == "unknown"]
-    out = [f"instances: {len(rows)} ({len(feasible)} feasible, {len(infeasible)} certified infeasible, "
-           f"{len(unknown)} unknown: no run found a path, not certified)", "",
-           "| method | success on feasible | infeasible verdicts correct | arrival vs best known: mean / max "
-           "| arrival vs lower bound: mean / max | wall: median / max |",
+    out = [(f"instances: {len(rows)} ({len(feasible)} feasible, {len(infeasible)} certified infeasible, "
+           f"{len(unknown)} unknown: no run found a path, not certified)"), "",
+           ("| method | success on feasible | infeasible verdicts correct | arrival vs best known: mean / max "
+           "| arrival vs lower bound: mean / max | wall: median / max |"),
            "|---|---|---|---|---|---|"]
     for m in METHODS:
         ok = [r for r in feasible if r[m]["feasible"]]

@@ -35,9 +35,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-from mavplan.model import ModelParams, rollout_trajectory  # noqa: E402
-from mavplan.planners.bounds import certified_min_bound_m  # noqa: E402
-from mavplan.scenario import scenario_from_dict  # noqa: E402
+from mavplan.model import ModelParams, rollout_trajectory
+from mavplan.planners.bounds import certified_min_bound_m
+from mavplan.scenario import scenario_from_dict
 
 SPEED_MPS = 20.0
 TURN_RADIUS_M = 130.0
@@ -68,7 +68,7 @@ def generate(rng: np.random.Generator, n_towers: int, length_km: float, tightnes
     along_u = np.array([math.cos(bearing), math.sin(bearing)])
     left_u = np.array([-along_u[1], along_u[0]])
     # towers on the chain: about one per 8 km, at most the towers available
-    n_chain = min(n_towers, max(2, int(round(length / 8000.0))))
+    n_chain = min(n_towers, max(2, round(length / 8000.0)))
     towers = _chain(rng, length, n_chain)
     for _ in range(n_towers - n_chain):
         towers.append((rng.uniform(-0.1, 1.1) * length, rng.uniform(-0.3, 0.3) * length, rng.uniform(3000.0, 5000.0)))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from pathlib import Path
 
@@ -63,7 +64,7 @@ def test_drift_bound_grows_and_the_chord_inverts_it():
     params = ModelParams.from_scenario(load_scenario(MISSIONS / "two_towns.yaml"))
     d = np.linspace(0, 30000, 50)
     f = [drift_sigma_m(params, x) for x in d]
-    assert all(b >= a for a, b in zip(f, f[1:]))
+    assert all(b >= a for a, b in itertools.pairwise(f))
     for bound in (10.0, 60.0, 300.0):
         dmax = max_chord_m(params, bound)
         assert drift_sigma_m(params, dmax) <= bound < drift_sigma_m(params, dmax + 1.0)

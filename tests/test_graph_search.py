@@ -12,9 +12,19 @@ import pytest
 from numba import njit
 
 from mavplan.model import ModelParams, rollout_trajectory
-from mavplan.model.estimation import fix_in_range, fix_update_sym, position_sigma_sym, predict_sym
+from mavplan.model.estimation import (
+    fix_in_range,
+    fix_update_sym,
+    position_sigma_sym,
+    predict_sym,
+)
 from mavplan.planners import plan_scenario
-from mavplan.planners.graph_search import graph_plan, minimal_feasible_bound, route_figures, search_route
+from mavplan.planners.graph_search import (
+    graph_plan,
+    minimal_feasible_bound,
+    route_figures,
+    search_route,
+)
 from mavplan.planners.roadmap import (
     G_NODE,
     S_NODE,
@@ -95,7 +105,7 @@ def walk(params, nodes_en, roadmap=None, route=None):
         return steps, float(sig.max())
     rows = [0]
     offset = 0
-    for (a, b), n in zip(zip(route[:-1], route[1:]), leg_steps):
+    for (a, b), n in zip(itertools.pairwise(route), leg_steps):
         leg = roadmap.leg(a, b)
         assert leg.steps == n
         rows.extend(offset + leg.rows)
@@ -157,11 +167,11 @@ def test_leg_end_covariance_matches_stepping():
     params = make_params(random_towers(rng, 4))
     p = initial_covariance(params)
     nodes = np.array([[0.0, 0.0], [6000.0, 3000.0], [12000.0, -2000.0]])
-    for a, b in zip(nodes[:-1], nodes[1:]):
+    for a, b in itertools.pairwise(nodes):
         p, _ = leg_transfer(params, a, b).push(p)
     # reference: full 3x3 stepping with numpy
     q = initial_covariance(params)
-    for a, b in zip(nodes[:-1], nodes[1:]):
+    for a, b in itertools.pairwise(nodes):
         d = b - a
         n = math.ceil(np.hypot(*d) / (params.speed_mps * params.dt_s) - 1e-9)
         step = d / n
@@ -264,7 +274,7 @@ def test_dominance_pruning_keeps_the_optimum_on_a_ring_roadmap():
             for variant in (nodes[:pos] + [cand] + nodes[pos:], nodes[:pos] + [cand] + nodes[pos + 1:]):
                 if len(variant) < 2 or variant[-1] != G_NODE or variant[0] != S_NODE:
                     continue
-                if any(b not in rm.neighbours[a] for a, b in zip(variant[:-1], variant[1:])):
+                if any(b not in rm.neighbours[a] for a, b in itertools.pairwise(variant)):
                     continue
                 tv, sv = route_figures(rm, variant)
                 assert not (sv <= params.sigma_bound_m and tv < got.time_s - 1e-9), variant

@@ -170,19 +170,16 @@ def _relaxed_dijkstra(pts, eps, disc, adm, start, goal, goal_r, start_adm, goal_
                     if m == k:
                         c = 0.0
                     s = 2 * m + 1
-                    if du + c < dist[s]:
-                        dist[s] = du + c
+                    dist[s] = min(dist[s], du + c)
         else:  # exited: jumps to admissible discs, or the goal
             if goal_adm[disc[k]]:
                 c = max(0.0, math.hypot(goal[0] - pts[k, 0], goal[1] - pts[k, 1]) - goal_r - eps[k])
-                if du + c < best_goal:
-                    best_goal = du + c
+                best_goal = min(best_goal, du + c)
             for m in range(n):
                 if disc[m] != disc[k] and adm[disc[k], disc[m]]:
                     c = max(0.0, math.hypot(pts[m, 0] - pts[k, 0], pts[m, 1] - pts[k, 1]) - eps[k] - eps[m])
                     s = 2 * m
-                    if du + c < dist[s]:
-                        dist[s] = du + c
+                    dist[s] = min(dist[s], du + c)
     return best_goal
 
 
@@ -284,7 +281,7 @@ def certify(scenario, result):
     gap = None
     if result.feasible and math.isfinite(lb.time_s) and lb.time_s > 0.0:
         gap = float(result.arrival_time_s / lb.time_s - 1.0)
-    fields = dict(lower_bound_s=float(lb.time_s), gap=gap, certified_min_bound_m=certified_min_bound_m(params))
+    fields = {"lower_bound_s": float(lb.time_s), "gap": gap, "certified_min_bound_m": certified_min_bound_m(params)}
     if not result.feasible:
         mb = minimal_feasible_bound(params, scenario)
         ids = [t.id for t in scenario.towers]

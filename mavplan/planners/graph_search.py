@@ -29,6 +29,7 @@ route the rollout finds feasible.  The reported numbers are the rollout's.
 from __future__ import annotations
 
 import heapq
+import itertools
 import math
 import time
 from dataclasses import dataclass
@@ -38,7 +39,14 @@ from numba import njit
 
 from ..model import ModelParams, rollout_batch, rollout_trajectory
 from .result import PlanResult
-from .roadmap import G_NODE, S_NODE, Roadmap, build_roadmap, initial_covariance, position_sigma
+from .roadmap import (
+    G_NODE,
+    S_NODE,
+    Roadmap,
+    build_roadmap,
+    initial_covariance,
+    position_sigma,
+)
 
 MAX_POPS = 2_000_000
 DOMINANCE_TOL = 1e-9
@@ -228,7 +236,7 @@ def route_figures(roadmap: Roadmap, route_nodes) -> tuple[float, float]:
     p = initial_covariance(roadmap.params)
     t = 0.0
     m = position_sigma(p)
-    for a, b in zip(route_nodes[:-1], route_nodes[1:]):
+    for a, b in itertools.pairwise(route_nodes):
         leg = roadmap.leg(int(a), int(b))
         p, sig = leg.push(p)
         t += leg.time_s

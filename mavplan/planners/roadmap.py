@@ -72,7 +72,7 @@ MAX_LEG_STEPS = 5_000_000
 # inside a run of rows with fixes, sigma is checked every this many rows (and at the run's ends)
 FIX_RUN_STRIDE = 10
 
-_JIT = dict(cache=True, fastmath=False, error_model="numpy")
+_JIT = {"cache": True, "fastmath": False, "error_model": "numpy"}
 
 
 # ------------------------------------------------------------ 3x3 kernels
@@ -326,8 +326,7 @@ def push_through(p, a_cp, c_cp, j_cp, bound_m=np.inf):
             out = ak @ m @ ak.T + ck
             out = 0.5 * (out + out.T)
             sig = position_sigma(out)
-        if sig > max_sigma:
-            max_sigma = sig
+        max_sigma = max(max_sigma, sig)
         if max_sigma > bound_m:
             return p, max_sigma
     return out, max_sigma
