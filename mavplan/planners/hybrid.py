@@ -3,6 +3,9 @@
 1. Graph: the label-setting search (`graph_search`) under the bound and a
    few tightened bounds gives candidate routes through the towers'
    coverage; each is flown by the real model rollout.
+   When the roadmap has no route under the bound (and the lower bound
+   does not prove that none exists), routes under a looser bound (x1.25,
+   x1.6) are taken as seeds instead: near misses the swarm can repair.
 2. PSO: the waypoint swarm (`waypoint_pso.plan_pso`) starts with those
    routes (resampled to K waypoints, K = max(planner.waypoints, the
    longest route's inner nodes)) among its seeds, and refines them against
@@ -32,6 +35,8 @@ from .result import PlanResult
 from .waypoint_pso import _resample
 
 HYBRID_ITERATIONS = 60
+# when the roadmap has no route under the bound, seeds come from routes under these looser bounds
+RELAXED_BOUNDS = (1.25, 1.6)
 
 
 def plan_hybrid(
@@ -56,6 +61,12 @@ def plan_hybrid(
         evaluations += evals
         graph_wp = routes[i].waypoints_en
         graph_ok = bool(graph_traj.feasible)
+    if not routes and not lower_bound(params).infeasible:
+        # no route under the bound: routes under looser bounds are near misses the swarm can repair
+        for relax in RELAXED_BOUNDS:
+            routes = graph_candidates(roadmap, relax * params.sigma_bound_m, margins=(0.0,))
+            if routes:
+                break
     k = max([planner.waypoints] + [r.waypoints_en.shape[0] for r in routes])
     seeds = []
     for r in routes:
