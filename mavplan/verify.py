@@ -40,7 +40,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy.stats import chi2
 
 from .errors import UsageError, VerificationError
 from .mission_item import MissionItem
@@ -187,6 +186,8 @@ class VerifyReport:
 
 def nees_interval(runs: int, dof: int = NEES_DOF, level: float = 0.95) -> tuple[float, float]:
     """Two-sided interval of the N-run average NEES of a consistent filter."""
+    from scipy.stats import chi2  # here, not at import: scipy.stats costs ~1 s of every CLI start
+
     a = (1.0 - level) / 2.0
     return float(chi2.ppf(a, dof * runs) / runs), float(chi2.ppf(1.0 - a, dof * runs) / runs)
 

@@ -9,7 +9,7 @@
 # 1-sigma position error to ~155 m, far over the 60 m bound.  There are two
 # ways round: north through the three villages (~4% longer, sigma <= ~50 m),
 # or south, just clipping the northern edge of V4's coverage to split the
-# gap in two (~2.6% longer, sigma just under the bound).  The time
+# gap in two (~3% longer, sigma just under the bound).  The time
 # objective finds the southern one; `objective: covariance` prefers the
 # northern one.  Both need the heading that the towers' fixes estimate: the
 # compass's 2 deg alone would drift 60 m in under 2 km.
