@@ -30,5 +30,9 @@ towers:
   - {id: SOUTH-1, lat: 13.28496, lon: 77.03095, range_m: 3500}
   - {id: GUBBI, lat: 13.31381, lon: 76.94377, range_m: 4000}
 planner:
+  # Fixes counted only 200 m inside coverage, as in two_towns: without it
+  # the plan grazes coverage edges and 47% of 500 Monte Carlo flights
+  # (mavplan verify) saw their on-board sigma exceed the bound; with it none.
+  coverage_margin_m: 200
   waypoints: 6
   seed: 1

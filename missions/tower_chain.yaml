@@ -48,6 +48,10 @@ towers:
   - {id: S1, east_m: 30000, north_m: -3000, range_m: 4000}
   - {id: S2, east_m: 55000, north_m: -1000, range_m: 4000}
 planner:
+  # Fixes counted only 200 m inside coverage, as in two_towns: without it
+  # the plan grazes coverage edges and 38% of 500 Monte Carlo flights
+  # (mavplan verify) saw their on-board sigma exceed the bound; with it none.
+  coverage_margin_m: 200
   objective: time
   waypoints: 10
   particles: 64
