@@ -26,7 +26,10 @@ bit-for-bit the same on every backend and every number of workers.
                          rescheduled by the scheduler.  Results are gathered
                          by position, so nothing is lost or counted twice.
 
-`make_backend(scheduler, workers)` picks one the way the CLI does;
+`make_backend(scheduler, workers, flights=)` picks one the way the CLI does
+(the default: the local pool, or in process for a job of fewer than
+`LOCAL_POOL_MIN_FLIGHTS` flights, where the pool's start-up costs more than
+it gains);
 `verify_on(backend, spec, runs, seed)` is `mavplan.verify.run_verification`
 on any backend.  Backends are context managers (``with make_backend(...) as
 b:``): the pool or the client lives until the block ends, so a batch pays
@@ -49,6 +52,9 @@ DEFAULT_RETRIES = 3
 MAX_WORKERS = 256
 MAX_TASKS = 1_000_000
 CONNECT_TIMEOUT_S = 10.0
+# below this many flights the default runs in process: measured on 2 cores, the local pool's start-up
+# (3-6 s) is more than its gain (at most ~1.3x over numba's threads in one process)
+LOCAL_POOL_MIN_FLIGHTS = 50_000
 DASK_MISSING = "--scheduler needs dask: pip install 'mavplan[cluster]'"
 
 
@@ -332,11 +338,15 @@ def _is_plain(value: Any) -> bool:
     return value is None or isinstance(value, (bool, int, float, str, bytes))
 
 
-def make_backend(scheduler: str | None = None, workers: int | None = None, *, retries: int = DEFAULT_RETRIES,
+def make_backend(scheduler: str | None = None, workers: int | None = None, *, flights: int | None = None,
+                 retries: int = DEFAULT_RETRIES,
                  timeout_s: float | None = None) -> SerialBackend | ProcessPoolBackend | DaskBackend:
     """The backend the CLI means: Dask at `scheduler`; else `workers` local processes.
 
-    `workers` None means one per core; 1 runs in this process (a pool of one
+    `workers` None means one per core, except for a job known to be small
+    (`flights` < `LOCAL_POOL_MIN_FLIGHTS`), which runs in this process: the
+    pool's start-up (3-6 s on the 2-core machine of BENCHMARKS.md) would cost
+    more than it gains.  `workers` 1 runs in this process (a pool of one
     would only add its start-up).  `workers` with `scheduler` is a usage
     error: the Dask cluster has its own workers.
     """
@@ -348,6 +358,10 @@ def make_backend(scheduler: str | None = None, workers: int | None = None, *, re
     n = available_cores() if workers is None else int(workers)
     if not 1 <= n <= MAX_WORKERS:
         raise UsageError(f"--workers must be 1..{MAX_WORKERS}, got {n}")
+    if workers is None and flights is not None and flights < LOCAL_POOL_MIN_FLIGHTS:
+        backend = SerialBackend()
+        backend.description += f" ({flights} flights < {LOCAL_POOL_MIN_FLIGHTS}: --workers N for a local pool)"
+        return backend
     if n == 1:
         return SerialBackend()
     return ProcessPoolBackend(n, retries=retries, timeout_s=timeout_s)

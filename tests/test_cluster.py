@@ -14,9 +14,11 @@ import pytest
 
 from mavplan.cluster import (
     DASK_MISSING,
+    LOCAL_POOL_MIN_FLIGHTS,
     DaskBackend,
     ProcessPoolBackend,
     SerialBackend,
+    available_cores,
     check_chunk_indices,
     make_backend,
     threads_per_worker,
@@ -90,6 +92,11 @@ def test_make_backend_choices_and_usage_errors():
     pool = make_backend(None, 2)
     assert isinstance(pool, ProcessPoolBackend) and pool.workers == 2 and pool.threads >= 1
     pool.close()
+    small = make_backend(None, None, flights=LOCAL_POOL_MIN_FLIGHTS - 1)  # start-up would cost more
+    assert isinstance(small, SerialBackend) and "--workers N for a local pool" in small.description
+    assert isinstance(make_backend(None, 2, flights=10), ProcessPoolBackend)  # asked for: a pool
+    if available_cores() > 1:
+        assert isinstance(make_backend(None, None, flights=LOCAL_POOL_MIN_FLIGHTS), ProcessPoolBackend)
     with pytest.raises(UsageError, match="--workers must be 1..256, got 0"):
         make_backend(None, 0)
     with pytest.raises(UsageError, match="--workers is for the local cluster"):

@@ -21,8 +21,10 @@ infeasible, verify_failed, error), planned arrival and sigma vs bound,
 success rate, NEES, max true error, times and files.  A scenario that cannot
 be loaded or planned is an error row; the others go on.
 
-Work runs on a local cluster of processes (one per core) unless --scheduler
-names a Dask scheduler (pip install 'mavplan[cluster]').  The numbers are
+Work runs on a local cluster of processes (one per core; in this process
+when there are fewer than 50000 flights in all, where starting the processes
+costs more than they gain) unless --scheduler names a Dask scheduler (pip
+install 'mavplan[cluster]').  The numbers are
 the same for the same --seed whatever the workers.
 
 exit codes: 0 all feasible and verified; 14 any verification below
@@ -48,15 +50,18 @@ def add_cluster_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on the Dask distributed scheduler at ADDRESS (tcp://host:8786; needs "
                    "pip install 'mavplan[cluster]'); default: a local cluster of processes")
+    from ..cluster import LOCAL_POOL_MIN_FLIGHTS
+
     p.add_argument("--workers", type=_workers, default=None, metavar="N",
-                   help="processes of the local cluster (default: one per core; 1 = in this process)")
+                   help="processes of the local cluster (default: one per core, or in this process for "
+                   f"fewer than {LOCAL_POOL_MIN_FLIGHTS} flights in all; 1 = in this process)")
 
 
-def backend_from_args(args):
-    """The backend `--scheduler` / `--workers` ask for (a context manager)."""
+def backend_from_args(args, flights: int | None = None):
+    """The backend `--scheduler` / `--workers` ask for (a context manager); `flights`: the job's size."""
     from ..cluster import make_backend
 
-    return make_backend(getattr(args, "scheduler", None), getattr(args, "workers", None))
+    return make_backend(getattr(args, "scheduler", None), getattr(args, "workers", None), flights=flights)
 
 
 def register(subparsers) -> None:
@@ -92,7 +97,8 @@ def run(args) -> int:
 
     output_stems(args.scenarios)  # name clashes fail before a cluster starts
     drift = Drift.from_user(args.gyro_bias_deg_per_s, args.wind_mps, args.wind_deg)
-    with backend_from_args(args) as backend, progress_for(args, "plan") as plan_bar, \
+    with backend_from_args(args, flights=args.runs * len(args.scenarios)) as backend, \
+            progress_for(args, "plan") as plan_bar, \
             progress_for(args, "verify") as verify_bar:
         summary = run_batch(args.scenarios, args.out, backend, runs=args.runs, seed=args.seed,
                             min_success=args.min_success, drift=drift, plan_progress=plan_bar.update,

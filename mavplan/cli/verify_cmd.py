@@ -19,8 +19,9 @@ not know), takes tower fixes where its TRUE position is in range, estimates
 its position with the on-board EKF and steers on that estimate.  Success: the
 true position is inside the goal ball when the vehicle believes it arrived.
 The same --seed gives the same numbers whatever the number of cores, and
-whether the flights run in process (--workers 1), on the local cluster of
-processes (the default) or on a Dask cluster (--scheduler tcp://host:8786).
+whether the flights run in process (--workers 1, and the default below 50000
+runs), on the local cluster of processes (the default) or on a Dask cluster
+(--scheduler tcp://host:8786).
 
 exit codes: 0 success rate >= --min-success, 14 below it, 2 bad input,
 3 malformed mission file, 4 (scenario given as MISSION) no feasible plan.
@@ -141,7 +142,7 @@ def run(args) -> int:
     from ..cluster import verify_on
     from .batch_cmd import backend_from_args
 
-    with backend_from_args(args) as backend, progress_for(args, "verify") as bar:
+    with backend_from_args(args, flights=args.runs) as backend, progress_for(args, "verify") as bar:
         report = verify_on(backend, spec, args.runs, args.seed, progress=bar.update)
     d = report.as_dict()
     d.update(mission=args.mission, scenario=scenario.source, min_success=args.min_success,
