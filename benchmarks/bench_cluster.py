@@ -112,7 +112,7 @@ def main(argv=None) -> int:
                 for workers, threads in ((1, 1), (1, cores), (2, half)):
                     def make(w=workers, t=threads):
                         cluster = stack.enter_context(LocalCluster(
-                            n_workers=w, threads_per_worker=1, processes=True, dashboard_address=None,
+                            n_workers=w, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0",
                             host="127.0.0.1"))
                         return DaskBackend(cluster.scheduler_address, threads_per_task=t)
 
