@@ -59,13 +59,21 @@ class TaskFailure:
 
 
 def plan_task(scenario):
-    """Plan `scenario` (a pure task): its `PlanResult`, or a `TaskFailure` for a MavplanError."""
+    """Plan `scenario` (a pure task): its `PlanResult`, or a `TaskFailure`.
+
+    A MavplanError keeps its message and exit code; any other exception is a
+    bug in mavplan, recorded as an internal error (exit 1) so that one bad
+    scenario does not cost the rest of the batch.
+    """
     from .planners import plan_scenario
 
     try:
         return plan_scenario(scenario)
     except MavplanError as exc:
         return TaskFailure(str(exc), exc.exit_code)
+    except Exception as exc:  # noqa: BLE001 - recorded in the summary, with its type
+        return TaskFailure(f"{scenario.source}: internal error while planning: {type(exc).__name__}: {exc} "
+                           "(a bug: please report it)", 1)
 
 
 @dataclass(frozen=True)

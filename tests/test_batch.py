@@ -108,6 +108,25 @@ def test_bad_scenario_is_an_error_row_and_the_others_are_done(tmp_path):
     assert _load_json(os.path.join(out, "summary.json"))["rows"][0]["error"] == bad.error
 
 
+def test_a_planner_bug_in_one_scenario_is_an_error_row(tmp_path, monkeypatch):
+    import mavplan.planners
+
+    real = mavplan.planners.plan_scenario
+
+    def flaky(scenario, **kw):
+        if scenario.name == "dogleg":
+            raise ZeroDivisionError("float division by zero")
+        return real(scenario, **kw)
+
+    monkeypatch.setattr(mavplan.planners, "plan_scenario", flaky)
+    with SerialBackend() as backend:
+        summary = run_batch([DOGLEG, HOP], str(tmp_path), backend, runs=100, seed=1, min_success=0.9)
+    bug, hop = summary.rows
+    assert bug.status == STATUS_ERROR and bug.exit_code == 1
+    assert bug.error.startswith(DOGLEG) and "internal error while planning: ZeroDivisionError" in bug.error
+    assert hop.status == STATUS_OK and summary.exit_code == 1
+
+
 def test_verification_failure_is_exit_14_above_infeasible(tmp_path):
     from sitl_stub.vehicle import Drift
 
