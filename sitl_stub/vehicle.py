@@ -54,6 +54,7 @@ from mavplan.errors import ScenarioError
 from mavplan.mission_item import MissionItem
 from mavplan.model.angles import wrap_pi_scalar
 from mavplan.model.estimation import (
+    MIN_FIX_DISTANCE_M,
     fix_in_range,
     joseph_scalar_sym,
     position_sigma_sym,
@@ -333,6 +334,19 @@ def ekf_fix_update(xe, xn, xp, p00, p01, p02, p11, p12, p22, te, tn, range_sigma
 
 
 @njit(inline="always", **_JIT)
+def estimate_can_use_fix(xe, xn, te, tn):
+    """A fix is used only where the *estimate* is at least 1 m from the tower.
+
+    The measurement model linearised at an estimate on top of the tower
+    divides by zero (bearing undefined); the true position being 1 m away
+    (`measure_fixes`) does not protect the estimate.  The fix is skipped.
+    """
+    de = te - xe
+    dn = tn - xn
+    return de * de + dn * dn >= MIN_FIX_DISTANCE_M * MIN_FIX_DISTANCE_M
+
+
+@njit(inline="always", **_JIT)
 def _nees2(de, dn, p00, p01, p11):
     det = p00 * p11 - p01 * p01
     return (p11 * de * de - 2.0 * p01 * de * dn + p00 * dn * dn) / det
@@ -388,12 +402,16 @@ def _fly(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arri
     while True:
         # fixes at this step's true position
         n_fix = measure_fixes(te, tn, tp, t, key, towers, last_fix, fix_interval, noise, fix_tower, fix_z)
+        used = 0
         for q in range(n_fix):
             j = fix_tower[q]
+            if not estimate_can_use_fix(xe, xn, towers[j, 0], towers[j, 1]):
+                continue
             xe, xn, xp, p00, p01, p02, p11, p12, p22 = ekf_fix_update(
                 xe, xn, xp, p00, p01, p02, p11, p12, p22, towers[j, 0], towers[j, 1], towers[j, 3], towers[j, 4],
                 fix_z[q, 0], fix_z[q, 1])
-        total_fixes += n_fix
+            used += 1
+        total_fixes += used
         # statistics after this step's fixes
         de = te - xe
         dn = tn - xn
@@ -426,7 +444,7 @@ def _fly(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arri
             rec_f[t, R_U] = u
             rec_i[t, 0] = seg
             rec_i[t, 1] = phase
-            rec_i[t, 2] = n_fix
+            rec_i[t, 2] = used
         if arrived_now:
             arrival = t
             goal_miss = math.sqrt((te - ge) ** 2 + (tn - gn) ** 2)
@@ -837,14 +855,18 @@ class SimulatedFlight:
         e, n, psi = (float(v) for v in self.truth)
         count = measure_fixes(e, n, psi, self.t, self.key, self._towers, self._last_fix,
                               self.model.params.fix_interval_steps, self._cfg[C_NOISE], self._fix_tower, self._fix_z)
+        used = 0
         for q in range(count):
             row = self._towers[self._fix_tower[q]]
             te, tn = float(row[0]), float(row[1])
+            if not estimate_can_use_fix(float(self.ekf.x[0]), float(self.ekf.x[1]), te, tn):
+                continue
+            used += 1
             R = np.diag([row[3] ** 2, row[4] ** 2])
             self.ekf.update(self._fix_z[q].copy(), _h_jacobian, _hx, R=R, args=(te, tn), hx_args=(te, tn),
                             residual=_bearing_residual)
             self.ekf.x = np.array([self.ekf.x[0], self.ekf.x[1], wrap_pi_scalar(float(self.ekf.x[2]))])
-        self.fixes_last_step = count
+        self.fixes_last_step = used
 
     def _command(self) -> StepEvents:
         """Guidance at the estimate: the turn rate for the next step, switching and arrival."""

@@ -201,3 +201,20 @@ def test_wind_moves_the_truth_not_the_estimate(params):
     windy = V.fly_record(V.FlightModel(params, plan, V.Drift(wind_n_mps=3.0, noise_scale=0.0)), 1, max_steps=50)
     # same commanded path believed, truth pushed 3 m/s north until the fixes pull the estimate along
     assert windy.rec_f[10, V.R_TRUE_N] - calm.rec_f[10, V.R_TRUE_N] > 25.0
+
+
+def test_tower_at_the_start_does_not_break_the_estimator():
+    """The vehicle believes it starts exactly at S; a tower there must not turn the EKF into NaN."""
+    base = fixed_plan_scenario()
+    at_start = dataclasses.replace(base.towers[0], east_m=base.start_east_m, north_m=base.start_north_m)
+    sc = dataclasses.replace(base, towers=(at_start,) + base.towers[1:])
+    params = ModelParams.from_scenario(sc, coverage_margin_m=0.0)
+    plan = V.flight_plan_from_items(mission_items(sc, PLAN_WAYPOINTS), sc)
+    model = V.FlightModel(params, plan, V.Drift())
+    rec = V.fly_record(model, key=11)
+    assert np.all(np.isfinite(rec.rec_f[: rec.out_i[V.O_STEPS] + 1, [V.R_TRUE_E, V.R_EST_E, V.R_EST_N]]))
+    assert np.isfinite(rec.out_f[V.O_GOAL_MISS])
+    flight = V.SimulatedFlight(model, key=11)
+    for _ in range(50):
+        flight.step()
+    assert np.all(np.isfinite(flight.ekf.x)) and np.all(np.isfinite(flight.ekf.P))
