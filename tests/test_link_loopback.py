@@ -215,7 +215,10 @@ def test_garbage_on_the_wire_does_not_hurt():
     import numpy as np
 
     rng = np.random.default_rng(3)
-    with vehicle_and_ground(ground_listens=False) as (stub, client):
+    # the stub parses ~40 kB of garbage in pure Python first: on a loaded machine that takes longer than
+    # FAST's 0.45 s of retries, so this test gives the upload a few seconds (the point is the stub survives)
+    patient = LinkOptions(heartbeat_timeout_s=3.0, retry=RetryPolicy(timeout_s=0.25, max_retries=12))
+    with vehicle_and_ground(ground_listens=False, options=patient) as (stub, client):
         client.wait_heartbeat()
         conn = client.transport._conn
         for _ in range(300):
