@@ -16,15 +16,15 @@ from ..errors import MavplanError
 
 # subcommand modules, in the order `mavplan --help` lists them
 COMMAND_MODULES = (
+    "demo_cmd",
     "plan_cmd",
-    "link_cmd",
-    "convert_cmd",
+    "pareto_cmd",
     "plot_cmd",
+    "convert_cmd",
+    "link_cmd",
+    "fly_cmd",
     "verify_cmd",
     "batch_cmd",
-    "fly_cmd",
-    "demo_cmd",
-    "pareto_cmd",
 )
 
 
@@ -32,7 +32,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mavplan",
         description="Plan, export, upload and verify MAVLink missions a fixed-wing UAV can fly without GPS.",
-        epilog="Example: mavplan plan missions/two_towns.yaml -o out/two_towns.waypoints",
+        epilog=(
+            "examples:\n"
+            "  mavplan demo                      plan, upload to the SITL stub, fly and verify the bundled demo\n"
+            "  mavplan plan missions/two_towns.yaml -o two_towns.waypoints\n"
+            "  mavplan COMMAND --help            options and examples of one command\n"
+            "\nexit codes: 0 ok, 1 internal error, 2 bad input, 3 malformed mission file, 4 infeasible,\n"
+            "5 file error, 10 no heartbeat, 11 link timeout, 12 rejected by the vehicle,\n"
+            "13 read-back mismatch, 14 verification failed (see README.md)"
+        ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     from .. import __version__

@@ -10,7 +10,7 @@ EPILOG = """\
 examples:
   mavplan batch missions/*.yaml --out out/batch --runs 1000 --seed 1
   mavplan batch missions/*.yaml --out out/batch --workers 1            (in this process)
-  mavplan batch missions/*.yaml --out out/batch --scheduler tcp://10.0.0.5:8786 --json
+  mavplan batch missions/*.yaml --out out/batch --scheduler tcp://scheduler.example:8786 --json
 
 Every scenario is planned (its own planner.seed, as `mavplan plan` does) and
 each feasible plan is written as OUT/<name>.waypoints with
