@@ -80,3 +80,8 @@ def test_cli_json_csv_and_bad_extension(tmp_path, capsys):
     assert main(["pareto", scen, "-o", str(bad)]) == 2
     assert not bad.exists() and "json or .csv" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["front.csv", "front.json"]
+    assert main(["pareto", scen, "--points", "1"]) == 2
+    assert main(["pareto", scen, "--seed", "-3", "--method", "hybrid"]) == 2
+    assert main(["pareto", str(tmp_path / "missing.yaml")]) in (2, 5)
+    err = capsys.readouterr().err
+    assert "--points" in err and "--seed" in err and "Traceback" not in err

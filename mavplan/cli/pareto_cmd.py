@@ -98,6 +98,8 @@ def run(args) -> int:
 
     if not 2 <= args.points <= MAX_POINTS:
         raise UsageError(f"--points must be in [2, {MAX_POINTS}], got {args.points}")
+    if args.seed is not None and not 0 <= args.seed < 2**63:
+        raise UsageError(f"--seed must be in [0, 2^63 - 1], got {args.seed}")
     ext = None
     if args.output:
         ext = os.path.splitext(args.output)[1].lower()
