@@ -6,6 +6,9 @@ import argparse
 import json
 import sys
 
+from ..cluster import MAX_WORKERS
+from .argtypes import FRACTION, SEED, whole
+
 EPILOG = """\
 examples:
   mavplan batch missions/*.yaml --out out/batch --runs 1000 --seed 1
@@ -33,17 +36,6 @@ error row (2 bad scenario, ...).  Summary files are written in every case.
 """
 
 
-def _workers(text: str) -> int:
-    from ..cluster import MAX_WORKERS
-
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if not 1 <= value <= MAX_WORKERS:
-        raise argparse.ArgumentTypeError(f"must be 1..{MAX_WORKERS}, got {value}")
-    return value
-
 
 def add_cluster_options(p: argparse.ArgumentParser) -> None:
     """--scheduler and --workers (shared with `mavplan verify`)."""
@@ -52,7 +44,7 @@ def add_cluster_options(p: argparse.ArgumentParser) -> None:
                    "pip install 'mavplan[cluster]'); default: a local cluster of processes")
     from ..cluster import LOCAL_POOL_MIN_FLIGHTS
 
-    p.add_argument("--workers", type=_workers, default=None, metavar="N",
+    p.add_argument("--workers", type=whole(1, MAX_WORKERS), default=None, metavar="N",
                    help="processes of the local cluster (default: one per core, or in this process for "
                    f"fewer than {LOCAL_POOL_MIN_FLIGHTS} flights in all; 1 = in this process)")
 
@@ -67,7 +59,7 @@ def backend_from_args(args, flights: int | None = None):
 def register(subparsers) -> None:
     from ..verify import DEFAULT_MIN_SUCCESS
     from . import add_common_options
-    from .verify_cmd import _fraction, _runs, _seed, add_drift_options
+    from .verify_cmd import RUNS, add_drift_options
 
     p = subparsers.add_parser(
         "batch",
@@ -79,9 +71,9 @@ def register(subparsers) -> None:
     )
     p.add_argument("scenarios", nargs="+", metavar="SCENARIO.yaml", help="scenario files")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the missions and the summary")
-    p.add_argument("--runs", type=_runs, default=1000, metavar="N", help="flights per scenario (default 1000)")
-    p.add_argument("--seed", type=_seed, default=1, metavar="K", help="seed of the noise draws (default 1)")
-    p.add_argument("--min-success", type=_fraction, default=DEFAULT_MIN_SUCCESS, metavar="F",
+    p.add_argument("--runs", type=RUNS, default=1000, metavar="N", help="flights per scenario (default 1000)")
+    p.add_argument("--seed", type=SEED, default=1, metavar="K", help="seed of the noise draws (default 1)")
+    p.add_argument("--min-success", type=FRACTION, default=DEFAULT_MIN_SUCCESS, metavar="F",
                    help=f"a verification fails below this success rate (default {DEFAULT_MIN_SUCCESS})")
     add_drift_options(p)
     add_cluster_options(p)

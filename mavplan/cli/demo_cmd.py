@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+from .argtypes import FRACTION, SEED, number
+
 EPILOG = """\
 examples:
   mavplan demo
@@ -23,19 +25,10 @@ rate >= --min-success; 14 otherwise; 10-13 link errors (see upload).
 """
 
 
-def _speedup(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not 1 <= value <= 5000:
-        raise argparse.ArgumentTypeError(f"must be in [1, 5000], got {text}")
-    return value
-
 
 def register(subparsers) -> None:
     from . import add_common_options
-    from .verify_cmd import _fraction, _runs, _seed
+    from .verify_cmd import RUNS
 
     p = subparsers.add_parser(
         "demo", help="the whole job on the bundled demo: plan, upload to the SITL stub, fly, verify",
@@ -43,10 +36,10 @@ def register(subparsers) -> None:
         "run a Monte Carlo check, and write the files.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="mavplan-demo", metavar="DIR", help="where to write the files (default ./mavplan-demo)")
-    p.add_argument("--speedup", type=_speedup, default=200.0, help="simulated seconds per second (default 200)")
-    p.add_argument("--runs", type=_runs, default=1000, metavar="N", help="Monte Carlo flights (default 1000)")
-    p.add_argument("--seed", type=_seed, default=1, metavar="K", help="noise seed of the flights (default 1)")
-    p.add_argument("--min-success", type=_fraction, default=0.95, metavar="F",
+    p.add_argument("--speedup", type=number(1.0, 5000.0), default=200.0, help="simulated seconds per second (default 200)")
+    p.add_argument("--runs", type=RUNS, default=1000, metavar="N", help="Monte Carlo flights (default 1000)")
+    p.add_argument("--seed", type=SEED, default=1, metavar="K", help="noise seed of the flights (default 1)")
+    p.add_argument("--min-success", type=FRACTION, default=0.95, metavar="F",
                    help="Monte Carlo success rate required (default 0.95)")
     add_common_options(p)
     p.set_defaults(func=run)

@@ -7,6 +7,10 @@ import json
 import math
 import sys
 
+from .argtypes import number
+
+SECONDS = number(0.0, 86400.0, lo_open=True, unit="s")
+
 EPILOG = """\
 examples:
   python -m sitl_stub --connect udpout:127.0.0.1:14550 --scenario missions/two_towns.yaml --speedup 100 &
@@ -24,24 +28,6 @@ ACK or the mission did not end within --timeout-s, 12 a command was refused.
 """
 
 
-def _seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not 0 < value <= 86400:
-        raise argparse.ArgumentTypeError(f"must be in (0, 86400] s, got {text}")
-    return value
-
-
-def _radius(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected metres, got {text!r}") from None
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return value
 
 
 def register(subparsers) -> None:
@@ -54,11 +40,11 @@ def register(subparsers) -> None:
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--connect", default="udpin:127.0.0.1:14550", metavar="CONN",
                    help="pymavlink connection string (default udpin:127.0.0.1:14550, where SITL sends)")
-    p.add_argument("--timeout-s", type=_seconds, default=900.0, help="give up when the mission has not ended "
+    p.add_argument("--timeout-s", type=SECONDS, default=900.0, help="give up when the mission has not ended "
                    "after this many wall-clock seconds (default 900)")
-    p.add_argument("--heartbeat-timeout-s", type=_seconds, default=10.0, help="wait this long for a heartbeat")
+    p.add_argument("--heartbeat-timeout-s", type=SECONDS, default=10.0, help="wait this long for a heartbeat")
     p.add_argument("--target-system", type=int, default=None, metavar="ID", help="the vehicle's system id")
-    p.add_argument("--goal-radius-m", type=_radius, default=None,
+    p.add_argument("--goal-radius-m", type=number(0.0, lo_open=True, unit="m"), default=None,
                    help="also require the true position within this of the goal on arrival (simulators only)")
     add_common_options(p)
     p.set_defaults(func=run)

@@ -7,6 +7,11 @@ import json
 import os
 import sys
 
+from .argtypes import number, whole
+
+SECONDS = number(0.0, 3600.0, lo_open=True, unit="s")
+MAV_ID = whole(1, 255)
+
 EPILOG_UPLOAD = """\
 examples:
   mavplan upload out/two_towns.waypoints --connect udpin:127.0.0.1:14550
@@ -31,34 +36,7 @@ DEFAULT_CONNECT = "udpin:127.0.0.1:14550"
 SCENARIO_EXTENSIONS = (".yaml", ".yml")
 
 
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not 0 < value <= 3600:
-        raise argparse.ArgumentTypeError(f"must be in (0, 3600] s, got {text}")
-    return value
 
-
-def _retries(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if not 0 <= value <= 100:
-        raise argparse.ArgumentTypeError(f"must be 0..100, got {value}")
-    return value
-
-
-def _id(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if not 1 <= value <= 255:
-        raise argparse.ArgumentTypeError(f"must be 1..255, got {value}")
-    return value
 
 
 def _link_options(p: argparse.ArgumentParser) -> None:
@@ -67,17 +45,17 @@ def _link_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("link")
     g.add_argument("--connect", default=DEFAULT_CONNECT, metavar="CONN",
                    help=f"pymavlink connection string (default {DEFAULT_CONNECT})")
-    g.add_argument("--timeout-s", type=_positive, default=10.0, metavar="S",
+    g.add_argument("--timeout-s", type=SECONDS, default=10.0, metavar="S",
                    help="how long to wait for the vehicle's HEARTBEAT (default 10)")
-    g.add_argument("--target-system", type=_id, default=None, metavar="N",
+    g.add_argument("--target-system", type=MAV_ID, default=None, metavar="N",
                    help="vehicle system id (default: the first vehicle heard)")
-    g.add_argument("--target-component", type=_id, default=None, metavar="N",
+    g.add_argument("--target-component", type=MAV_ID, default=None, metavar="N",
                    help="vehicle component id (default: the one whose heartbeat was heard)")
-    g.add_argument("--source-system", type=_id, default=255, metavar="N", help="our system id (default 255)")
+    g.add_argument("--source-system", type=MAV_ID, default=255, metavar="N", help="our system id (default 255)")
     g.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key file (64 hex digits)")
-    g.add_argument("--item-timeout-s", type=_positive, default=1.0, metavar="S",
+    g.add_argument("--item-timeout-s", type=SECONDS, default=1.0, metavar="S",
                    help="resend after this long without an answer (default 1)")
-    g.add_argument("--retries", type=_retries, default=5, metavar="N",
+    g.add_argument("--retries", type=whole(0, 100), default=5, metavar="N",
                    help="resends without progress before giving up (default 5)")
     g.add_argument("--baud", type=int, default=57600, help="serial baud rate (default 57600)")
     add_common_options(p)

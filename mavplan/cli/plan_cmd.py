@@ -8,6 +8,7 @@ import math
 import sys
 
 from ..errors import InfeasibleError
+from .argtypes import SEED
 
 EPILOG = """\
 examples:
@@ -37,21 +38,12 @@ def register(subparsers) -> None:
     p.add_argument("-o", "--output", action="append", default=[], metavar="OUT",
                    help="mission file to write; repeat for several formats")
     p.add_argument("--trajectory", metavar="OUT.csv", help="write the predicted trajectory as CSV")
-    p.add_argument("--seed", type=_seed, default=None, metavar="N", help="override planner.seed (0 .. 2^63-1)")
+    p.add_argument("--seed", type=SEED, default=None, metavar="N", help="override planner.seed (0 .. 2^63-1)")
     p.add_argument("--allow-infeasible", action="store_true",
                    help="write the files even when no path meets the bound (exit code stays 4)")
     add_common_options(p)
     p.set_defaults(func=run)
 
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
-    if not 0 <= value < 2**63:
-        raise argparse.ArgumentTypeError(f"must be in 0 .. 2^63-1, got {value}")
-    return value
 
 
 def _seconds(value: float) -> str:

@@ -9,6 +9,8 @@ import os
 import sys
 
 from ..errors import FileError, UsageError
+from ..plot import MAX_MC_RUNS
+from .argtypes import SEED, whole
 
 EPILOG = """\
 examples:
@@ -49,10 +51,10 @@ def register(subparsers) -> None:
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="figure to write (.png, .svg or .pdf)")
     p.add_argument("--scenario", metavar="S.yaml", help="the scenario a mission file is flown in (towers, noise)")
     p.add_argument("--seed", type=int, default=None, metavar="N", help="override planner.seed (scenario input)")
-    p.add_argument("--verify-runs", type=_verify_runs, default=0, metavar="N",
+    p.add_argument("--verify-runs", type=whole(0, MAX_MC_RUNS), default=0, metavar="N",
                    help="also fly N Monte Carlo flights (as `mavplan verify`) and draw their true tracks and "
                    "final positions (default 0: none)")
-    p.add_argument("--verify-seed", type=_verify_seed, default=1, metavar="K",
+    p.add_argument("--verify-seed", type=SEED, default=1, metavar="K",
                    help="seed of the Monte Carlo noise draws (default 1, as `mavplan verify`)")
     from .verify_cmd import add_drift_options
 
@@ -61,26 +63,6 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _verify_runs(text: str) -> int:
-    from ..plot import MAX_MC_RUNS
-
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if not 0 <= value <= MAX_MC_RUNS:
-        raise argparse.ArgumentTypeError(f"must be 0..{MAX_MC_RUNS}, got {value}")
-    return value
-
-
-def _verify_seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if not 0 <= value < 2**63:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
 
 
 def input_kind(path: str) -> str:

@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
+
+from ..verify import MAX_RUNS
+from .argtypes import FINITE, FRACTION, SEED, whole
+
+RUNS = whole(1, MAX_RUNS)
 
 EPILOG = """\
 examples:
@@ -28,60 +32,22 @@ exit codes: 0 success rate >= --min-success, 14 below it, 2 bad input,
 """
 
 
-def _fraction(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}") from None
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"must be in [0, 1], got {text}")
-    return value
 
 
-def _runs(text: str) -> int:
-    from ..verify import MAX_RUNS
-
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if not 1 <= value <= MAX_RUNS:
-        raise argparse.ArgumentTypeError(f"must be 1..{MAX_RUNS}, got {value}")
-    return value
-
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if not 0 <= value < 2**63:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
-
-
-def _finite(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be finite, got {text}")
-    return value
 
 
 def add_drift_options(p: argparse.ArgumentParser) -> None:
     """The unknown-drift options (shared with `mavplan demo`)."""
-    p.add_argument("--gyro-bias-deg-per-s", type=_finite, default=0.0, metavar="DEG_S",
+    p.add_argument("--gyro-bias-deg-per-s", type=FINITE, default=0.0, metavar="DEG_S",
                    help="gyro bias the planner does not know, added to the true turn rate (default 0)")
-    p.add_argument("--wind-mps", type=_finite, default=0.0, metavar="M_S", help="steady wind speed (default 0)")
-    p.add_argument("--wind-deg", type=_finite, default=0.0, metavar="DEG",
+    p.add_argument("--wind-mps", type=FINITE, default=0.0, metavar="M_S", help="steady wind speed (default 0)")
+    p.add_argument("--wind-deg", type=FINITE, default=0.0, metavar="DEG",
                    help="compass direction the wind blows FROM (default 0 = from the north)")
 
 
 def register(subparsers) -> None:
-    from . import add_common_options
     from ..verify import DEFAULT_MIN_SUCCESS
+    from . import add_common_options
 
     p = subparsers.add_parser(
         "verify",
@@ -95,9 +61,9 @@ def register(subparsers) -> None:
     p.add_argument("mission", metavar="MISSION", help="mission file (.waypoints, .plan) or a scenario .yaml to plan")
     p.add_argument("--scenario", metavar="S.yaml", help="the scenario the mission was planned in "
                    "(towers, noise model, goal); required unless MISSION is a scenario")
-    p.add_argument("--runs", type=_runs, default=1000, metavar="N", help="number of flights (default 1000)")
-    p.add_argument("--seed", type=_seed, default=1, metavar="K", help="seed of the noise draws (default 1)")
-    p.add_argument("--min-success", type=_fraction, default=DEFAULT_MIN_SUCCESS, metavar="F",
+    p.add_argument("--runs", type=RUNS, default=1000, metavar="N", help="number of flights (default 1000)")
+    p.add_argument("--seed", type=SEED, default=1, metavar="K", help="seed of the noise draws (default 1)")
+    p.add_argument("--min-success", type=FRACTION, default=DEFAULT_MIN_SUCCESS, metavar="F",
                    help=f"exit 14 when the success rate is below this (default {DEFAULT_MIN_SUCCESS})")
     add_drift_options(p)
     from .batch_cmd import add_cluster_options
