@@ -173,3 +173,39 @@ def test_exit_4_infeasible_scenario_is_not_uploaded(capsys):
         assert main(["upload", scenario, "--connect", conn, *FAST]) == 4
         assert "nothing uploaded" in capsys.readouterr().err
         assert runner.store.items == OLD and runner.server.stats.uploads_started == 0
+
+
+class _Tty:
+    """A stderr that says it is a terminal and keeps what was written."""
+
+    def __init__(self):
+        import io
+
+        self.buffer = io.StringIO()
+
+    def isatty(self):
+        return True
+
+    def write(self, text):
+        return self.buffer.write(text)
+
+    def flush(self):
+        pass
+
+
+def test_upload_draws_progress_for_upload_and_read_back_on_a_terminal_only(tmp_path, capsys, monkeypatch):
+    path = tmp_path / "m.waypoints"
+    write_mission(path, mission(40))
+    with stub() as (runner, conn):
+        tty = _Tty()
+        monkeypatch.setattr("sys.stderr", tty)
+        assert main(["upload", str(path), "--connect", conn, *FAST]) == 0
+        drawn = tty.buffer.getvalue()
+        assert "upload [" in drawn and "40/40 100%" in drawn
+        assert "download [" in drawn  # the read-back
+        assert "[" not in capsys.readouterr().out  # bars never on stdout
+        tty = _Tty()
+        monkeypatch.setattr("sys.stderr", tty)
+        assert main(["upload", str(path), "--connect", conn, "--json", *FAST]) == 0
+        assert tty.buffer.getvalue() == ""
+        json.loads(capsys.readouterr().out)

@@ -7,7 +7,7 @@ import json
 import os
 import sys
 
-from .argtypes import number, whole
+from .argtypes import SEED, number, whole
 
 SECONDS = number(0.0, 3600.0, lo_open=True, unit="s")
 MAV_ID = whole(1, 255)
@@ -72,26 +72,34 @@ def register(subparsers) -> None:
     p.add_argument("--compare-home", action="store_true",
                    help="compare seq 0 on read-back too (by default it is skipped when it is home: ArduPilot "
                         "replaces it with its own)")
-    p.add_argument("--seed", type=int, default=None, help="override planner.seed when MISSION is a scenario")
+    p.add_argument("--seed", type=SEED, default=None, help="override planner.seed when MISSION is a scenario")
     _link_options(p)
     p.set_defaults(func=run_upload)
 
     p = subparsers.add_parser(
         "download", help="read the vehicle's mission into a file",
-        description="Read the mission from the vehicle and write it (.waypoints or .plan, by extension).")
+        description="Read the mission from the vehicle and write it (.waypoints or .plan, by extension).",
+        epilog="examples:\n"
+               "  mavplan download --connect udpin:127.0.0.1:14550 -o onboard.waypoints\n"
+               "  mavplan download --connect tcp:127.0.0.1:5760 -o onboard.plan --json\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("-o", "--output", required=True, metavar="FILE", help="mission file to write")
     _link_options(p)
     p.set_defaults(func=run_download)
 
     p = subparsers.add_parser(
         "clear", help="clear the vehicle's mission",
-        description="Clear the vehicle's mission (MISSION_CLEAR_ALL), then read back that it is empty.")
+        description="Clear the vehicle's mission (MISSION_CLEAR_ALL), then read back that it is empty.",
+        epilog="examples:\n"
+               "  mavplan clear --connect udpin:127.0.0.1:14550\n"
+               "  mavplan clear --connect tcp:127.0.0.1:5760 --no-verify\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--no-verify", action="store_true", help="do not read the mission back")
     _link_options(p)
     p.set_defaults(func=run_clear)
 
 
-def _client(args, skip_home=None):
+def _client(args, bars, skip_home=None):
     from ..link.client import LinkOptions, MissionClient
     from ..link.protocol import RetryPolicy
     from ..link.signing import read_key_file
@@ -103,7 +111,7 @@ def _client(args, skip_home=None):
                           target_system=args.target_system, target_component=args.target_component,
                           skip_home=skip_home)
     transport = MavlinkTransport(args.connect, source_system=args.source_system, signing_key=key, baud=args.baud)
-    return MissionClient(transport, options)
+    return MissionClient(transport, options, progress=bars)
 
 
 def _say(args, text: str) -> None:
@@ -130,14 +138,40 @@ def load_mission_items(path: str, seed: int | None = None):
     return read_mission(path)
 
 
+class _TransferBars:
+    """One stderr progress bar per transfer (upload, then the read-back's download)."""
+
+    def __init__(self, args) -> None:
+        self.args = args
+        self.name: str | None = None
+        self.bar = None
+
+    def __call__(self, name: str, done: int, total: int) -> None:
+        from ..progress import progress_for
+
+        if name != self.name:
+            self.close()
+            self.name = name
+            self.bar = progress_for(self.args, name)
+        if total:
+            self.bar.update(done, total)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
 def run_upload(args) -> int:
     items = load_mission_items(args.mission, args.seed)
-    client = _client(args, skip_home=False if args.compare_home else None)
+    bars = _TransferBars(args)
+    client = _client(args, bars, skip_home=False if args.compare_home else None)
     try:
         sysid, compid = client.wait_heartbeat()
         _say(args, f"vehicle {sysid}/{compid} on {args.connect}; uploading {len(items)} items")
         report = client.upload(items, verify=not args.no_verify)
     finally:
+        bars.close()
         client.transport.close()
     if args.json:
         print(json.dumps({"mission": args.mission, "connect": args.connect, "target_system": sysid,
@@ -156,11 +190,13 @@ def run_download(args) -> int:
     from ..formats import format_of, write_mission
 
     format_of(args.output)  # refuse an unknown extension before talking to the vehicle
-    client = _client(args)
+    bars = _TransferBars(args)
+    client = _client(args, bars)
     try:
         sysid, compid = client.wait_heartbeat()
         items = client.download()
     finally:
+        bars.close()
         client.transport.close()
     write_mission(args.output, items)
     if args.json:
@@ -172,11 +208,13 @@ def run_download(args) -> int:
 
 
 def run_clear(args) -> int:
-    client = _client(args)
+    bars = _TransferBars(args)
+    client = _client(args, bars)
     try:
         sysid, compid = client.wait_heartbeat()
         client.clear(verify=not args.no_verify)
     finally:
+        bars.close()
         client.transport.close()
     if args.json:
         print(json.dumps({"connect": args.connect, "target_system": sysid, "target_component": compid,

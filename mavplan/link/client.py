@@ -69,10 +69,13 @@ class MissionClient:
     """One ground station talking to one vehicle over ``transport``."""
 
     def __init__(self, transport: MavlinkTransport, options: LinkOptions | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic,
+                 progress: Callable[[str, int, int], None] | None = None) -> None:
+        """`progress(transfer_name, items_done, items_total)` is called as items move, if given."""
         self.transport = transport
         self.options = options or LinkOptions()
         self._clock = clock
+        self._progress = progress
         self._next_gcs_heartbeat_s = 0.0
         self.target: tuple[int, int] | None = None
         self.vehicle_signs = False
@@ -160,6 +163,8 @@ class MissionClient:
                     if transfer.done:
                         break
             self._send_all(transfer.on_timer(self._clock()))
+            if self._progress is not None:
+                self._progress(transfer.name, *transfer.items_done)
         if transfer.error is not None:
             raise self._with_signing_hint(transfer.error)
 

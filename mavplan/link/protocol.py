@@ -112,6 +112,11 @@ class Transfer:
     def _progress(self) -> None:
         self.retries = 0
 
+    @property
+    def items_done(self) -> tuple[int, int]:
+        """(items transferred, items in all), for a progress display; (0, 0) while unknown."""
+        return (0, 0)
+
     def _finish(self, error: LinkError | None = None) -> None:
         self.done = True
         self.error = error
@@ -176,6 +181,10 @@ class Upload(Transfer):
     @property
     def items_sent(self) -> int:
         return self.highest_requested + 1
+
+    @property
+    def items_done(self) -> tuple[int, int]:
+        return (self.items_sent, len(self.items))
 
     def on_message(self, msg: LinkMessage, now_s: float) -> list[LinkMessage]:
         if self.done:
@@ -259,6 +268,10 @@ class Download(Transfer):
 
     def start(self, now_s: float) -> list[LinkMessage]:
         return self._send([MissionRequestList(self.mission_type)], now_s)
+
+    @property
+    def items_done(self) -> tuple[int, int]:
+        return (len(self.received), self.count or 0)
 
     def _next_missing(self) -> int | None:
         assert self.count is not None
