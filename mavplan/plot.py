@@ -524,6 +524,22 @@ def draw_map(ax, scenario, waypoints_en: np.ndarray, trajectory) -> dict:
                 zorder=1,
             )
         )
+        margin_m = scenario.planner.coverage_margin_m
+        if margin_m > 0.0 and t.range_m > margin_m:
+            ax.add_patch(
+                Circle(
+                    (t.east_m * km, t.north_m * km),
+                    (t.range_m - margin_m) * km,
+                    facecolor="none",
+                    edgecolor=C_TOWER,
+                    alpha=0.45,
+                    linewidth=0.8,
+                    linestyle=":",
+                    gid=f"tower-planned-edge:{t.id}",
+                    label=f"coverage planned on (\u2212{margin_m:g} m margin)" if i == 0 else None,
+                    zorder=1,
+                )
+            )
         if label_towers:
             ax.annotate(
                 t.id, (t.east_m * km, t.north_m * km), xytext=(5, -11), textcoords="offset points",

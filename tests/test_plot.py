@@ -500,3 +500,19 @@ def test_towers_far_from_the_route_do_not_shrink_the_map(scenario, planned):
     x0, x1 = d.map_ax.get_xlim()
     y0, y1 = d.map_ax.get_ylim()
     assert x1 >= 36.0 and x1 - x0 < 80.0 and y1 - y0 < 80.0  # EDGE's disc shown, FAR is 900 km away
+
+
+def test_coverage_margin_draws_the_coverage_the_plan_counts_on(scenario, planned):
+    """With planner.coverage_margin_m the map shows a dotted inner edge at range - margin; without, none."""
+    assert scenario.planner.coverage_margin_m == 0.0
+    none = plot.plot_route(plot.route_from_plan(scenario, planned))
+    assert not [p for p in none.map_ax.patches if (p.get_gid() or "").startswith("tower-planned-edge:")]
+    sc = dataclasses.replace(scenario, planner=dataclasses.replace(scenario.planner, coverage_margin_m=500.0))
+    drawn = plot.plot_route(plot.route_from_plan(sc, plan_scenario(sc)))
+    inner = {p.get_gid(): p for p in drawn.map_ax.patches if (p.get_gid() or "").startswith("tower-planned-edge:")}
+    assert set(inner) == {f"tower-planned-edge:{t.id}" for t in sc.towers if t.range_m > 500.0}
+    for t in sc.towers:
+        if t.range_m > 500.0:
+            assert inner[f"tower-planned-edge:{t.id}"].radius == pytest.approx((t.range_m - 500.0) / 1000)
+    legend = [text.get_text() for text in drawn.map_ax.get_legend().get_texts()]
+    assert any("500 m margin" in text for text in legend)
