@@ -21,6 +21,7 @@ import yaml
 
 from .errors import ScenarioError
 from .geo import LocalFrame
+from .textfile import read_text_limited
 
 MAX_FILE_BYTES = 2_000_000
 MAX_TOWERS = 10_000
@@ -145,18 +146,7 @@ class Scenario:
 def load_scenario(path: str | os.PathLike) -> Scenario:
     """Read and validate a scenario file."""
     path = os.fspath(path)
-    try:
-        size = os.path.getsize(path)
-        if size > MAX_FILE_BYTES:
-            raise ScenarioError(f"{path}: file is {size} bytes, more than the {MAX_FILE_BYTES} allowed")
-        with open(path, "rb") as fh:
-            raw = fh.read(MAX_FILE_BYTES + 1)
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read scenario: {exc.strerror or exc}") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    text = read_text_limited(path, MAX_FILE_BYTES, bad=ScenarioError, unreadable=ScenarioError, what="scenario")
     return parse_scenario(text, source=path)
 
 

@@ -28,6 +28,7 @@ from dataclasses import dataclass, replace
 from ..atomic import write_atomic
 from ..errors import FileError, MissionFormatError, UsageError
 from ..mission_item import MissionItem
+from ..textfile import read_text_limited
 
 # extension -> (module, can read)
 FORMATS = {
@@ -130,18 +131,4 @@ def read_mission_file(path, *, renumber: bool = False) -> MissionFile:
 
 def read_text(path) -> str:
     """A mission file's text: size-limited, UTF-8 (a BOM is allowed)."""
-    path = os.fspath(path)
-    try:
-        size = os.path.getsize(path)
-        if size > MAX_FILE_BYTES:
-            raise MissionFormatError(f"{path}: file is {size} bytes, more than the {MAX_FILE_BYTES} allowed")
-        with open(path, "rb") as fh:
-            raw = fh.read(MAX_FILE_BYTES + 1)
-    except OSError as exc:
-        raise FileError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise MissionFormatError(f"{path}: file is more than the {MAX_FILE_BYTES} bytes allowed")
-    try:
-        return raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise MissionFormatError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    return read_text_limited(path, MAX_FILE_BYTES, bad=MissionFormatError, unreadable=FileError)
