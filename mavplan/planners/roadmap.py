@@ -80,24 +80,9 @@ _JIT = {"cache": True, "fastmath": False, "error_model": "numpy"}
 
 @njit(inline="always", **_JIT)
 def _inv3(m):
-    a, b, c = m[0, 0], m[0, 1], m[0, 2]
-    d, e, f = m[1, 0], m[1, 1], m[1, 2]
-    g, h, i = m[2, 0], m[2, 1], m[2, 2]
-    co00 = e * i - f * h
-    co01 = -(d * i - f * g)
-    co02 = d * h - e * g
-    det = a * co00 + b * co01 + c * co02
-    inv_det = 1.0 / det
+    """Inverse of a 3x3 matrix (cofactors), as a new array; see `_inv3_into`."""
     out = np.empty((3, 3))
-    out[0, 0] = co00 * inv_det
-    out[1, 0] = co01 * inv_det
-    out[2, 0] = co02 * inv_det
-    out[0, 1] = -(b * i - c * h) * inv_det
-    out[1, 1] = (a * i - c * g) * inv_det
-    out[2, 1] = -(a * h - b * g) * inv_det
-    out[0, 2] = (b * f - c * e) * inv_det
-    out[1, 2] = -(a * f - c * d) * inv_det
-    out[2, 2] = (a * e - b * d) * inv_det
+    _inv3_into(m, out)
     return out
 
 
