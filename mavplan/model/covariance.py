@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from ..errors import ScenarioError
-from .estimation import fix_in_range, fix_update_sym, position_sigma_sym, predict_sym
+from .estimation import position_sigma_sym, predict_sym, tower_fix_sym
 from .params import ModelParams
 
 _JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
@@ -88,12 +88,10 @@ def _track(states, p00, p01, p02, p11, p12, p22, fix_row0, first_step, v, dt, qv
         if t > 0 or fix_row0:
             step = first_step + t
             for j in range(towers.shape[0]):
-                if step - last_fix[j] >= fix_interval and fix_in_range(e, n, towers[j, 0], towers[j, 1], towers[j, 2]):
-                    p00, p01, p02, p11, p12, p22 = fix_update_sym(
-                        p00, p01, p02, p11, p12, p22, e, n, towers[j, 0], towers[j, 1], towers[j, 3], towers[j, 4]
-                    )
-                    last_fix[j] = step
-                    fixes[t] += 1
+                p00, p01, p02, p11, p12, p22, applied = tower_fix_sym(
+                    p00, p01, p02, p11, p12, p22, e, n, step, j, towers, last_fix, fix_interval
+                )
+                fixes[t] += applied
         cov6[t, 0] = p00
         cov6[t, 1] = p01
         cov6[t, 2] = p02

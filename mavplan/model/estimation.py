@@ -187,6 +187,22 @@ def fix_in_range(e, n, tower_e, tower_n, range_m):
 
 
 @njit(inline="always", **_JIT)
+def tower_fix_sym(p00, p01, p02, p11, p12, p22, e, n, step, j, towers, last_fix, fix_interval):
+    """Apply tower ``j``'s fix at ``step`` if one is due (fix_interval) and available (in range).
+
+    Returns the six covariance entries and 1 if the fix was applied, else
+    the entries unchanged and 0; ``last_fix[j]`` records the step of the fix.
+    """
+    if step - last_fix[j] >= fix_interval and fix_in_range(e, n, towers[j, 0], towers[j, 1], towers[j, 2]):
+        p00, p01, p02, p11, p12, p22 = fix_update_sym(
+            p00, p01, p02, p11, p12, p22, e, n, towers[j, 0], towers[j, 1], towers[j, 3], towers[j, 4]
+        )
+        last_fix[j] = step
+        return p00, p01, p02, p11, p12, p22, 1
+    return p00, p01, p02, p11, p12, p22, 0
+
+
+@njit(inline="always", **_JIT)
 def position_sigma_sym(p00, p01, p11):
     """sqrt(lambda_max(P[0:2, 0:2])): the 1-sigma semi-major axis [m]."""
     half_sum = 0.5 * (p00 + p11)

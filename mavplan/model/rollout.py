@@ -16,7 +16,7 @@ from numba import njit, prange
 from ..errors import ScenarioError
 from ..geo import heading_deg_from_psi
 from .angles import wrap_pi_scalar
-from .estimation import fix_in_range, fix_update_sym, position_sigma_sym, predict_sym_cs
+from .estimation import position_sigma_sym, predict_sym_cs, tower_fix_sym
 from .guidance import carrot_turn_rate, path_arrays
 from .params import ModelParams
 
@@ -122,13 +122,10 @@ def _simulate_path(
         if 0.0 <= fx < grid_nx and 0.0 <= fy < grid_ny:
             cell = int(fy) * grid_nx + int(fx)
             for q in range(cell_start[cell], cell_start[cell + 1]):
-                j = cell_towers[q]
-                if t - last_fix[j] >= fix_interval and fix_in_range(e, n, towers[j, 0], towers[j, 1], towers[j, 2]):
-                    p00, p01, p02, p11, p12, p22 = fix_update_sym(
-                        p00, p01, p02, p11, p12, p22, e, n, towers[j, 0], towers[j, 1], towers[j, 3], towers[j, 4]
-                    )
-                    last_fix[j] = t
-                    n_fix += 1
+                p00, p01, p02, p11, p12, p22, applied = tower_fix_sym(
+                    p00, p01, p02, p11, p12, p22, e, n, t, cell_towers[q], towers, last_fix, fix_interval
+                )
+                n_fix += applied
         sigma = position_sigma_sym(p00, p01, p11)
         if sigma > max_sigma:
             max_sigma = sigma
