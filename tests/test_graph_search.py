@@ -248,8 +248,7 @@ def test_infeasibility_verdicts_agree_with_exhaustive_check(seed):
     straight = walk(base, [base.start[:2], base.goal])[1]
     for frac in (0.05, 0.15, 0.3, 0.6):
         params = dataclasses.replace(base, sigma_bound_m=frac * straight)
-        rm = build_roadmap(params, max_gap_m=math.inf, ring_points=0, min_leg_m=0.0)
-        rm._legs = roadmap._legs
+        rm = build_roadmap(params, max_gap_m=math.inf, ring_points=0, min_leg_m=0.0, leg_cache=roadmap.leg_cache)
         ref_t, ref_route = exhaustive(params, rm)
         got = search_route(rm, params.sigma_bound_m)
         assert (got is None) == (ref_route is None), (frac, ref_t)

@@ -14,7 +14,14 @@ from mavplan.model.reference import reference_rollout
 from mavplan.planners import plan_scenario
 from mavplan.planners.objectives import objective_cost, tier_ceiling
 from mavplan.planners.result import PlanResult
-from mavplan.planners.waypoint_pso import Corridor, _resample, chain_seeds, decode, prune_waypoints, search_box
+from mavplan.planners.waypoint_pso import (
+    Corridor,
+    chain_seeds,
+    decode,
+    prune_waypoints,
+    resample_polyline,
+    search_box,
+)
 from mavplan.scenario import load_scenario
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -258,13 +265,13 @@ def test_chain_seeds_pass_through_tower_coverage():
     assert np.all(d.min(axis=0) < 1.0)  # the first seed flies over each village tower
 
 
-def test_resample_keeps_vertices_when_they_fit_and_spreads_evenly_otherwise():
+def test_resample_polyline_keeps_vertices_when_they_fit_and_spreads_evenly_otherwise():
     poly = np.array([[0.0, 0.0], [1.0, 1.0], [3.0, 1.0], [4.0, 0.0]])
-    pts = _resample(poly, 4)
+    pts = resample_polyline(poly, 4)
     assert pts.shape == (4, 2)
     assert any(np.allclose(q, [1.0, 1.0]) for q in pts) and any(np.allclose(q, [3.0, 1.0]) for q in pts)
     line = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [4.0, 0.0]])
-    np.testing.assert_allclose(_resample(line, 1), [[2.0, 0.0]])
+    np.testing.assert_allclose(resample_polyline(line, 1), [[2.0, 0.0]])
 
 
 def test_chain_seeds_cope_with_thousands_of_towers():

@@ -13,6 +13,7 @@ import importlib
 import sys
 
 from ..errors import MavplanError
+from .options import add_common_options  # noqa: F401  (the subcommands' shared options, re-exported)
 
 # subcommand modules, in the order `mavplan --help` lists them
 COMMAND_MODULES = (
@@ -51,13 +52,6 @@ def build_parser() -> argparse.ArgumentParser:
     for name in COMMAND_MODULES:
         importlib.import_module(f"{__name__}.{name}").register(sub)
     return parser
-
-
-def add_common_options(parser: argparse.ArgumentParser) -> None:
-    """-q/-v and --json, the options every subcommand has."""
-    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout instead of the summary")
-    parser.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors (and --json output)")
-    parser.add_argument("-v", "--verbose", action="count", default=0, help="say more (repeat for debug detail)")
 
 
 def main(argv: list[str] | None = None) -> int:

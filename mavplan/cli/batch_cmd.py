@@ -6,8 +6,15 @@ import argparse
 import json
 import sys
 
-from ..cluster import MAX_WORKERS
-from .argtypes import FRACTION, SEED, whole
+from .argtypes import FRACTION
+from .options import (
+    RUNS,
+    add_cluster_options,
+    add_common_options,
+    add_drift_options,
+    add_noise_seed_option,
+    backend_from_args,
+)
 
 EPILOG = """\
 examples:
@@ -36,30 +43,8 @@ error row (2 bad scenario, ...).  Summary files are written in every case.
 """
 
 
-
-def add_cluster_options(p: argparse.ArgumentParser) -> None:
-    """--scheduler and --workers (shared with `mavplan verify`)."""
-    p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="run on the Dask distributed scheduler at ADDRESS (tcp://host:8786; needs "
-                   "pip install 'mavplan[cluster]'); default: a local cluster of processes")
-    from ..cluster import LOCAL_POOL_MIN_FLIGHTS
-
-    p.add_argument("--workers", type=whole(1, MAX_WORKERS), default=None, metavar="N",
-                   help="processes of the local cluster (default: one per core, or in this process for "
-                   f"fewer than {LOCAL_POOL_MIN_FLIGHTS} flights in all; 1 = in this process)")
-
-
-def backend_from_args(args, flights: int | None = None):
-    """The backend `--scheduler` / `--workers` ask for (a context manager); `flights`: the job's size."""
-    from ..cluster import make_backend
-
-    return make_backend(getattr(args, "scheduler", None), getattr(args, "workers", None), flights=flights)
-
-
 def register(subparsers) -> None:
     from ..verify import DEFAULT_MIN_SUCCESS
-    from . import add_common_options
-    from .verify_cmd import RUNS, add_drift_options
 
     p = subparsers.add_parser(
         "batch",
@@ -72,7 +57,7 @@ def register(subparsers) -> None:
     p.add_argument("scenarios", nargs="+", metavar="SCENARIO.yaml", help="scenario files")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the missions and the summary")
     p.add_argument("--runs", type=RUNS, default=1000, metavar="N", help="flights per scenario (default 1000)")
-    p.add_argument("--seed", type=SEED, default=1, metavar="K", help="seed of the noise draws (default 1)")
+    add_noise_seed_option(p)
     p.add_argument("--min-success", type=FRACTION, default=DEFAULT_MIN_SUCCESS, metavar="F",
                    help=f"a verification fails below this success rate (default {DEFAULT_MIN_SUCCESS})")
     add_drift_options(p)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from .options import add_common_options
+
 EPILOG = """\
 examples:
   mavplan convert out/two_towns.waypoints out/two_towns.plan
@@ -24,8 +26,6 @@ written atomically: on any error no file (and no temp file) is left.
 
 
 def register(subparsers) -> None:
-    from . import add_common_options
-
     p = subparsers.add_parser(
         "convert",
         help="convert a mission between .waypoints, .plan, .geojson and .kml",

@@ -7,6 +7,7 @@ import json
 import sys
 
 from .argtypes import FRACTION, SEED, number
+from .options import RUNS, add_common_options
 
 EPILOG = """\
 examples:
@@ -25,11 +26,7 @@ rate >= --min-success; 14 otherwise; 10-13 link errors (see upload).
 """
 
 
-
 def register(subparsers) -> None:
-    from . import add_common_options
-    from .verify_cmd import RUNS
-
     p = subparsers.add_parser(
         "demo", help="the whole job on the bundled demo: plan, upload to the SITL stub, fly, verify",
         description="Plan the bundled two-towns mission, upload it to the SITL stub over UDP, fly it, "

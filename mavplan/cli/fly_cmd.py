@@ -8,6 +8,7 @@ import math
 import sys
 
 from .argtypes import number
+from .options import add_common_options
 
 SECONDS = number(0.0, 86400.0, lo_open=True, unit="s")
 
@@ -28,11 +29,7 @@ ACK or the mission did not end within --timeout-s, 12 a command was refused.
 """
 
 
-
-
 def register(subparsers) -> None:
-    from . import add_common_options
-
     p = subparsers.add_parser(
         "fly", help="arm, start the uploaded mission in AUTO and follow the flight to its end",
         description="Arm the vehicle, set AUTO, start the uploaded mission and follow its telemetry live "

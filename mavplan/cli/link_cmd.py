@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 
 from .argtypes import SEED, number, whole
+from .options import add_common_options
 
 SECONDS = number(0.0, 3600.0, lo_open=True, unit="s")
 MAV_ID = whole(1, 255)
@@ -33,15 +33,9 @@ differs from what was sent.
 """
 
 DEFAULT_CONNECT = "udpin:127.0.0.1:14550"
-SCENARIO_EXTENSIONS = (".yaml", ".yml")
-
-
-
 
 
 def _link_options(p: argparse.ArgumentParser) -> None:
-    from . import add_common_options
-
     g = p.add_argument_group("link")
     g.add_argument("--connect", default=DEFAULT_CONNECT, metavar="CONN",
                    help=f"pymavlink connection string (default {DEFAULT_CONNECT})")
@@ -121,21 +115,15 @@ def _say(args, text: str) -> None:
 
 def load_mission_items(path: str, seed: int | None = None):
     """Items of a mission file, or of a scenario planned now; InfeasibleError if it cannot be."""
-    if os.path.splitext(path)[1].lower() in SCENARIO_EXTENSIONS:
-        from ..errors import InfeasibleError
-        from ..mission import mission_items
-        from ..planners import plan_scenario
-        from ..scenario import load_scenario
+    from ..errors import InfeasibleError
+    from ..load import load_or_plan
 
-        scenario = load_scenario(path)
-        result = plan_scenario(scenario, seed=seed)
-        if not result.feasible:
-            raise InfeasibleError(f"{path}: no feasible path (best max sigma {result.max_sigma_m:.2f} m, bound "
-                                  f"{result.bound_m:.2f} m): nothing uploaded")
-        return mission_items(scenario, result.waypoints_en)
-    from ..formats import read_mission
-
-    return read_mission(path)
+    loaded = load_or_plan(path, seed=seed)
+    if loaded.planned and not loaded.result.feasible:
+        result = loaded.result
+        raise InfeasibleError(f"{path}: no feasible path (best max sigma {result.max_sigma_m:.2f} m, bound "
+                              f"{result.bound_m:.2f} m): nothing uploaded")
+    return loaded.items()
 
 
 class _TransferBars:

@@ -10,6 +10,7 @@ import math
 import os
 
 from ..errors import UsageError
+from .options import add_common_options
 
 EPILOG = """\
 examples:
@@ -29,8 +30,6 @@ FIELDS = ("arrival_time_s", "max_sigma_m", "planned_bound_m", "lower_bound_s", "
 
 
 def register(subparsers) -> None:
-    from . import add_common_options
-
     p = subparsers.add_parser(
         "pareto",
         help="the trade-off front of arrival time against max position sigma",

@@ -9,6 +9,7 @@ import sys
 
 from ..errors import InfeasibleError
 from .argtypes import SEED
+from .options import add_common_options
 
 EPILOG = """\
 examples:
@@ -24,8 +25,6 @@ command says so, with the best sigma reached, writes no file and exits 4;
 
 
 def register(subparsers) -> None:
-    from . import add_common_options
-
     p = subparsers.add_parser(
         "plan",
         help="plan the fastest path under the covariance bound and write the mission",
@@ -43,7 +42,6 @@ def register(subparsers) -> None:
                    help="write the files even when no path meets the bound (exit code stays 4)")
     add_common_options(p)
     p.set_defaults(func=run)
-
 
 
 def _seconds(value: float) -> str:
@@ -86,7 +84,7 @@ def summary_dict(scenario, result, outputs: list[str], trajectory_path: str | No
 
 
 def certificate_dict(result) -> dict:
-    """The quality certificate of a plan (issue 6; planners.bounds.certify), JSON-safe."""
+    """The quality certificate of a plan (planners.certificate.certify), JSON-safe."""
     lb = getattr(result, "lower_bound_s", None)
     bn = getattr(result, "bottleneck", None)
     return {

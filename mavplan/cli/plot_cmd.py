@@ -9,8 +9,10 @@ import os
 import sys
 
 from ..errors import FileError, UsageError
+from ..load import SCENARIO_EXTENSIONS, is_scenario_path
 from ..plot import MAX_MC_RUNS
 from .argtypes import SEED, whole
+from .options import add_common_options, add_drift_options
 
 EPILOG = """\
 examples:
@@ -32,12 +34,7 @@ and adds their true tracks to the map and a third panel with their final
 true positions about G.  Needs matplotlib: pip install 'mavplan[plot]'.
 """
 
-SCENARIO_EXTENSIONS = (".yaml", ".yml")
-
-
 def register(subparsers) -> None:
-    from . import add_common_options
-
     p = subparsers.add_parser(
         "plot",
         help="draw a route: towers, path, sigma ellipses, and sigma(t) against the bound",
@@ -56,22 +53,18 @@ def register(subparsers) -> None:
                    "final positions (default 0: none)")
     p.add_argument("--verify-seed", type=SEED, default=1, metavar="K",
                    help="seed of the Monte Carlo noise draws (default 1, as `mavplan verify`)")
-    from .verify_cmd import add_drift_options
-
     add_drift_options(p)
     add_common_options(p)
     p.set_defaults(func=run)
-
-
 
 
 def input_kind(path: str) -> str:
     """'scenario' or 'mission' from the input's extension, or a UsageError."""
     from ..formats import FORMATS
 
-    ext = os.path.splitext(path)[1].lower()
-    if ext in SCENARIO_EXTENSIONS:
+    if is_scenario_path(path):
         return "scenario"
+    ext = os.path.splitext(path)[1].lower()
     if ext in FORMATS and FORMATS[ext][1]:
         return "mission"
     readable = [e for e, (_, can_read) in FORMATS.items() if can_read]
@@ -182,8 +175,7 @@ def format_summary(d: dict, verbose: int = 0) -> str:
 
 
 def run(args) -> int:
-    from ..formats import read_mission
-    from ..planners import plan_scenario
+    from ..load import load_or_plan
     from ..plot import (
         figure_format,
         monte_carlo_flights,
@@ -205,10 +197,10 @@ def run(args) -> int:
     if kind == "scenario":
         if args.scenario:
             raise UsageError(f"--scenario is for mission-file input; {args.input} is a scenario already")
-        scenario = load_scenario(args.input)
         with progress_for(args, "plan") as bar:
-            result = plan_scenario(scenario, seed=args.seed, progress=bar.update)
-        route = route_from_plan(scenario, result)
+            loaded = load_or_plan(args.input, seed=args.seed, progress=bar.update)
+        scenario = loaded.scenario
+        route = route_from_plan(scenario, loaded.result)
         items = None
     else:
         if args.seed is not None:
@@ -220,7 +212,7 @@ def run(args) -> int:
                 "name the scenario it is flown in with --scenario S.yaml"
             )
         scenario = load_scenario(args.scenario)
-        items = read_mission(args.input)
+        items = load_or_plan(args.input).items()
         route = route_from_mission(scenario, items, source=args.input)
 
     monte_carlo = None

@@ -6,10 +6,15 @@ import argparse
 import json
 import sys
 
-from ..verify import MAX_RUNS
-from .argtypes import FINITE, FRACTION, SEED, whole
-
-RUNS = whole(1, MAX_RUNS)
+from .argtypes import FRACTION
+from .options import (
+    RUNS,
+    add_cluster_options,
+    add_common_options,
+    add_drift_options,
+    add_noise_seed_option,
+    backend_from_args,
+)
 
 EPILOG = """\
 examples:
@@ -32,22 +37,8 @@ exit codes: 0 success rate >= --min-success, 14 below it, 2 bad input,
 """
 
 
-
-
-
-
-def add_drift_options(p: argparse.ArgumentParser) -> None:
-    """The unknown-drift options (shared with `mavplan demo`)."""
-    p.add_argument("--gyro-bias-deg-per-s", type=FINITE, default=0.0, metavar="DEG_S",
-                   help="gyro bias the planner does not know, added to the true turn rate (default 0)")
-    p.add_argument("--wind-mps", type=FINITE, default=0.0, metavar="M_S", help="steady wind speed (default 0)")
-    p.add_argument("--wind-deg", type=FINITE, default=0.0, metavar="DEG",
-                   help="compass direction the wind blows FROM (default 0 = from the north)")
-
-
 def register(subparsers) -> None:
     from ..verify import DEFAULT_MIN_SUCCESS
-    from . import add_common_options
 
     p = subparsers.add_parser(
         "verify",
@@ -62,12 +53,10 @@ def register(subparsers) -> None:
     p.add_argument("--scenario", metavar="S.yaml", help="the scenario the mission was planned in "
                    "(towers, noise model, goal); required unless MISSION is a scenario")
     p.add_argument("--runs", type=RUNS, default=1000, metavar="N", help="number of flights (default 1000)")
-    p.add_argument("--seed", type=SEED, default=1, metavar="K", help="seed of the noise draws (default 1)")
+    add_noise_seed_option(p)
     p.add_argument("--min-success", type=FRACTION, default=DEFAULT_MIN_SUCCESS, metavar="F",
                    help=f"exit 14 when the success rate is below this (default {DEFAULT_MIN_SUCCESS})")
     add_drift_options(p)
-    from .batch_cmd import add_cluster_options
-
     add_cluster_options(p)
     add_common_options(p)
     p.set_defaults(func=run)
@@ -76,24 +65,17 @@ def register(subparsers) -> None:
 def load_mission_and_scenario(mission: str, scenario_path: str | None):
     """(scenario, items) from the command line: a mission file with --scenario, or a scenario to plan."""
     from ..errors import InfeasibleError, UsageError
-    from ..mission import mission_items
+    from ..load import is_scenario_path, load_or_plan
     from ..scenario import load_scenario
 
-    if mission.lower().endswith((".yaml", ".yml")):
-        from ..planners import plan_scenario
-
-        planned = load_scenario(mission)
-        scenario = load_scenario(scenario_path) if scenario_path else planned
-        result = plan_scenario(planned)
-        if not result.feasible:
-            raise InfeasibleError(f"{mission}: no feasible path (best max sigma {result.max_sigma_m:.1f} m); "
-                                  "plan with --allow-infeasible and verify the mission file to fly it anyway")
-        return scenario, mission_items(planned, result.waypoints_en)
-    from ..formats import read_mission
-
-    if not scenario_path:
+    if not is_scenario_path(mission) and not scenario_path:
         raise UsageError(f"{mission}: a mission file needs --scenario S.yaml (its towers, noise model and goal)")
-    return load_scenario(scenario_path), read_mission(mission)
+    flown_in = load_scenario(scenario_path) if scenario_path else None
+    loaded = load_or_plan(mission)
+    if loaded.planned and not loaded.result.feasible:
+        raise InfeasibleError(f"{mission}: no feasible path (best max sigma {loaded.result.max_sigma_m:.1f} m); "
+                              "plan with --allow-infeasible and verify the mission file to fly it anyway")
+    return (flown_in if flown_in is not None else loaded.scenario), loaded.items()
 
 
 def run(args) -> int:
@@ -106,7 +88,6 @@ def run(args) -> int:
     drift = Drift.from_user(args.gyro_bias_deg_per_s, args.wind_mps, args.wind_deg)
     spec = spec_from_mission(scenario, items, drift)
     from ..cluster import verify_on
-    from .batch_cmd import backend_from_args
 
     with backend_from_args(args, flights=args.runs) as backend, progress_for(args, "verify") as bar:
         report = verify_on(backend, spec, args.runs, args.seed, progress=bar.update)

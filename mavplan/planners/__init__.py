@@ -6,7 +6,7 @@
     graph    fastest route on the belief roadmap, flown by the real rollout (`graph_search`)
     hybrid   the graph route seeds the PSO (`hybrid`)
 
-Every plan carries the quality certificate of `bounds.certify`: a lower
+Every plan carries the quality certificate of `certificate.certify`: a lower
 bound on the arrival time for the bound and the optimality gap, and for an
 infeasible plan the smallest bound the graph planner meets (bisection) and
 the bottleneck gap between towers.
@@ -78,7 +78,7 @@ def plan_scenario(
     result = planner(scenario, rng=rng, seed=seed, progress=progress)
     if not certify:
         return result
-    from .bounds import certify as add_certificate
+    from .certificate import certify as add_certificate
 
     return add_certificate(scenario, result)
 

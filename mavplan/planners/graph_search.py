@@ -28,6 +28,7 @@ route the rollout finds feasible.  The reported numbers are the rollout's.
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import itertools
 import math
@@ -38,6 +39,7 @@ import numpy as np
 from numba import njit
 
 from ..model import ModelParams, rollout_batch, rollout_trajectory
+from .bounds import admissible_gap_m, certified_min_bound_m, lower_bound
 from .result import PlanResult
 from .roadmap import (
     G_NODE,
@@ -244,13 +246,16 @@ def route_figures(roadmap: Roadmap, route_nodes) -> tuple[float, float]:
     return t, m
 
 
-def default_roadmap(params: ModelParams, scenario) -> Roadmap:
-    """The planners' roadmap: legs between discs up to the lower bound's admissible gap."""
-    from .bounds import admissible_gap_m
+def default_roadmap(params: ModelParams, scenario, *, leg_cache: dict | None = None) -> Roadmap:
+    """The planners' roadmap: legs between discs up to the lower bound's admissible gap.
 
+    `leg_cache`: a dict of leg transfers to share with other roadmaps of the same towers
+    (see `build_roadmap`).
+    """
     return build_roadmap(
         params, max_gap_m=admissible_gap_m(params, params.sigma_bound_m),
         min_turn_radius_m=scenario.vehicle.min_turn_radius_m, max_neighbour_discs=PLANNER_NEIGHBOUR_DISCS,
+        leg_cache=leg_cache,
     )
 
 
@@ -270,8 +275,6 @@ def graph_candidates(roadmap: Roadmap, bound_m: float, margins=MARGINS) -> list[
 
     None at all when the certified lower bound already proves the bound infeasible.
     """
-    from .bounds import lower_bound
-
     if lower_bound(roadmap.params, bound_m).infeasible:
         return []
     seen = set()
@@ -340,22 +343,10 @@ def plan_graph(scenario, *, rng: np.random.Generator, seed: int | None, progress
     if progress is not None:
         progress(1, 1)
     traj = gp.trajectory
-    return PlanResult(
-        waypoints_en=gp.waypoints_en,
-        trajectory=traj,
-        arrival_time_s=float(traj.arrival_time_s),
-        straight_line_time_s=float(scenario.straight_line_time_s),
-        max_sigma_m=float(traj.max_sigma_m),
-        bound_m=params.sigma_bound_m,
-        feasible=bool(traj.feasible),
-        evaluations=gp.evaluations,
-        wall_s=time.perf_counter() - t0,
-        method="graph",
-        objective=scenario.planner.objective,
-        seed=seed,
-        cost=float(traj.arrival_time_s / max(scenario.straight_line_time_s, params.dt_s)),
-        iterations=gp.searches,
-        particles=0,
+    return PlanResult.from_rollout(
+        scenario, params, gp.waypoints_en, traj, method="graph", seed=seed,
+        cost=traj.arrival_time_s / max(scenario.straight_line_time_s, params.dt_s),
+        evaluations=gp.evaluations, wall_s=time.perf_counter() - t0, iterations=gp.searches,
     )
 
 
@@ -382,18 +373,13 @@ def minimal_feasible_bound(
     params: ModelParams, scenario, *, rel_tol: float = 0.01, max_rounds: int = 40
 ) -> MinimalBound | None:
     """Bisection on the bound with the graph planner as the feasibility test (None: nothing arrives)."""
-    import dataclasses
-
-    from .bounds import certified_min_bound_m
-
     legs: dict = {}
     evaluations = 0
 
     def attempt(bound_m: float):
         nonlocal evaluations
         pb = dataclasses.replace(params, sigma_bound_m=bound_m)
-        rm = default_roadmap(pb, scenario)
-        rm._legs = legs  # transfers do not depend on the bound: share them
+        rm = default_roadmap(pb, scenario, leg_cache=legs)  # transfers do not depend on the bound: share them
         gp = graph_plan(pb, scenario, rm)
         evaluations += gp.evaluations
         return gp

@@ -32,7 +32,7 @@ from .bounds import lower_bound
 from .graph_search import best_by_rollout, default_roadmap, graph_candidates
 from .objectives import objective_cost
 from .result import PlanResult
-from .waypoint_pso import _resample
+from .waypoint_pso import resample_polyline
 
 HYBRID_ITERATIONS = 60
 # when the roadmap has no route under the bound, seeds come from routes under these looser bounds
@@ -71,7 +71,7 @@ def plan_hybrid(
     seeds = []
     for r in routes:
         poly = np.vstack([params.start[:2], r.waypoints_en, params.goal])
-        seeds.append(_resample(poly, k))
+        seeds.append(resample_polyline(poly, k))
     if pso_iterations is not None:
         iterations = int(pso_iterations)
     elif graph_ok or lower_bound(params).infeasible:
@@ -89,23 +89,10 @@ def plan_hybrid(
         evaluations += 2
     traj = rollout_trajectory(params, best_wp)
     t_ref = max(scenario.straight_line_time_s, params.dt_s)
-    return PlanResult(
-        waypoints_en=best_wp,
-        trajectory=traj,
-        arrival_time_s=float(traj.arrival_time_s),
-        straight_line_time_s=float(scenario.straight_line_time_s),
-        max_sigma_m=float(traj.max_sigma_m),
-        bound_m=params.sigma_bound_m,
-        feasible=bool(traj.feasible),
-        evaluations=evaluations,
-        wall_s=time.perf_counter() - t0,
-        method="hybrid",
-        objective=planner.objective,
-        seed=seed,
-        cost=float(traj.arrival_time_s / t_ref),
-        iterations=pso.iterations + len(routes),
-        particles=planner.particles,
-        history=pso.history,
+    return PlanResult.from_rollout(
+        scenario, params, best_wp, traj, method="hybrid", seed=seed, cost=traj.arrival_time_s / t_ref,
+        evaluations=evaluations, wall_s=time.perf_counter() - t0, iterations=pso.iterations + len(routes),
+        particles=planner.particles, history=pso.history,
     )
 
 

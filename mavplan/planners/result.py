@@ -37,7 +37,7 @@ class PlanResult:
     iterations: int = 0
     particles: int = 0
     history: np.ndarray = field(default_factory=lambda: np.zeros(0))  # best cost after each round
-    # quality certificate (planners.bounds.certify); None when not computed
+    # quality certificate (planners.certificate.certify); None when not computed
     lower_bound_s: float | None = None  # no flight meeting bound_m arrives sooner (inf: none can meet it)
     gap: float | None = None  # arrival_time_s / lower_bound_s - 1, for feasible plans
     min_feasible_bound_m: float | None = None  # infeasible plans: smallest bound a path is known to meet
@@ -51,6 +51,48 @@ class PlanResult:
         wp = wp.copy()
         wp.flags.writeable = False
         object.__setattr__(self, "waypoints_en", wp)
+
+    @classmethod
+    def from_rollout(
+        cls,
+        scenario,
+        params,
+        waypoints_en: np.ndarray,
+        trajectory,
+        *,
+        method: str,
+        seed: int | None,
+        cost: float,
+        evaluations: int,
+        wall_s: float,
+        iterations: int = 0,
+        particles: int = 0,
+        history: np.ndarray | None = None,
+    ) -> PlanResult:
+        """The result of a planner that picked `waypoints_en` and rolled them out into `trajectory`.
+
+        Arrival time, max sigma and feasibility come from the trajectory; the bound from
+        `params` (a ``mavplan.model.ModelParams``); the straight-line time and the objective
+        from `scenario`.  The certificate fields stay None (`planners.certificate.certify`).
+        """
+        return cls(
+            waypoints_en=waypoints_en,
+            trajectory=trajectory,
+            arrival_time_s=float(trajectory.arrival_time_s),
+            straight_line_time_s=float(scenario.straight_line_time_s),
+            max_sigma_m=float(trajectory.max_sigma_m),
+            bound_m=params.sigma_bound_m,
+            feasible=bool(trajectory.feasible),
+            evaluations=int(evaluations),
+            wall_s=float(wall_s),
+            method=method,
+            objective=scenario.planner.objective,
+            seed=seed,
+            cost=float(cost),
+            iterations=int(iterations),
+            particles=int(particles),
+            history=np.zeros(0) if history is None else history,
+        )
 
     @property
     def time_ratio(self) -> float:

@@ -351,7 +351,9 @@ class Roadmap:
     nodes_en (N, 2) [m]; node_tower (N,) tower index or -1; neighbours[i]:
     candidate successors of node i (int array), neighbour_time_s[i] their
     legs' times (known from the geometry alone).  Leg transfers are computed
-    on first use and cached (`leg`), so a search pays only for legs it flies.
+    on first use and cached in `leg_cache` (`leg`), so a search pays only for
+    legs it flies.  A transfer depends on the two nodes only, not on the
+    bound: roadmaps of the same params' towers may share one cache.
     """
 
     params: ModelParams
@@ -361,7 +363,7 @@ class Roadmap:
     min_leg_m: float
     max_gap_m: float
     neighbour_time_s: list  # neighbour_time_s[i][q]: time of the leg i -> neighbours[i][q] [s]
-    _legs: dict = field(default_factory=dict)
+    leg_cache: dict = field(default_factory=dict)  # (i, j) -> Leg
 
     @property
     def n_nodes(self) -> int:
@@ -369,15 +371,15 @@ class Roadmap:
 
     def leg(self, i: int, j: int) -> Leg:
         key = (i, j)
-        got = self._legs.get(key)
+        got = self.leg_cache.get(key)
         if got is None:
             got = leg_transfer(self.params, self.nodes_en[i], self.nodes_en[j], to_goal=(j == G_NODE))
-            self._legs[key] = got
+            self.leg_cache[key] = got
         return got
 
     @property
     def legs_computed(self) -> int:
-        return len(self._legs)
+        return len(self.leg_cache)
 
 
 def initial_covariance(params: ModelParams) -> np.ndarray:
@@ -454,8 +456,13 @@ def build_roadmap(
     min_turn_radius_m: float | None = None,
     centres: bool = True,
     max_neighbour_discs: int | None = None,
+    leg_cache: dict | None = None,
 ) -> Roadmap:
-    """The roadmap of `params` (see the module doc); `max_gap_m` limits legs between discs."""
+    """The roadmap of `params` (see the module doc); `max_gap_m` limits legs between discs.
+
+    `leg_cache`: the dict to cache leg transfers in (default: a new one); pass the
+    cache of a roadmap built from the same towers and node options to reuse its legs.
+    """
     if ring_points < 0 or not 0.0 < ring_fraction <= 1.0:
         raise ValueError("ring_points must be >= 0 and ring_fraction in (0, 1]")
     r_min = min_turn_radius_m if min_turn_radius_m is not None else params.speed_mps / params.max_turn_rate_rad_s
@@ -502,4 +509,5 @@ def build_roadmap(
     lengths = dist.copy()
     lengths[:, G_NODE] = np.maximum(0.0, dist[:, G_NODE] - params.goal_radius_m)
     times = [leg_steps(params, lengths[i, nb]) * params.dt_s for i, nb in enumerate(neighbours)]
-    return Roadmap(params, nodes, node_tower, neighbours, min_leg, float(max_gap_m), times)
+    return Roadmap(params, nodes, node_tower, neighbours, min_leg, float(max_gap_m), times,
+                   {} if leg_cache is None else leg_cache)

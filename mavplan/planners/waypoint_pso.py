@@ -127,7 +127,7 @@ def search_box(corridor: Corridor, towers: np.ndarray, r_min_m: float) -> tuple[
     return np.array([a_lo, -width]), np.array([a_hi, width]), mask
 
 
-def _resample(polyline: np.ndarray, k: int) -> np.ndarray:
+def resample_polyline(polyline: np.ndarray, k: int) -> np.ndarray:
     """K points spread along a polyline (M, 2): its inner vertices when they fit, else even arc length."""
     inner = polyline[1:-1]
     if k == 0:
@@ -226,7 +226,7 @@ def chain_seeds(corridor: Corridor, towers: np.ndarray, mask: np.ndarray, k: int
                 shift = np.minimum(np.abs(ac[:, 1]), pull * radii[list(chain)][1:-1])
                 ac[:, 1] -= np.sign(ac[:, 1]) * shift
                 pts[1:-1] = corridor.to_en(ac)
-            seeds.append(_resample(pts, k))
+            seeds.append(resample_polyline(pts, k))
     return seeds
 
 
@@ -322,21 +322,7 @@ def plan_pso(
         best_wp, best_cost = prune_waypoints(cost_of_paths, best_wp, best_cost)
 
     traj = rollout_trajectory(params, best_wp)
-    return PlanResult(
-        waypoints_en=best_wp,
-        trajectory=traj,
-        arrival_time_s=float(traj.arrival_time_s),
-        straight_line_time_s=float(scenario.straight_line_time_s),
-        max_sigma_m=float(traj.max_sigma_m),
-        bound_m=bound,
-        feasible=bool(traj.feasible),
-        evaluations=evaluations,
-        wall_s=time.perf_counter() - t0,
-        method="pso",
-        objective=planner.objective,
-        seed=seed,
-        cost=best_cost,
-        iterations=iterations,
-        particles=planner.particles,
-        history=history,
+    return PlanResult.from_rollout(
+        scenario, params, best_wp, traj, method="pso", seed=seed, cost=best_cost, evaluations=evaluations,
+        wall_s=time.perf_counter() - t0, iterations=iterations, particles=planner.particles, history=history,
     )
