@@ -1,4 +1,4 @@
-"""Planning benchmark (issue 2): batched model vs reference, and planning each bundled scenario.
+"""Planning benchmark: batched model vs reference, and planning each bundled scenario.
 
     python benchmarks/bench_plan.py [--repeats N] [--reference-paths N]
 
@@ -102,7 +102,7 @@ def bench_plans(repeats: int) -> list[dict]:
     rows = []
     for name in SCENARIOS:
         sc = load_scenario(ROOT / "missions" / f"{name}.yaml")
-        # issue 2's planner, the waypoint PSO, whatever the scenario or the default names
+        # the paper's planner, the waypoint PSO, whatever the scenario or the default names
         # (benchmarks/bench_planners.py compares the planners)
         sc = dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, method="pso"))
         plan_scenario(sc)  # warm-up: numba cache, first-touch allocations
@@ -162,7 +162,7 @@ def main() -> int:
           f"(target < 2 s): {'met' if two['wall_s'] < 2.0 else 'NOT met'}")
 
     print("\n--- Markdown for BENCHMARKS.md ---")
-    print("## Planning (issue 2)\n")
+    print("## Planning\n")
     print(f"Machine: {machine}; load average {os.getloadavg()[0]:.1f} at the end of the run "
           "(other jobs share the 2 cores).  Command: `python benchmarks/bench_plan.py`.\n")
     print(f"Rollouts (two_towns, {r['paths']} random paths in the planner's search box, ~{r['mean_steps']:.0f} "

@@ -1,4 +1,4 @@
-"""Planner benchmark (issue 6): pso vs graph vs hybrid on a seeded scenario suite.
+"""Planner benchmark: pso vs graph vs hybrid on a seeded scenario suite.
 
 Run: ``python benchmarks/bench_planners.py [--seed 6] [--quick] [--json out.json]``
 

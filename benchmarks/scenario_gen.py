@@ -1,7 +1,7 @@
-"""Seeded generator of planner benchmark scenarios (issue 6).
+"""Seeded generator of planner benchmark scenarios.
 
 `generate(rng, n_towers, length_km, tightness)` returns a scenario dict
-(the YAML schema of MODEL.md, so `scenario_from_dict` validates it) with:
+(the YAML schema of docs/model.md, so `scenario_from_dict` validates it) with:
 
 * S at the origin, G `length_km` away on a random bearing;
 * a *chain* of towers along a meandering corridor from S to G (a random
@@ -109,7 +109,7 @@ def generate(rng: np.random.Generator, n_towers: int, length_km: float, tightnes
     return data
 
 
-# (towers, km) sizes of the suite; the two targets of issue 6 are (20, 30) and (100, 200)
+# (towers, km) sizes of the suite; the two targets of the planner benchmark are (20, 30) and (100, 200)
 SIZES = ((5, 20), (10, 30), (20, 30), (20, 60), (40, 100), (100, 200))
 TIGHTNESS = (0.3, 0.75, 0.95, -0.4)
 

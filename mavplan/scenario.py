@@ -1,9 +1,9 @@
 """Scenario files: YAML in, a validated, frozen `Scenario` out.
 
-Every input check lives here.  The schema is MODEL.md's, plus the
-`mission:` section (how the plan becomes MAVLink items) and a few optional
-keys that MODEL.md leaves to the implementation; README.md documents them
-all.  Errors are raised as `ScenarioError` with one line naming the file
+Every input check lives here.  The model's keys are described in
+docs/model.md; README.md ("Scenario files") lists every key with its
+default, including the `mission:` section (how the plan becomes MAVLink
+items, docs/formats.md).  Errors are raised as `ScenarioError` with one line naming the file
 and the key: ``missions/x.yaml: towers[2].range_m must be > 0, got -5``.
 
 Points are ``{east_m, north_m}`` or ``{lat, lon}``; geodetic points are
@@ -83,7 +83,7 @@ class Guidance:
 @dataclass(frozen=True)
 class Planner:
     objective: str = "time"
-    method: str = "hybrid"  # issue 6: better than pso on benchmarks/bench_planners.py
+    method: str = "hybrid"  # better than pso on benchmarks/bench_planners.py
     waypoints: int = 6
     particles: int = 64
     iterations: int = 200

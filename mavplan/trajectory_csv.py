@@ -1,4 +1,4 @@
-"""The predicted trajectory as CSV (MODEL.md, "Trajectory export").
+"""The predicted trajectory as CSV (docs/model.md, "Trajectory export").
 
 One row per model step, the columns::
 

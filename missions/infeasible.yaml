@@ -1,7 +1,7 @@
 # infeasible: a crossing that no path can make under the bound.  A 36 km
 # flight across a reservoir and forest with towers only on the two shores:
 # every path from S to G spends at least ~26 km (~24 minutes) outside
-# coverage, and a cheap consumer-grade IMU (MODEL.md's default gyro,
+# coverage, and a cheap consumer-grade IMU (the model's default gyro,
 # 0.05 deg/sqrt(s) = 3 deg/sqrt(h)) drifts to a 1-sigma error of several
 # hundred metres over that, far above the 40 m bound.  Detours do not help:
 # there is no other tower to fly to, and a longer path only drifts longer.

@@ -1,5 +1,5 @@
 """`mavplan plan` end to end: files, --json, the human summary, exit codes, and
-the trajectory CSV recomputed with an independent EKF written from MODEL.md."""
+the trajectory CSV recomputed with an independent EKF written from docs/model.md."""
 
 import contextlib
 import csv
@@ -93,7 +93,7 @@ def test_mission_file_holds_the_planned_waypoints(two_towns_run):
 
 
 def _fixes_and_ekf(rows, sc):
-    """Recompute fixes and sigma from the CSV alone (MODEL.md's F, Q, H, R; Joseph update).
+    """Recompute fixes and sigma from the CSV alone (docs/model.md's F, Q, H, R; Joseph update).
 
     The plan counts on fixes only `planner.coverage_margin_m` inside each tower's range.
     """

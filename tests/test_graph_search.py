@@ -330,7 +330,7 @@ def test_plan_command_reports_the_certificate(capsys):
     assert "smallest bound a path meets" in err and "WEST-SHORE -> EAST-SHORE" in err
     assert main(["plan", str(MISSIONS / "latlon.yaml"), "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
-    assert d["method"] == "hybrid"  # the default since issue 6
+    assert d["method"] == "hybrid"  # the default since the graph and hybrid planners
     assert d["feasible"] and d["lower_bound_s"] <= d["arrival_time_s"]
     assert d["optimality_gap"] == pytest.approx(d["arrival_time_s"] / d["lower_bound_s"] - 1.0)
     assert main(["plan", str(MISSIONS / "latlon.yaml")]) == 0

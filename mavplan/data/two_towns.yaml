@@ -24,7 +24,7 @@
 #   angle random walk of 0.2-0.4 deg/sqrt(h) (e.g. ADIS16470 0.34) plus a bias
 #   instability of a few deg/h that a filter without GPS cannot calibrate;
 #   lumped as one random walk, 0.5 deg after 10 minutes.  (Tactical grade,
-#   e.g. HG1700, would be ~0.005 deg/sqrt(s); MODEL.md's default 0.05 deg/sqrt(s)
+#   e.g. HG1700, would be ~0.005 deg/sqrt(s); the model's default 0.05 deg/sqrt(s)
 #   is a poor consumer part.)
 # - speed noise 0.5 m/s/sqrt(s): airspeed-based dead reckoning with an
 #   uncertain wind, ~12 m after 10 minutes.
@@ -33,7 +33,7 @@
 #   lobes, so 3-5 km of usable range is assumed.  Range sigma 15 m is better
 #   than LTE timing advance (78 m steps, ~23 m rms) and typical of PRS/NR
 #   ranging; bearing sigma 3 deg is an angle-of-arrival estimate from a small
-#   array.  (MODEL.md defaults.)
+#   array.  (the model's defaults, docs/model.md.)
 # - bound 60 m, 1-sigma: inside the 150 m goal ball at ~2.5 sigma; once in
 #   town B's coverage the aircraft re-localises for the landing.
 name: two-towns

@@ -1,4 +1,4 @@
-"""The numerical model of MODEL.md: vehicle, guidance, estimator, batched rollout.
+"""The numerical model of docs/model.md: vehicle, guidance, estimator, batched rollout.
 
 One step, in order
 ------------------
@@ -47,7 +47,7 @@ Kernel layout
 ``covariance.py``  `covariance_along_states`: the estimator alone along states
                    a planner computed itself (chainable edge by edge).
 ``reference.py``   `reference_rollout`: the same model in plain Python, from
-                   the text of MODEL.md, sharing no kernel code: the oracle.
+                   the text of docs/model.md, sharing no kernel code: the oracle.
 
 All kernels are compiled with ``cache=True`` (first call in a fresh checkout
 compiles for a few seconds, later processes load the cache in well under a

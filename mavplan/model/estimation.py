@@ -1,4 +1,4 @@
-"""The estimator of MODEL.md: EKF covariance predict (F, Q) and tower fixes (H, R).
+"""The estimator of docs/model.md ("Estimator (EKF)"): EKF covariance predict (F, Q) and tower fixes (H, R).
 
 State ``x = [e, n, psi]`` (metres, metres, radians).  Two layers:
 

@@ -33,7 +33,7 @@ MAX_STEPS_LIMIT = 10_000_000  # bounds every rollout loop and a recorded traject
 
 @dataclass(frozen=True, eq=False)
 class ModelParams:
-    """The reference model of MODEL.md, in kernel units.
+    """The reference model (docs/model.md), in kernel units.
 
     speed_mps               v, constant airspeed [m/s]
     max_turn_rate_rad_s     u_max = v / R_min [rad/s]
@@ -117,8 +117,8 @@ class ModelParams:
         """Convert a validated scenario (degrees, per-sqrt-second noise) to kernel units.
 
         This is the planner's model: each tower's range is shrunk by the
-        scenario's ``planner.coverage_margin_m`` (default 0, MODEL.md's
-        model), so that a plan counts only on fixes the vehicle still gets
+        scenario's ``planner.coverage_margin_m`` (default 0: the full
+        range, docs/model.md "Estimator (EKF)"), so that a plan counts only on fixes the vehicle still gets
         when it flies off the planned line by about that much.  The flight
         simulator's truth passes ``coverage_margin_m=0``: real towers reach
         their full range.  A tower whose range is not more than the margin

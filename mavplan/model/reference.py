@@ -1,8 +1,8 @@
-"""A plain-Python rollout of MODEL.md, written for clarity: the tests' oracle.
+"""A plain-Python rollout of the model (docs/model.md), written for clarity: the tests' oracle.
 
 It shares no code with the compiled kernels (only the `Trajectory` value
 type): guidance, Euler step, covariance predict and the joint 2-D Joseph
-fix update are written out again from MODEL.md's text with the `math`
+fix update are written out again from docs/model.md's text with the `math`
 module and small numpy matrices.  It is ~300x slower than `rollout_batch`.
 """
 
@@ -15,7 +15,7 @@ import numpy as np
 from .params import ModelParams
 from .rollout import Trajectory, _check_waypoints
 
-MIN_FIX_DISTANCE_M = 1.0  # no fix closer than this to a tower (MODEL.md)
+MIN_FIX_DISTANCE_M = 1.0  # no fix closer than this to a tower (docs/model.md, "Estimator (EKF)")
 
 
 def wrap(angle_rad: float) -> float:

@@ -94,7 +94,7 @@ def _simulate_path(
     towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
     fix_interval, max_steps, last_fix, record, rec_f, rec_i,
 ):
-    """One rollout (MODEL.md "One step, in order"); returns (arrival_step or -1, max_sigma, steps).
+    """One rollout (docs/model.md "One simulation step"); returns (arrival_step or -1, max_sigma, steps).
 
     last_fix: (T,) int64 scratch.  When `record`, rows go to rec_f (N, 10) and
     rec_i (N, 2), N >= rows simulated; otherwise they are not touched.

@@ -16,7 +16,7 @@ ties), so the swarm climbs toward the bound even when it starts far off.
 
 Feasible costs, per `planner.objective`:
 
-- ``time``: ``t_f / T`` (MODEL.md: minimise arrival time under the bound).
+- ``time``: ``t_f / T`` (docs/model.md "Feasibility": minimise arrival time under the bound).
 - ``covariance``: ``sigma_max / B + 0.001 t_f / T`` (minimise the worst
   sigma; the tiny time term prefers the quicker of two equally good paths).
   Under this objective a path that arrives but breaks the bound is still

@@ -1,7 +1,7 @@
 # dogleg: 8 km with a coverage gap on the straight line (max sigma 36.5 m >
 # the 30 m bound); a dogleg towards the tower north of it keeps the bound
-# (batch tests).  TA is 360 m off the start, not on it: see the report of
-# issue 8 (a tower exactly at S gave NaN flights in the stub's vehicle).
+# (batch tests).  TA is 360 m off the start, not on it (a tower exactly at
+# S once gave NaN flights in the stub's vehicle).
 name: dogleg
 origin: {lat: 12.9716, lon: 77.5946, alt_m: 920}
 start: {east_m: 0, north_m: 0, heading_deg: 80}

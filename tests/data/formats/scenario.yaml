@@ -1,5 +1,5 @@
-# Golden-file scenario for the mission formats: the two-towns demo of
-# MODEL.md (Bengaluru origin), with the mission section spelled out.
+# Golden-file scenario for the mission formats: the two-towns demo
+# scenario (Bengaluru origin), with the mission section spelled out.
 # The waypoints are FIXED (waypoints.csv beside this file), not planned,
 # so the golden files do not move when the planner changes.
 name: two-towns-golden
