@@ -80,7 +80,7 @@ def run_long(sc, runs):
 
 def bench_suite(seed: int, sizes, long_runs: bool) -> list[dict]:
     rows = []
-    for label, data, truth in suite(seed, sizes=sizes, tightness=TIGHTNESS):
+    for label, data, _truth in suite(seed, sizes=sizes, tightness=TIGHTNESS):
         sc = scenario_from_dict(data, label)
         params = ModelParams.from_scenario(sc)
         t0 = time.perf_counter()

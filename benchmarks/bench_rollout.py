@@ -147,9 +147,9 @@ def main(argv=None) -> int:
         rates = {}
         for threads in (1, min(2, max_threads)):
             numba.set_num_threads(threads)
-            rates[threads] = steps / best_time_s(lambda: rollout_batch(params, w), repeat=3)
+            rates[threads] = steps / best_time_s(lambda params=params, w=w: rollout_batch(params, w), repeat=3)
         numba.set_num_threads(1)
-        cpu_rate = steps / best_cpu_time_s(lambda: rollout_batch(params, w), repeat=3)
+        cpu_rate = steps / best_cpu_time_s(lambda params=params, w=w: rollout_batch(params, w), repeat=3)
         numba.set_num_threads(max_threads)
         two = rates[min(2, max_threads)]
         print(f"{n_towers:>6} {steps / len(w):>10.0f} {ref_rate / 1e3:>10.1f} k {rates[1] / 1e6:>10.2f} M "

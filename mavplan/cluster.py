@@ -406,7 +406,7 @@ def verify_many(backend, jobs: Sequence[tuple[Any, int, int]], *, chunk_runs: in
     outcomes = backend.map(timed_chunk, tasks, weights=weights, progress=progress)
     wall_s = time.perf_counter() - start
     out = []
-    for j, (spec, runs, seed) in enumerate(jobs):
+    for j, (spec, _runs, seed) in enumerate(jobs):
         mine = [outcomes[k] for k in range(len(tasks)) if owner[k] == j]
         chunks = [c for c, _ in mine]
         check_chunk_indices(chunks, len(mine))

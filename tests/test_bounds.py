@@ -45,8 +45,8 @@ def random_scenario(rng, n_towers=5, bound_m=None, method="graph"):
     return scenario_from_dict(data, "random.yaml")
 
 
-def test_drift_bound_is_exact_for_straight_dead_reckoning_from_zero():
-    params = ModelParams.from_scenario(load_scenario(MISSIONS / "two_towns.yaml"))
+def test_drift_bound_is_exact_for_straight_dead_reckoning_from_zero(two_towns):
+    params = ModelParams.from_scenario(two_towns)
     params = dataclasses.replace(params, speed_psd_m2_per_s=0.0)
     psi = 0.4
     p = np.zeros((3, 3))  # row a: after a perfect fix
@@ -60,8 +60,8 @@ def test_drift_bound_is_exact_for_straight_dead_reckoning_from_zero():
         assert drift_sigma_m(params, chord) == pytest.approx(sigma, rel=1e-9)
 
 
-def test_drift_bound_grows_and_the_chord_inverts_it():
-    params = ModelParams.from_scenario(load_scenario(MISSIONS / "two_towns.yaml"))
+def test_drift_bound_grows_and_the_chord_inverts_it(two_towns):
+    params = ModelParams.from_scenario(two_towns)
     d = np.linspace(0, 30000, 50)
     f = [drift_sigma_m(params, x) for x in d]
     assert all(b >= a for a, b in itertools.pairwise(f))
@@ -111,8 +111,8 @@ def test_a_crossing_too_long_is_certified_infeasible():
     assert lower_bound(params, cert * 0.99).infeasible
 
 
-def test_straight_line_bound_when_the_bound_is_loose():
-    sc = load_scenario(MISSIONS / "two_towns.yaml")
+def test_straight_line_bound_when_the_bound_is_loose(two_towns):
+    sc = two_towns
     params = ModelParams.from_scenario(sc)
     loose = lower_bound(params, 10_000.0)
     step = params.speed_mps * params.dt_s

@@ -44,7 +44,7 @@ def two_towns_run(tmp_path_factory):
     return code, out.getvalue(), err.getvalue(), paths
 
 
-def test_json_has_the_required_fields_and_nothing_else_on_stdout(two_towns_run):
+def test_json_has_the_required_fields_and_nothing_else_on_stdout(two_towns_run, two_towns):
     code, out, err, paths = two_towns_run
     assert code == 0 and err == ""
     d = json.loads(out)  # the whole of stdout is one object
@@ -55,7 +55,7 @@ def test_json_has_the_required_fields_and_nothing_else_on_stdout(two_towns_run):
     assert d["arrival_time_s"] <= 1.15 * d["straight_line_time_s"]
     assert d["outputs"] == [str(paths[".waypoints"]), str(paths[".plan"])]
     assert d["trajectory_csv"] == str(paths[".csv"])
-    sc = load_scenario(TWO_TOWNS)
+    sc = two_towns
     assert 1 <= len(d["waypoints"]) <= sc.planner.waypoints
     for w in d["waypoints"]:
         lat, lon = sc.origin.latlon_from_en(w["east_m"], w["north_m"])
@@ -104,7 +104,6 @@ def _fixes_and_ekf(rows, sc):
     sigmas, fixes = [], []
     for t, row in enumerate(rows):
         e, n = float(row["east_m"]), float(row["north_m"])
-        psi = math.pi / 2 - math.radians(float(row["heading_deg"]))
         if t > 0:
             prev = rows[t - 1]
             pp = math.pi / 2 - math.radians(float(prev["heading_deg"]))
@@ -127,9 +126,9 @@ def _fixes_and_ekf(rows, sc):
     return np.array(fixes), np.array(sigmas)
 
 
-def test_trajectory_csv_recomputed_independently(two_towns_run):
+def test_trajectory_csv_recomputed_independently(two_towns_run, two_towns):
     d = json.loads(two_towns_run[1])
-    sc = load_scenario(TWO_TOWNS)
+    sc = two_towns
     with open(two_towns_run[3][".csv"], newline="") as fh:
         reader = csv.DictReader(fh)
         rows = list(reader)

@@ -7,7 +7,6 @@ that a vehicle drifting off the line does not get; Monte Carlo shows it.
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,19 +15,16 @@ from mavplan.errors import ScenarioError
 from mavplan.mission import mission_items
 from mavplan.model.params import ModelParams
 from mavplan.planners import plan_scenario
-from mavplan.scenario import load_scenario, parse_scenario
+from mavplan.scenario import parse_scenario
 from mavplan.verify import run_verification, spec_from_mission
-
-ROOT = Path(__file__).resolve().parent.parent
-TWO_TOWNS = ROOT / "missions" / "two_towns.yaml"
 
 
 def _with_margin(sc, margin_m):
     return dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, coverage_margin_m=margin_m))
 
 
-def test_planning_model_shrinks_ranges_and_the_world_does_not():
-    sc = _with_margin(load_scenario(TWO_TOWNS), 200.0)
+def test_planning_model_shrinks_ranges_and_the_world_does_not(two_towns):
+    sc = _with_margin(two_towns, 200.0)
     planned = ModelParams.from_scenario(sc)
     world = ModelParams.from_scenario(sc, coverage_margin_m=0.0)
     ranges = np.array([t.range_m for t in sc.towers])
@@ -37,23 +33,23 @@ def test_planning_model_shrinks_ranges_and_the_world_does_not():
     np.testing.assert_array_equal(planned.towers[:, [0, 1, 3, 4]], world.towers[:, [0, 1, 3, 4]])
 
 
-def test_a_margin_beyond_the_range_removes_the_tower_from_the_plan_but_keeps_its_row():
-    sc = _with_margin(load_scenario(TWO_TOWNS), 4500.0)  # V1..V4 have 3-4 km, TA/TB 5 km
+def test_a_margin_beyond_the_range_removes_the_tower_from_the_plan_but_keeps_its_row(two_towns):
+    sc = _with_margin(two_towns, 4500.0)  # V1..V4 have 3-4 km, TA/TB 5 km
     planned = ModelParams.from_scenario(sc)
     assert planned.n_towers == len(sc.towers)
     short = [i for i, t in enumerate(sc.towers) if t.range_m <= 4500.0]
     assert short and np.all(planned.towers[short, 2] == 0.5)  # inside the 1 m no-fix zone
 
 
-def test_negative_margin_is_rejected_with_the_key():
-    text = TWO_TOWNS.read_text().replace("coverage_margin_m: 200", "coverage_margin_m: -5")
+def test_negative_margin_is_rejected_with_the_key(two_towns_path):
+    text = two_towns_path.read_text().replace("coverage_margin_m: 200", "coverage_margin_m: -5")
     with pytest.raises(ScenarioError, match=r"^x.yaml: planner.coverage_margin_m must be >= 0, got -5$"):
         parse_scenario(text, source="x.yaml")
 
 
-def test_margin_makes_the_plan_hold_in_flight():
+def test_margin_makes_the_plan_hold_in_flight(two_towns):
     """Without margin the two-towns plan grazes V4 and many flights exceed the bound on board; with it, none."""
-    base = load_scenario(TWO_TOWNS)
+    base = two_towns
     over = {}
     for margin_m in (0.0, 200.0):
         sc = _with_margin(base, margin_m)

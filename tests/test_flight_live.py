@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import socket
 
-
 from mavplan.cli import main
 from mavplan.fly import FlightOutcome, check_outcome
 from mavplan.link.client import LinkOptions, MissionClient
@@ -48,7 +47,7 @@ def test_live_flight_over_udp(capsys):
     assert vehicle.reached == list(every_item)
     assert outcome.goal_miss_m <= scenario.goal_radius_m
     assert 0.0 <= outcome.final_true_error_m < 30.0
-    assert 0.0 < outcome.max_sigma_m and outcome.flight_time_s > 1400.0
+    assert outcome.max_sigma_m > 0.0 and outcome.flight_time_s > 1400.0
     assert any(t.startswith("Mission complete") for t in outcome.texts)
     check_outcome(outcome, scenario.goal_radius_m)
     # the stub flew exactly the compiled vehicle's flight for its noise key

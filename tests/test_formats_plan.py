@@ -22,7 +22,6 @@ from mavplan.formats.waypoints import loads_waypoints
 from mavplan.mission import is_home_item
 from mavplan.mission_item import INT32_MAX, INT32_MIN, KNOWN_FRAMES, MissionItem, same_on_wire, xy_scale
 
-CORPUS = Path(__file__).resolve().parents[1] / ".." / "shared" / "testdata" / "ardupilot-missions"
 DATA = Path(__file__).parent / "data" / "formats"
 
 float32s = st.floats(width=32, allow_infinity=False)
@@ -131,10 +130,8 @@ def test_do_jump_targets(autopilot):
             loads_plan(json.dumps(doc), source="m.plan")
 
 
-def test_corpus_waypoints_plan_waypoints_like_mavwp(tmp_path):
-    if not CORPUS.is_dir():
-        pytest.skip(f"ArduPilot mission corpus not found at {CORPUS} (it lives beside the project, not in it)")
-    files = sorted(p for p in CORPUS.iterdir() if p.suffix in (".txt", ".waypoints"))
+def test_corpus_waypoints_plan_waypoints_like_mavwp(tmp_path, mission_corpus):
+    files = mission_corpus
     assert len(files) == 131
     for path in files:
         items = read_mission(path, renumber=True)

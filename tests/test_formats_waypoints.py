@@ -6,7 +6,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import struct
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,7 +29,6 @@ from mavplan.mission_item import (
     xy_scale,
 )
 
-CORPUS = Path(__file__).resolve().parents[1] / ".." / "shared" / "testdata" / "ardupilot-missions"
 # the two corpus files whose seq column skips (0,1,2,4,12) or repeats (..., 5, 4)
 SEQ_ANOMALIES = {
     "ArduCopter_Tests__Weathervane__weathervane_mission.txt",
@@ -151,14 +149,8 @@ def test_mavwp_reads_our_files_with_the_same_items(tmp_path_factory, items):
 # ---------------------------------------------------------------- corpus
 
 
-def corpus_files():
-    if not CORPUS.is_dir():
-        pytest.skip(f"ArduPilot mission corpus not found at {CORPUS} (it lives beside the project, not in it)")
-    return sorted(p for p in CORPUS.iterdir() if p.suffix in (".txt", ".waypoints"))
-
-
-def test_corpus_reads_like_mavwp(tmp_path):
-    files = corpus_files()
+def test_corpus_reads_like_mavwp(tmp_path, mission_corpus):
+    files = mission_corpus
     assert len(files) == 131
     refused = set()
     for path in files:

@@ -142,7 +142,7 @@ def test_leg_checkpoints_see_the_peak_sigma():
     come within 2 % of them inside runs with fixes (stride FIX_RUN_STRIDE)."""
     rng = np.random.default_rng(3)
     worst = 0.0
-    for trial in range(4):
+    for _trial in range(4):
         params = make_params(random_towers(rng, 5))
         p0 = initial_covariance(params)
         for _ in range(10):

@@ -27,7 +27,7 @@ DEG_E7_M = 0.0112  # one degE7 of latitude, metres (upper bound for longitude to
 
 
 @pytest.fixture(scope="module")
-def scenario():
+def scenario():  # overrides conftest.scenario: the golden-file scenario
     return load_scenario(DATA / "scenario.yaml")
 
 

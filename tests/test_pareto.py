@@ -13,14 +13,13 @@ import pytest
 from mavplan.cli import main
 from mavplan.model import ModelParams, rollout_trajectory
 from mavplan.planners.pareto import ParetoPoint, non_dominated, pareto_front
-from mavplan.scenario import load_scenario
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 
 
 @pytest.fixture(scope="module")
-def front():
-    sc = load_scenario(MISSIONS / "two_towns.yaml")
+def front(two_towns):
+    sc = two_towns
     return sc, pareto_front(sc, points=5)
 
 

@@ -43,7 +43,7 @@ def run_cli(*argv):
 
 
 @pytest.fixture(scope="module")
-def scenario():
+def scenario():  # overrides conftest.scenario: two_towns with a quick planner
     return load_scenario(SMALL)
 
 

@@ -21,11 +21,6 @@ from fixed_plan import PLAN_WAYPOINTS, fixed_plan_scenario  # tests/fixed_plan.p
 
 
 @pytest.fixture(scope="module")
-def scenario():
-    return fixed_plan_scenario()
-
-
-@pytest.fixture(scope="module")
 def params(scenario):
     return ModelParams.from_scenario(scenario)
 

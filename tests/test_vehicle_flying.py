@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
 
 from mavplan.mission import mission_items
 from sitl_stub.flying import FORCE_DISARM_MAGIC, PLANE_MODE_AUTO, FlightOptions, FlyingVehicle
 
-from fixed_plan import PLAN_WAYPOINTS, fixed_plan_scenario  # tests/fixed_plan.py
+from fixed_plan import PLAN_WAYPOINTS  # tests/fixed_plan.py
 
 
 class _Buf:
@@ -18,11 +17,6 @@ class _Buf:
 
 
 MAV = M.MAVLink(_Buf(), srcSystem=1, srcComponent=1)
-
-
-@pytest.fixture(scope="module")
-def scenario():
-    return fixed_plan_scenario()
 
 
 def _cmd(vehicle, command, *params, target=1):

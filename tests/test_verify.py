@@ -28,14 +28,9 @@ from mavplan.verify import (
 )
 from sitl_stub.vehicle import Drift
 
-from fixed_plan import PLAN_WAYPOINTS, SCENARIO, fixed_plan_scenario  # tests/fixed_plan.py
+from fixed_plan import PLAN_WAYPOINTS, SCENARIO  # tests/fixed_plan.py
 
 RUNS = 300
-
-
-@pytest.fixture(scope="module")
-def scenario():
-    return fixed_plan_scenario()
 
 
 @pytest.fixture(scope="module")

@@ -107,12 +107,13 @@ def reference_rollout(params: ModelParams, waypoints_en: np.ndarray) -> Trajecto
     points.append((float(p.goal[0]), float(p.goal[1])))
     guidance = _CarrotGuidance(points, p)
     towers = [np.asarray(row) for row in p.towers]
-    last_fix_step = [None] * len(towers)
+    last_fix_step: list[int | None] = [None] * len(towers)
 
     e, n, psi = float(p.start[0]), float(p.start[1]), float(p.start[2])
     P = np.diag([p.initial_sigma_m**2, p.initial_sigma_m**2, p.initial_heading_sigma_rad**2])
     rows: dict[str, list] = {k: [] for k in ("e", "n", "psi", "sigma", "fixes", "segment", "cov")}
-    arrival_step = None
+    arrival_step: int | None = None
+    u = 0.0  # the turn rate guidance sets at every row; flown from row 1 on
     for t in range(p.max_steps + 1):
         if t > 0:
             # step t-1 -> t: guidance and covariance at the state at t-1, then Euler
@@ -123,7 +124,8 @@ def reference_rollout(params: ModelParams, waypoints_en: np.ndarray) -> Trajecto
         fixes = 0
         for j, tower in enumerate(towers):
             r = math.hypot(tower[0] - e, tower[1] - n)
-            spaced = last_fix_step[j] is None or t - last_fix_step[j] >= p.fix_interval_steps
+            last = last_fix_step[j]
+            spaced = last is None or t - last >= p.fix_interval_steps
             if MIN_FIX_DISTANCE_M <= r <= tower[2] and spaced:
                 P = _joseph_fix(P, e, n, tower)
                 last_fix_step[j] = t
@@ -148,7 +150,7 @@ def reference_rollout(params: ModelParams, waypoints_en: np.ndarray) -> Trajecto
         segment=np.array(rows["segment"], dtype=np.int64),
         covariance=np.array(rows["cov"]),
         arrived=arrived,
-        arrival_time_s=arrival_step * p.dt_s if arrived else math.inf,
+        arrival_time_s=arrival_step * p.dt_s if arrival_step is not None else math.inf,
         max_sigma_m=max_sigma,
         feasible=arrived and max_sigma <= p.sigma_bound_m,
     )

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 from ..model import ModelParams
 from .bounds import certified_min_bound_m, lower_bound
@@ -27,7 +28,7 @@ def certify(scenario, result: PlanResult) -> PlanResult:
     gap = None
     if result.feasible and math.isfinite(lb.time_s) and lb.time_s > 0.0:
         gap = float(result.arrival_time_s / lb.time_s - 1.0)
-    fields = {"lower_bound_s": float(lb.time_s), "gap": gap, "certified_min_bound_m": certified_min_bound_m(params)}
+    fields: dict[str, Any] = {"lower_bound_s": float(lb.time_s), "gap": gap, "certified_min_bound_m": certified_min_bound_m(params)}
     if not result.feasible:
         mb = minimal_feasible_bound(params, scenario)
         ids = [t.id for t in scenario.towers]

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from ..model import ModelParams, rollout_batch, rollout_trajectory
+from ..model import ModelParams, Trajectory, rollout_batch, rollout_trajectory
 from .bounds import admissible_gap_m, certified_min_bound_m, lower_bound
 from .result import PlanResult
 from .roadmap import (
@@ -264,7 +264,7 @@ class GraphPlan:
     """The graph planner's pick: waypoints, their rollout, the route, counters."""
 
     waypoints_en: np.ndarray
-    trajectory: object
+    trajectory: Trajectory
     route: Route | None
     evaluations: int
     searches: int
@@ -293,7 +293,7 @@ def graph_candidates(roadmap: Roadmap, bound_m: float, margins=MARGINS) -> list[
     return out
 
 
-def best_by_rollout(params: ModelParams, paths: list[np.ndarray]) -> tuple[int, object, int]:
+def best_by_rollout(params: ModelParams, paths: list[np.ndarray]) -> tuple[int, Trajectory, int]:
     """Index of the fastest rollout-feasible path (else the lowest max sigma), its trajectory, evaluations."""
     if not paths:
         raise ValueError("no paths to compare")
@@ -365,7 +365,7 @@ class MinimalBound:
     bound_m: float
     infeasible_below_m: float
     waypoints_en: np.ndarray
-    trajectory: object
+    trajectory: Trajectory
     evaluations: int
 
 

@@ -50,7 +50,7 @@ class ParetoPoint:
 
 def non_dominated(points: list[ParetoPoint]) -> list[ParetoPoint]:
     """The points no other point dominates (<= in both, < in one), by arrival time; duplicates once."""
-    out = []
+    out: list[ParetoPoint] = []
     for p in sorted(points, key=lambda q: (q.arrival_time_s, q.max_sigma_m)):
         if out and p.max_sigma_m >= out[-1].max_sigma_m:
             continue  # as slow or slower, and no more accurate, than the last kept point

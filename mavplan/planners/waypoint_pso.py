@@ -217,13 +217,13 @@ def chain_seeds(corridor: Corridor, towers: np.ndarray, mask: np.ndarray, k: int
         if chain is not None and len(chain) > 2 and tuple(chain) not in chains:
             chains.append(tuple(chain))
     seeds = []
-    for chain in chains[:MAX_CHAINS]:
-        centres = nodes[list(chain)]
+    for seed_chain in chains[:MAX_CHAINS]:
+        centres = nodes[list(seed_chain)]
         for pull in (0.0, 0.5):
             pts = centres.copy()
             if pull > 0.0:
                 ac = corridor.to_corridor(pts[1:-1])
-                shift = np.minimum(np.abs(ac[:, 1]), pull * radii[list(chain)][1:-1])
+                shift = np.minimum(np.abs(ac[:, 1]), pull * radii[list(seed_chain)][1:-1])
                 ac[:, 1] -= np.sign(ac[:, 1]) * shift
                 pts[1:-1] = corridor.to_en(ac)
             seeds.append(resample_polyline(pts, k))
