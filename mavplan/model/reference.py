@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from .params import ModelParams
-from .rollout import Trajectory, _check_waypoints
+from .rollout import Trajectory, check_waypoints
 
 MIN_FIX_DISTANCE_M = 1.0  # no fix closer than this to a tower (docs/model.md, "Estimator (EKF)")
 
@@ -102,7 +102,7 @@ def _sigma(P: np.ndarray) -> float:
 def reference_rollout(params: ModelParams, waypoints_en: np.ndarray) -> Trajectory:
     """Fly S, W1..WK, G (waypoints_en (K, 2) [m]) step by step in plain Python."""
     p = params
-    w = _check_waypoints(waypoints_en, 2)
+    w = check_waypoints(waypoints_en, 2)
     points = [(float(p.start[0]), float(p.start[1]))] + [(float(a), float(b)) for a, b in w]
     points.append((float(p.goal[0]), float(p.goal[1])))
     guidance = _CarrotGuidance(points, p)

@@ -219,7 +219,8 @@ def _model_args(params: ModelParams) -> tuple:
     )
 
 
-def _check_waypoints(waypoints_en, ndim: int) -> np.ndarray:
+def check_waypoints(waypoints_en, ndim: int) -> np.ndarray:
+    """`waypoints_en` as a float64 array of shape (K, 2) (`ndim` 2) or (P, K, 2) (`ndim` 3), or a ScenarioError."""
     shape_text = "(P, K, 2)" if ndim == 3 else "(K, 2)"
     try:
         w = np.asarray(waypoints_en, dtype=np.float64)
@@ -244,7 +245,7 @@ def rollout_batch(params: ModelParams, waypoints_en: np.ndarray) -> BatchResult:
     waypoints_en: (P, K, 2) [m], K may be 0.  Uses numba's thread pool
     (``numba.set_num_threads`` picks how many).
     """
-    w = _check_waypoints(waypoints_en, 3)
+    w = check_waypoints(waypoints_en, 3)
     path_e, path_n, seg_len = path_arrays(params.start, w, params.goal)
     n_particles = w.shape[0]
     arrival_step = np.empty(n_particles, dtype=np.int64)
@@ -262,7 +263,7 @@ def rollout_batch(params: ModelParams, waypoints_en: np.ndarray) -> BatchResult:
 
 def rollout_trajectory(params: ModelParams, waypoints_en: np.ndarray) -> Trajectory:
     """Fly one path S, W1..WK, G (waypoints_en (K, 2) [m]) and record every row."""
-    w = _check_waypoints(waypoints_en, 2)
+    w = check_waypoints(waypoints_en, 2)
     path_e, path_n, seg_len = path_arrays(params.start, w, params.goal)
     # a first, non-recording pass finds the length, so memory is rows used, not max_steps
     steps = np.empty(1, dtype=np.int64)
