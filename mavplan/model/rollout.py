@@ -94,7 +94,7 @@ def _simulate_path(
     towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
     fix_interval, max_steps, last_fix, record, rec_f, rec_i,
 ):
-    """One rollout (MODEL.md "One step, in order"); returns (arrival_step or -1, max_sigma, steps).
+    """One rollout (docs/model.md "One simulation step"); returns (arrival_step or -1, max_sigma, steps).
 
     last_fix: (T,) int64 scratch.  When `record`, rows go to rec_f (N, 10) and
     rec_i (N, 2), N >= rows simulated; otherwise they are not touched.
@@ -219,7 +219,8 @@ def _model_args(params: ModelParams) -> tuple:
     )
 
 
-def _check_waypoints(waypoints_en, ndim: int) -> np.ndarray:
+def check_waypoints(waypoints_en, ndim: int) -> np.ndarray:
+    """`waypoints_en` as a float64 array of shape (K, 2) (`ndim` 2) or (P, K, 2) (`ndim` 3), or a ScenarioError."""
     shape_text = "(P, K, 2)" if ndim == 3 else "(K, 2)"
     try:
         w = np.asarray(waypoints_en, dtype=np.float64)
@@ -244,7 +245,7 @@ def rollout_batch(params: ModelParams, waypoints_en: np.ndarray) -> BatchResult:
     waypoints_en: (P, K, 2) [m], K may be 0.  Uses numba's thread pool
     (``numba.set_num_threads`` picks how many).
     """
-    w = _check_waypoints(waypoints_en, 3)
+    w = check_waypoints(waypoints_en, 3)
     path_e, path_n, seg_len = path_arrays(params.start, w, params.goal)
     n_particles = w.shape[0]
     arrival_step = np.empty(n_particles, dtype=np.int64)
@@ -262,7 +263,7 @@ def rollout_batch(params: ModelParams, waypoints_en: np.ndarray) -> BatchResult:
 
 def rollout_trajectory(params: ModelParams, waypoints_en: np.ndarray) -> Trajectory:
     """Fly one path S, W1..WK, G (waypoints_en (K, 2) [m]) and record every row."""
-    w = _check_waypoints(waypoints_en, 2)
+    w = check_waypoints(waypoints_en, 2)
     path_e, path_n, seg_len = path_arrays(params.start, w, params.goal)
     # a first, non-recording pass finds the length, so memory is rows used, not max_steps
     steps = np.empty(1, dtype=np.int64)
