@@ -37,7 +37,7 @@ from mavplan.planners import plan_scenario  # noqa: E402
 from mavplan.scenario import load_scenario  # noqa: E402
 from mavplan.verify import run_verification, spec_from_mission  # noqa: E402
 from sitl_stub.flying import flight_key  # noqa: E402
-from sitl_stub.vehicle import SimulatedFlight  # noqa: E402
+from mavplan.sim import SimulatedFlight  # noqa: E402
 
 SCENARIO = os.path.join(ROOT, "missions", "two_towns.yaml")
 

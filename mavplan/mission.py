@@ -1,6 +1,6 @@
 """A planned path -> the MAVLink mission items an autopilot flies.
 
-The planner's path is the polyline ``S, W1 .. WK, G`` (MODEL.md).  It
+The planner's path is the polyline ``S, W1 .. WK, G`` (docs/model.md).  It
 becomes, for ``mission.autopilot: ardupilot`` (the default):
 
     seq 0     home at S: NAV_WAYPOINT, frame GLOBAL (0), z = home AMSL
@@ -36,6 +36,7 @@ the item in the right place instead of at 0, 0.
 
 Parameters and altitudes are float32 on the wire; they are stored here
 already rounded to float32, so what the item holds is what is sent.
+`mavplan.mission_path.flown_path` reads a mission back to the path flown.
 """
 
 from __future__ import annotations
@@ -167,7 +168,13 @@ def home_item(scenario: Scenario) -> MissionItem:
 
 
 def is_home_item(item: MissionItem) -> bool:
-    """True for an item of the shape ArduPilot keeps at seq 0 as home."""
+    """True for exactly the home item `home_item` writes (frame GLOBAL, zero params, autocontinue).
+
+    The file formats use it to move home into a file's home slot and back
+    without losing a bit.  Whether a vehicle takes seq 0 as home (and does
+    not fly it) is the looser `mavplan.mission_path.is_home`: any
+    NAV_WAYPOINT at seq 0 in frame 0 or 5.
+    """
     return (
         item.seq == 0
         and item.command == MAV_CMD_NAV_WAYPOINT

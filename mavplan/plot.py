@@ -69,7 +69,6 @@ MAX_MC_TRACKS = 200  # Monte Carlo tracks drawn at most (the final cloud has eve
 MAX_MC_RUNS = 20_000  # flights a figure flies at most (each is recorded step by step)
 START_TOLERANCE_M = 1.0  # a mission waypoint this close to S or G is S or G itself
 HOME_TOLERANCE_M = 1000.0  # a mission's home farther than this from S: wrong --scenario
-MISSION_LOITERS = (17, 18, 19, 31)  # MAV_CMD_NAV_LOITER_UNLIM, _TURNS, _TIME, _TO_ALT: the mission ends there
 
 INSTALL_HINT = "mavplan plot needs matplotlib: pip install 'mavplan[plot]'"
 
@@ -158,52 +157,42 @@ def _matplotlib():
 def mission_waypoints_en(items, scenario, *, source: str = "<mission>") -> np.ndarray:
     """The waypoints W1..WK ((K, 2) east/north [m]) of a mission, for `scenario`.
 
-    Takes the NAV_WAYPOINT items in order up to the first loiter or land
-    (which ends the mission, as the vehicle flies it), without the home item
-    (seq 0 in an ArduPilot list) and without any that sit on S or G (within
-    `START_TOLERANCE_M`: a mission ending with a waypoint at G).  Takeoff
-    and DO_* items are not points of the planner's polyline.  A home item
-    farther than `HOME_TOLERANCE_M` from S, a mission whose last point is
-    outside the goal ball, or a waypoint in a local frame raises `UsageError`:
-    that is a mission for another scenario.
+    The points are those the simulated vehicle flies
+    (`mavplan.mission_path.flown_path`: without the home item, without the
+    takeoff and DO_* items, up to the first loiter or land), without the
+    end item and without any that sit on S or G (within
+    `START_TOLERANCE_M`: a mission ending with a waypoint at G).  A home
+    item farther than `HOME_TOLERANCE_M` from S, a mission whose last point
+    is outside the goal ball, or a navigation item in a local frame raises
+    `UsageError`: that is a mission for another scenario.
     """
-    from .mission import is_home_item
-    from .mission_item import GLOBAL_FRAMES, MAV_CMD_NAV_LAND, MAV_CMD_NAV_WAYPOINT
+    from .errors import ScenarioError
+    from .mission_item import MAV_CMD_NAV_WAYPOINT
+    from .mission_path import flown_path
 
-    ends = {MAV_CMD_NAV_LAND, *MISSION_LOITERS}
-
-    items = list(items)
+    try:
+        path = flown_path(items, source=source)
+    except ScenarioError as exc:
+        raise UsageError(str(exc)) from None
     origin = scenario.origin
     start = np.array([scenario.start_east_m, scenario.start_north_m])
     goal = np.array([scenario.goal_east_m, scenario.goal_north_m])
-    if items and is_home_item(items[0]):
-        home = np.array(origin.en_from_latlon(items[0].lat_deg, items[0].lon_deg))
+    if path.home is not None:
+        home = np.array(origin.en_from_latlon(path.home.lat_deg, path.home.lon_deg))
         dist = float(np.hypot(*(home - start)))
         if dist > HOME_TOLERANCE_M:
             raise UsageError(
                 f"{source}: the mission's home is {dist / 1000.0:.1f} km from the start of scenario "
                 f"{scenario.source}; is --scenario the scenario this mission was planned for?"
             )
-        items = items[1:]
-    points = []
-    last = None
-    for it in items:
-        if it.command != MAV_CMD_NAV_WAYPOINT and it.command not in ends:
-            continue
-        if it.frame not in GLOBAL_FRAMES:
-            raise UsageError(
-                f"{source}: item {it.seq} is a navigation item in MAV_FRAME {it.frame}; "
-                "mavplan plot draws missions in global (latitude/longitude) frames only"
-            )
-        e, n = origin.en_from_latlon(it.lat_deg, it.lon_deg)
-        last = np.array([e, n], dtype=float)
-        if it.command in ends:
-            break
-        if np.hypot(*(last - start)) <= START_TOLERANCE_M or np.hypot(*(last - goal)) <= START_TOLERANCE_M:
-            continue
-        points.append(last)
-    if last is not None and np.hypot(*(last - goal)) > scenario.goal_radius_m:
-        miss = float(np.hypot(*(last - goal)))
+    en = path.points_en(origin)
+    points = [
+        p_en for p, p_en in zip(path.points, en)
+        if p.command == MAV_CMD_NAV_WAYPOINT
+        and np.hypot(*(p_en - start)) > START_TOLERANCE_M and np.hypot(*(p_en - goal)) > START_TOLERANCE_M
+    ]
+    if len(en) and np.hypot(*(en[-1] - goal)) > scenario.goal_radius_m:
+        miss = float(np.hypot(*(en[-1] - goal)))
         raise UsageError(
             f"{source}: the mission ends {miss:.0f} m from the goal of scenario {scenario.source} (more than its "
             f"{scenario.goal_radius_m:g} m radius); is --scenario the scenario this mission was planned for?"
@@ -778,30 +767,25 @@ def draw_final_error(ax, scenario, final_true_en, *, report=None) -> None:
 
 def monte_carlo_flights(scenario, items, runs: int, seed: int, *, drift=None, max_tracks: int = MAX_MC_TRACKS,
                         progress=None) -> MonteCarloView:
-    """Fly `runs` Monte Carlo flights of mission `items` (mavplan.verify, the stub's vehicle) for the figure.
+    """Fly `runs` Monte Carlo flights of mission `items` (mavplan.verify, the simulated vehicle) for the figure.
 
     The flights are those of ``mavplan verify`` with the same runs and seed
-    and `drift` (a ``sitl_stub.vehicle.Drift``; None: none) (the same noise
+    and `drift` (a ``mavplan.sim.Drift``; None: none) (the same noise
     keys, chunk by chunk), flown again one by one with every
     step recorded: the first `max_tracks` keep their true track, all keep
     their final true position.  The report is `mavplan.verify`'s own.
-    Raises UsageError when mavplan.verify (or the stub) is not available.
     """
-    try:
-        from . import verify
-        from sitl_stub import vehicle
-    except ImportError as exc:
-        raise UsageError(f"Monte Carlo plots need mavplan.verify and sitl_stub ({exc})") from None
+    from . import sim, verify
     if not 1 <= runs <= MAX_MC_RUNS:
         raise UsageError(f"--verify-runs must be 1..{MAX_MC_RUNS}, got {runs}")
     spec = verify.spec_from_mission(scenario, items, drift)
     report = verify.run_verification(spec, runs, seed)
     tracks, final = [], np.empty((runs, 2))
     done = 0
-    cols = [vehicle.R_TRUE_E, vehicle.R_TRUE_N]
+    cols = [sim.R_TRUE_E, sim.R_TRUE_N]
     for chunk, size in enumerate(verify.chunk_sizes(runs)):
         for key in verify.chunk_keys(seed, chunk, size):
-            rec = vehicle.fly_record(spec.model, int(key))
+            rec = sim.fly_record(spec.model, int(key))
             if len(tracks) < max_tracks:
                 tracks.append(rec.rec_f[:, cols].copy())
             final[done] = rec.rec_f[-1, cols]

@@ -1,16 +1,17 @@
 """Monte Carlo verification: fly a mission many times through the stub's vehicle, measure the truth.
 
-Every flight is the SITL stub's vehicle (`sitl_stub.vehicle`): truth with
-the scenario's dead-reckoning noise and optional unknown drift, tower fixes
-on the true position, the on-board EKF, guidance on the estimate.  Here the
-compiled batched form (`fly_batch`) flies them, both cores through numba's
-``prange``; the stub flies the same code with filterpy's EKF.
+Every flight is the simulated vehicle of `mavplan.sim` (the one the SITL
+stub flies): truth with the scenario's dead-reckoning noise and optional
+unknown drift, tower fixes on the true position, the on-board EKF, guidance
+on the estimate.  Here the compiled batched form (`fly_batch`) flies them,
+both cores through numba's ``prange``; the stub flies the same code with
+filterpy's EKF.
 
 Work is split in chunks of `CHUNK_RUNS` flights.  Chunk ``c`` draws its
 flights' noise keys from ``numpy.random.default_rng([seed, c])``, so the
 result depends on (seed, runs) only, never on threads or workers:
 `run_chunk` is a pure function and `reduce_chunks` merges any set of chunk
-results in chunk order (issue 8 distributes the chunks).
+results in chunk order (`mavplan.cluster` distributes the chunks).
 
 What is measured (`VerifyReport`):
 
@@ -41,10 +42,12 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from . import sim as V
 from .errors import UsageError, VerificationError
 from .mission_item import MissionItem
 from .model.params import ModelParams
 from .model.rollout import rollout_trajectory
+from .sim import N_OUT_F, N_OUT_I, Drift, FlightModel, flight_plan_from_items, fly_batch
 
 CHUNK_RUNS = 256
 SUB_BATCH_RUNS = 64  # flights flown at once inside a chunk (their NEES rows are kept until summed)
@@ -60,7 +63,7 @@ ProgressFn = Callable[[int, int], None]
 class VerifySpec:
     """What to verify: the flight model (scenario numbers, drift, the mission's plan) and the promises."""
 
-    model: object  # sitl_stub.vehicle.FlightModel
+    model: FlightModel
     bound_m: float
     goal_radius_m: float
     planned_max_sigma_m: float
@@ -70,8 +73,6 @@ class VerifySpec:
 
 def spec_from_mission(scenario, items: Sequence[MissionItem], drift=None) -> VerifySpec:
     """The spec for flying `items` (a mission) in `scenario`'s world, with optional `drift`."""
-    from sitl_stub.vehicle import Drift, FlightModel, flight_plan_from_items
-
     params = ModelParams.from_scenario(scenario, coverage_margin_m=0.0)  # the world: towers reach their full range
     plan = flight_plan_from_items(items, scenario)
     ge, gn = plan.goal_en
@@ -90,7 +91,7 @@ def spec_from_mission(scenario, items: Sequence[MissionItem], drift=None) -> Ver
 class ChunkResult:
     """The flights of one chunk.
 
-    out_f (F, N_OUT_F), out_i (F, N_OUT_I): per flight (see sitl_stub.vehicle.fly_batch)
+    out_f (F, N_OUT_F), out_i (F, N_OUT_I): per flight (see mavplan.sim.fly_batch)
     nees_sum, nees_count (max_steps + 1,): sum of the 2-D NEES over the chunk's
         flights still flying at each step, and how many they are
     """
@@ -110,8 +111,6 @@ def chunk_keys(seed: int, chunk_index: int, n_runs: int) -> np.ndarray:
 
 def run_chunk(spec: VerifySpec, seed: int, chunk_index: int, n_runs: int) -> ChunkResult:
     """Fly `n_runs` flights of chunk `chunk_index` (a pure function of its arguments)."""
-    from sitl_stub.vehicle import N_OUT_F, N_OUT_I, fly_batch
-
     if not 0 <= n_runs <= MAX_RUNS:
         raise UsageError(f"n_runs must be 0..{MAX_RUNS}, got {n_runs}")
     if seed < 0 or chunk_index < 0:
@@ -194,8 +193,6 @@ def nees_interval(runs: int, dof: int = NEES_DOF, level: float = 0.95) -> tuple[
 
 def reduce_chunks(spec: VerifySpec, chunks: Sequence[ChunkResult], seed: int, wall_s: float = 0.0) -> VerifyReport:
     """Merge chunk results (any order; merged in chunk order) into the report."""
-    from sitl_stub import vehicle as V
-
     chunks = sorted(chunks, key=lambda c: c.chunk_index)
     if not chunks:
         raise UsageError("no flights to report on")

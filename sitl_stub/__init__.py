@@ -1,6 +1,8 @@
 """A small stand-in for an ArduPlane SITL vehicle on a MAVLink link.
 
 ``server``  the vehicle side of the mission protocol and the atomic mission store
+``flying``  the flying vehicle's MAVLink: commands, modes, telemetry, around the
+            simulated flight of `mavplan.sim` (truth, fixes, EKF, guidance)
 ``runner``  the socket side: a pymavlink connection, heartbeat, the loop
 ``python -m sitl_stub --connect udpout:127.0.0.1:14550`` runs it.
 

@@ -55,9 +55,9 @@ def _vehicle(args):
         return ParkedVehicle(lat, lon, alt)
     from mavplan.errors import MavplanError
     from mavplan.scenario import load_scenario
+    from mavplan.sim import Drift
 
     from .flying import FlightOptions, FlyingVehicle
-    from .vehicle import Drift
 
     try:
         drift = Drift.from_user(args.gyro_bias_deg_per_s, args.wind_mps, args.wind_deg,

@@ -13,7 +13,7 @@ mission:
 * the flight starts when the vehicle is armed in AUTO with a mission that
   has a navigation item: it launches airborne at home (the scenario's start
   S, on its start heading; NAV_TAKEOFF counts as reached at launch) and
-  flies `sitl_stub.vehicle.SimulatedFlight` (truth with drift, tower fixes,
+  flies `mavplan.sim.SimulatedFlight` (truth with drift, tower fixes,
   filterpy EKF, guidance on the estimate).  In MANUAL it flies wings level.
   ``speedup`` simulated seconds pass per wall-clock second.
 * telemetry at ``telemetry_hz`` (wall clock): HEARTBEAT fields (armed flag,
@@ -44,15 +44,8 @@ from mavplan.errors import ScenarioError
 from mavplan.mission_item import MissionItem, deg_to_e7
 from mavplan.model.params import ModelParams
 
-from .vehicle import (
-    END_NAMES,
-    PHASE_LANDED,
-    Drift,
-    FlightModel,
-    SimulatedFlight,
-    StepEvents,
-    flight_plan_from_items,
-)
+from mavplan.sim import END_NAMES, PHASE_LANDED, Drift, FlightModel, flight_plan_from_items, flight_plan_from_waypoints
+from mavplan.sim.ekf_filterpy import SimulatedFlight, StepEvents
 
 M = mavlink2
 
@@ -124,8 +117,6 @@ class FlyingVehicle:
 
     def _warm_up(self) -> None:
         """Compile the flight kernels now (numba), not in the middle of answering a command."""
-        from .vehicle import flight_plan_from_waypoints
-
         plan = flight_plan_from_waypoints(self.params, np.zeros((0, 2)))
         SimulatedFlight(FlightModel(self.params, plan, self.options.drift), 0).step()
 

@@ -128,7 +128,7 @@ def test_a_planner_bug_in_one_scenario_is_an_error_row(tmp_path, monkeypatch):
 
 
 def test_verification_failure_is_exit_14_above_infeasible(tmp_path):
-    from sitl_stub.vehicle import Drift
+    from mavplan.sim import Drift
 
     with SerialBackend() as backend:  # a 12 m/s wind the plan knows nothing about
         summary = run_batch([HOP, NO_COVER], str(tmp_path), backend, runs=100, seed=1, min_success=0.9,

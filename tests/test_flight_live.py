@@ -14,7 +14,7 @@ from mavplan.mission import mission_items
 from mavplan.model.params import ModelParams
 from sitl_stub import StubConfig, StubRunner
 from sitl_stub.flying import PLANE_MODE_AUTO, FlightOptions, FlyingVehicle, flight_key
-from sitl_stub.vehicle import O_ARRIVAL_STEP, O_GOAL_MISS, FlightModel, flight_plan_from_items, fly_record
+from mavplan.sim import O_ARRIVAL_STEP, O_GOAL_MISS, FlightModel, flight_plan_from_items, fly_record
 
 from fixed_plan import PLAN_WAYPOINTS, fixed_plan_scenario  # tests/fixed_plan.py
 

@@ -431,9 +431,8 @@ def test_without_matplotlib_the_error_says_how_to_install_it(monkeypatch, scenar
 
 
 def test_verify_runs_draw_the_flights_of_mavplan_verify(tmp_path, scenario, planned):
-    pytest.importorskip("sitl_stub.vehicle")
+    from mavplan import sim as V
     from mavplan import verify
-    from sitl_stub import vehicle as V
 
     out = tmp_path / "mc.png"
     code, stdout, err = run_cli(SMALL, "-o", out, "--json", "--verify-runs", "12", "--verify-seed", "4")

@@ -26,7 +26,7 @@ from mavplan.verify import (
     run_verification,
     spec_from_mission,
 )
-from sitl_stub.vehicle import Drift
+from mavplan.sim import Drift
 
 from fixed_plan import PLAN_WAYPOINTS, SCENARIO, fixed_plan_scenario  # tests/fixed_plan.py
 

@@ -82,7 +82,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from sitl_stub.vehicle import Drift
+    from ..sim import Drift
 
     from ..batch import format_summary, output_stems, run_batch
     from ..progress import progress_for

@@ -225,9 +225,8 @@ def run(args) -> int:
 
     monte_carlo = None
     if args.verify_runs:
-        from sitl_stub.vehicle import Drift
-
         from ..mission import mission_items
+        from ..sim import Drift
 
         drift = Drift.from_user(args.gyro_bias_deg_per_s, args.wind_mps, args.wind_deg)
         if items is None:

@@ -97,7 +97,7 @@ def load_mission_and_scenario(mission: str, scenario_path: str | None):
 
 
 def run(args) -> int:
-    from sitl_stub.vehicle import Drift
+    from ..sim import Drift
 
     from ..progress import progress_for
     from ..verify import check_success, format_report, spec_from_mission

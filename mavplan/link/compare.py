@@ -21,6 +21,7 @@ import struct
 from collections.abc import Sequence
 
 from ..mission_item import MissionItem
+from ..mission_path import is_home as looks_like_home  # seq 0 as ArduPilot keeps home
 from .messages import INT_FRAME_TO_FLOAT_FRAME
 
 Z_TOLERANCE_M = 0.01
@@ -62,11 +63,6 @@ def item_differences(sent: MissionItem, got: MissionItem, z_tolerance_m: float =
     if not ((math.isnan(za) and math.isnan(zb)) or abs(za - zb) <= z_tolerance_m):
         diffs.append(f"z {sent.z!r}->{got.z!r}")
     return diffs
-
-
-def looks_like_home(item: MissionItem) -> bool:
-    """seq 0 as ArduPilot keeps home: a NAV_WAYPOINT in an absolute global frame."""
-    return item.seq == 0 and item.command == 16 and item.frame in (0, 5)
 
 
 def mission_differences(sent: Sequence[MissionItem], got: Sequence[MissionItem], skip_home: bool | None = None,

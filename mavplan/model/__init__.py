@@ -1,4 +1,4 @@
-"""The numerical model of MODEL.md: vehicle, guidance, estimator, batched rollout.
+"""The numerical model of docs/model.md: vehicle, guidance, estimator, batched rollout.
 
 One step, in order
 ------------------
@@ -30,8 +30,11 @@ Kernel layout
 ``params.py``      `ModelParams` (SI units, radians), `ModelParams.from_scenario`;
                    ``params.tower_grid`` is built once per params on first use.
 ``angles.py``      `wrap_pi_scalar` for compiled code.
-``guidance.py``    `carrot_turn_rate` (scalar, numba; the SITL vehicle calls it
-                   on its estimate) and `path_arrays` (S, W1..WK, G polyline).
+``guidance.py``    `path_turn_rate` (scalar, numba): segment switching and the
+                   steering law picked by its id (rabbit-carrot today); the
+                   simulated vehicle (`mavplan.sim`) calls it on its estimate.
+                   `circle_turn_rate` (loiter), `path_arrays` (S, W1..WK, G
+                   polyline), `accept_radii` (acceptance radius per point).
 ``estimation.py``  scalar kernels on the 6 unique entries of the symmetric
                    covariance (`predict_sym`, `fix_update_sym` = joint 2-D
                    Joseph update, `position_sigma_sym`) and (3, 3) matrix
@@ -47,7 +50,7 @@ Kernel layout
 ``covariance.py``  `covariance_along_states`: the estimator alone along states
                    a planner computed itself (chainable edge by edge).
 ``reference.py``   `reference_rollout`: the same model in plain Python, from
-                   the text of MODEL.md, sharing no kernel code: the oracle.
+                   the text of docs/model.md, sharing no kernel code: the oracle.
 
 All kernels are compiled with ``cache=True`` (first call in a fresh checkout
 compiles for a few seconds, later processes load the cache in well under a

@@ -17,7 +17,7 @@ from ..errors import ScenarioError
 from ..geo import heading_deg_from_psi
 from .angles import wrap_pi_scalar
 from .estimation import position_sigma_sym, predict_sym_cs, tower_fix_sym
-from .guidance import carrot_turn_rate, path_arrays
+from .guidance import LAW_CARROT, accept_radii, path_arrays, path_turn_rate
 from .params import ModelParams
 
 MAX_WAYPOINTS = 10_000
@@ -88,13 +88,13 @@ class Trajectory:
 
 @njit(**_JIT)
 def _simulate_path(
-    path_e, path_n, seg_len,
+    path_e, path_n, seg_len, accept_m,
     start_e, start_n, start_psi, goal_e, goal_n, goal_r,
-    v, u_max, dt, gain, carrot_m, switch_m, qv, qw, sigma0, heading_sigma0,
+    v, u_max, dt, gain, carrot_m, qv, qw, sigma0, heading_sigma0,
     towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
     fix_interval, max_steps, last_fix, record, rec_f, rec_i,
 ):
-    """One rollout (MODEL.md "One step, in order"); returns (arrival_step or -1, max_sigma, steps).
+    """One rollout (docs/model.md "One step, in order"); returns (arrival_step or -1, max_sigma, steps).
 
     last_fix: (T,) int64 scratch.  When `record`, rows go to rec_f (N, 10) and
     rec_i (N, 2), N >= rows simulated; otherwise they are not touched.
@@ -129,7 +129,7 @@ def _simulate_path(
         sigma = position_sigma_sym(p00, p01, p11)
         if sigma > max_sigma:
             max_sigma = sigma
-        u, seg = carrot_turn_rate(e, n, psi, path_e, path_n, seg_len, seg, carrot_m, switch_m, gain, u_max)
+        u, seg = path_turn_rate(LAW_CARROT, e, n, psi, path_e, path_n, seg_len, accept_m, seg, carrot_m, gain, u_max)
         if record:
             rec_f[t, 0] = e
             rec_f[t, 1] = n
@@ -159,9 +159,9 @@ def _simulate_path(
 
 @njit(parallel=True, **_JIT)
 def _rollout_batch_kernel(
-    path_e, path_n, seg_len,
+    path_e, path_n, seg_len, accept_m,
     start_e, start_n, start_psi, goal_e, goal_n, goal_r,
-    v, u_max, dt, gain, carrot_m, switch_m, qv, qw, sigma0, heading_sigma0,
+    v, u_max, dt, gain, carrot_m, qv, qw, sigma0, heading_sigma0,
     towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
     fix_interval, max_steps, out_arrival_step, out_max_sigma, out_steps,
 ):
@@ -171,9 +171,9 @@ def _rollout_batch_kernel(
     for p in prange(n_particles):
         last_fix = np.empty(towers.shape[0], dtype=np.int64)
         arrival, max_sigma, steps = _simulate_path(
-            path_e[p], path_n[p], seg_len[p],
+            path_e[p], path_n[p], seg_len[p], accept_m,
             start_e, start_n, start_psi, goal_e, goal_n, goal_r,
-            v, u_max, dt, gain, carrot_m, switch_m, qv, qw, sigma0, heading_sigma0,
+            v, u_max, dt, gain, carrot_m, qv, qw, sigma0, heading_sigma0,
             towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
             fix_interval, max_steps, last_fix, False, rec_f, rec_i,
         )
@@ -184,17 +184,17 @@ def _rollout_batch_kernel(
 
 @njit(**_JIT)
 def _trajectory_kernel(
-    path_e, path_n, seg_len,
+    path_e, path_n, seg_len, accept_m,
     start_e, start_n, start_psi, goal_e, goal_n, goal_r,
-    v, u_max, dt, gain, carrot_m, switch_m, qv, qw, sigma0, heading_sigma0,
+    v, u_max, dt, gain, carrot_m, qv, qw, sigma0, heading_sigma0,
     towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
     fix_interval, max_steps, rec_f, rec_i,
 ):
     last_fix = np.empty(towers.shape[0], dtype=np.int64)
     return _simulate_path(
-        path_e, path_n, seg_len,
+        path_e, path_n, seg_len, accept_m,
         start_e, start_n, start_psi, goal_e, goal_n, goal_r,
-        v, u_max, dt, gain, carrot_m, switch_m, qv, qw, sigma0, heading_sigma0,
+        v, u_max, dt, gain, carrot_m, qv, qw, sigma0, heading_sigma0,
         towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
         fix_interval, max_steps, last_fix, True, rec_f, rec_i,
     )
@@ -210,13 +210,18 @@ def _model_args(params: ModelParams) -> tuple:
         float(params.start[0]), float(params.start[1]), float(params.start[2]),
         float(params.goal[0]), float(params.goal[1]), params.goal_radius_m,
         params.speed_mps, params.max_turn_rate_rad_s, params.dt_s, params.heading_gain_per_s,
-        params.carrot_distance_m, params.switch_radius_m,
+        params.carrot_distance_m,
         params.speed_psd_m2_per_s, params.gyro_psd_rad2_per_s,
         params.initial_sigma_m, params.initial_heading_sigma_rad,
         params.towers, grid.e0_m, grid.n0_m, 1.0 / grid.cell_m, np.int64(grid.nx), np.int64(grid.ny),
         grid.cell_start, grid.cell_towers,
         np.int64(params.fix_interval_steps), np.int64(params.max_steps),
     )
+
+
+def _accept(params: ModelParams, path_e: np.ndarray) -> np.ndarray:
+    """The acceptance radii of the points of `path_e` (one path or a batch of equal length)."""
+    return accept_radii(path_e.shape[-1], params.switch_radius_m, params.goal_radius_m)
 
 
 def _check_waypoints(waypoints_en, ndim: int) -> np.ndarray:
@@ -251,7 +256,8 @@ def rollout_batch(params: ModelParams, waypoints_en: np.ndarray) -> BatchResult:
     max_sigma = np.empty(n_particles, dtype=np.float64)
     steps = np.empty(n_particles, dtype=np.int64)
     if n_particles:
-        _rollout_batch_kernel(path_e, path_n, seg_len, *_model_args(params), arrival_step, max_sigma, steps)
+        _rollout_batch_kernel(path_e, path_n, seg_len, _accept(params, path_e), *_model_args(params),
+                              arrival_step, max_sigma, steps)
     arrived = arrival_step >= 0
     arrival_time = np.where(arrived, arrival_step * params.dt_s, np.inf)
     feasible = arrived & (max_sigma <= params.sigma_bound_m)
@@ -264,16 +270,17 @@ def rollout_trajectory(params: ModelParams, waypoints_en: np.ndarray) -> Traject
     """Fly one path S, W1..WK, G (waypoints_en (K, 2) [m]) and record every row."""
     w = _check_waypoints(waypoints_en, 2)
     path_e, path_n, seg_len = path_arrays(params.start, w, params.goal)
+    accept = _accept(params, path_e)
     # a first, non-recording pass finds the length, so memory is rows used, not max_steps
     steps = np.empty(1, dtype=np.int64)
     _rollout_batch_kernel(
-        path_e[None], path_n[None], seg_len[None], *_model_args(params),
+        path_e[None], path_n[None], seg_len[None], accept, *_model_args(params),
         np.empty(1, dtype=np.int64), np.empty(1), steps,
     )
     rows = int(steps[0]) + 1
     rec_f = np.empty((rows, _REC_FLOAT_COLS))
     rec_i = np.empty((rows, _REC_INT_COLS), dtype=np.int64)
-    arrival, max_sigma, last = _trajectory_kernel(path_e, path_n, seg_len, *_model_args(params), rec_f, rec_i)
+    arrival, max_sigma, last = _trajectory_kernel(path_e, path_n, seg_len, accept, *_model_args(params), rec_f, rec_i)
     assert last + 1 == rows  # same kernel, same inputs
     return _trajectory_from_record(params, rec_f, rec_i, int(arrival), float(max_sigma))
 

@@ -1,4 +1,4 @@
-"""The stub's flying vehicle: noise draws, noise-free flight = the plan, filterpy EKF = compiled EKF."""
+"""The simulated vehicle (mavplan.sim): noise draws, noise-free flight = the plan, filterpy EKF = compiled EKF."""
 
 from __future__ import annotations
 
@@ -15,7 +15,8 @@ from mavplan.mission import mission_items
 from mavplan.mission_item import MissionItem
 from mavplan.model.params import ModelParams
 from mavplan.model.rollout import rollout_trajectory
-from sitl_stub import vehicle as V
+from mavplan import sim as V
+from mavplan.sim.ekf_filterpy import bearing_residual, range_bearing, range_bearing_jacobian
 
 from fixed_plan import PLAN_WAYPOINTS, fixed_plan_scenario  # tests/fixed_plan.py
 
@@ -120,13 +121,13 @@ def test_compiled_fix_update_equals_filterpy_joint_update():
         rs, bs = 15.0, math.radians(3.0)
         ekf = ExtendedKalmanFilter(3, 2)
         ekf.x, ekf.P = x.copy(), P.copy()
-        ekf.update(z, V._h_jacobian, V._hx, R=np.diag([rs**2, bs**2]), args=(te, tn), hx_args=(te, tn),
-                   residual=V._bearing_residual)
+        ekf.update(z, range_bearing_jacobian, range_bearing, R=np.diag([rs**2, bs**2]), args=(te, tn),
+                   hx_args=(te, tn), residual=bearing_residual)
         out = V.ekf_fix_update(x[0], x[1], x[2], P[0, 0], P[0, 1], P[0, 2], P[1, 1], P[1, 2], P[2, 2],
                                te, tn, rs, bs, z[0], z[1])
         np.testing.assert_allclose(out[:2], ekf.x[:2], rtol=1e-9, atol=1e-9)
         assert abs(math.remainder(out[2] - ekf.x[2], 2 * math.pi)) < 1e-9
-        np.testing.assert_allclose(V._cov_from_sym(np.array(out[3:])), ekf.P, rtol=1e-9, atol=1e-9 * np.abs(P).max())
+        np.testing.assert_allclose(V.cov_from_sym(np.array(out[3:])), ekf.P, rtol=1e-9, atol=1e-9 * np.abs(P).max())
 
 
 def test_flight_plan_from_items_points_and_ends(scenario):

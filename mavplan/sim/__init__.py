@@ -1,0 +1,105 @@
+"""The simulated vehicle: truth with drift, tower fixes, an on-board EKF, guidance on the estimate.
+
+One flight, step by step (docs/model.md "One step, in order", with a truth
+the model does not see):
+
+* **Truth** ``(e, n, psi)`` (`truth`): the Dubins car of the model flown
+  with the commanded turn rate ``u``, plus the noise the estimator models
+  (speed and gyro error, white, spectral densities ``q_v`` and ``q_w``),
+  plus optional drift the planner does not know about (`Drift`: a gyro
+  bias, a steady wind).  The true start is ``S`` plus a draw from ``P0``;
+  the vehicle believes it starts exactly at ``S``.
+* **Fixes** (`fixes`): tower ``j`` gives a fix when the *true* position is
+  within its range (and >= 1 m from it), at most one every
+  ``fix_interval_steps``, with the tower's range and bearing noise.
+* **Estimator**: dead-reckoning predict with the model's F and Q at the
+  estimate, range/bearing update with the bearing residual wrapped, Joseph
+  form: compiled scalar code (`ekf`) or filterpy's EKF (`ekf_filterpy`).
+* **Autopilot** (`autopilot`): the model's guidance
+  (`mavplan.model.guidance.path_turn_rate`, the law the planner uses) on the
+  *estimate*, switching at each mission item's acceptance radius; arrival,
+  then loiter, land or circling as the last item says (`FlightPlan`).
+* **Noise** (`noise`) is counter-based: every draw is a pure function of the
+  flight's 64-bit key, the step and a slot, so a flight is the same whatever
+  thread, chunk or process flies it, and both estimators see the same draws.
+
+Modules: ``layout`` (config vectors, record/output columns, end and phase
+codes), ``noise``, ``truth``, ``fixes``, ``ekf``, ``autopilot``, ``plan``
+(`FlightPlan` from mission items through `mavplan.mission_path`), ``model``
+(`FlightModel`), ``flight`` (the compiled flight: `fly_batch` over a
+``prange`` for ``mavplan verify``, `fly_record`), ``ekf_filterpy``
+(`SimulatedFlight`, what the SITL stub flies; imported on first use, as
+filterpy loads scipy.stats).
+
+All kernels are compiled with ``cache=True``; numba keys a cache entry on
+the source file of the compiled function only: after editing a module that
+others inline (``noise``, ``ekf``, ``layout``, ``mavplan/model/guidance.py``,
+...), delete ``mavplan/sim/__pycache__/*.nbi`` so the kernels recompile.
+"""
+
+from .ekf import ekf_fix_update
+from .flight import FlightRecord, cov_from_sym, fly_batch, fly_record
+from .layout import (
+    END_LAND,
+    END_LOITER,
+    END_NAMES,
+    END_WAYPOINT,
+    N_OUT_F,
+    N_OUT_I,
+    N_REC,
+    N_REC_I,
+    O_ARRIVAL_STEP,
+    O_EXCEED3,
+    O_FINAL_NEES,
+    O_FINAL_SIGMA,
+    O_FINAL_TRUE_ERR,
+    O_FIXES,
+    O_GOAL_MISS,
+    O_MAX_SIGMA,
+    O_MAX_TRUE_ERR,
+    O_STEPS,
+    PHASE_CIRCLING,
+    PHASE_ENROUTE,
+    PHASE_LANDED,
+    R_EST_E,
+    R_EST_N,
+    R_EST_PSI,
+    R_P00,
+    R_P01,
+    R_P02,
+    R_P11,
+    R_P12,
+    R_P22,
+    R_TRUE_E,
+    R_TRUE_N,
+    R_TRUE_PSI,
+    R_U,
+)
+from .model import FlightModel
+from .noise import normal_draw
+from .plan import FlightPlan, flight_plan_from_items, flight_plan_from_waypoints
+from .truth import Drift
+
+_FILTERPY_NAMES = ("SimulatedFlight", "StepEvents", "DubinsEKF")
+
+
+def __getattr__(name: str):
+    """`SimulatedFlight`, `StepEvents`, `DubinsEKF` from `ekf_filterpy`, imported on first use."""
+    if name in _FILTERPY_NAMES:
+        from . import ekf_filterpy
+
+        return getattr(ekf_filterpy, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+__all__ = [
+    "Drift", "FlightModel", "FlightPlan", "FlightRecord", "SimulatedFlight", "StepEvents", "DubinsEKF",
+    "flight_plan_from_items", "flight_plan_from_waypoints", "fly_batch", "fly_record", "cov_from_sym",
+    "normal_draw", "ekf_fix_update",
+    "END_WAYPOINT", "END_LOITER", "END_LAND", "END_NAMES", "PHASE_ENROUTE", "PHASE_CIRCLING", "PHASE_LANDED",
+    "N_OUT_F", "N_OUT_I", "N_REC", "N_REC_I",
+    "O_GOAL_MISS", "O_MAX_TRUE_ERR", "O_MAX_SIGMA", "O_FINAL_TRUE_ERR", "O_FINAL_SIGMA", "O_FINAL_NEES",
+    "O_ARRIVAL_STEP", "O_STEPS", "O_FIXES", "O_EXCEED3",
+    "R_TRUE_E", "R_TRUE_N", "R_TRUE_PSI", "R_EST_E", "R_EST_N", "R_EST_PSI",
+    "R_P00", "R_P01", "R_P02", "R_P11", "R_P12", "R_P22", "R_U",
+]

@@ -1,0 +1,285 @@
+"""The compiled flight: truth, tower fixes, the on-board EKF and the autopilot, step by step.
+
+One flight (docs/model.md "One step, in order", with a truth the model does
+not see), at every step ``t``:
+
+1. fixes at the *true* position (`mavplan.sim.fixes.measure_fixes`), each
+   applied to the estimate (`mavplan.sim.ekf.ekf_fix_update`) where the
+   estimate is >= 1 m from the tower;
+2. statistics: true error, on-board sigma, 2-D position NEES;
+3. the autopilot at the *estimate* (`mavplan.sim.autopilot.guidance_command`:
+   the model's guidance law, arrival, loiter, land);
+4. ``t -> t + 1``: predict at the estimate, the truth moves
+   (`mavplan.sim.truth.truth_move`).
+
+`fly_batch` (what ``mavplan verify`` runs) flies many flights over a
+``prange``; `fly_record` flies one and records every step.  Both run the
+same kernel `_fly`, and the stub's `SimulatedFlight` (filterpy's EKF) the
+same truth, fixes and autopilot: the tests prove they agree.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+from ..model.angles import wrap_pi_scalar
+from ..model.estimation import position_sigma_sym, predict_sym_cs
+from .autopilot import guidance_command
+from .ekf import ekf_fix_update, estimate_can_use_fix, position_nees
+from .fixes import measure_fixes
+from .layout import (
+    C_DT,
+    C_HSIG0,
+    C_NOISE,
+    C_QV,
+    C_QW,
+    C_SIG0,
+    C_START_E,
+    C_START_N,
+    C_START_PSI,
+    C_V,
+    I_FIX_INTERVAL,
+    I_MAX_STEPS,
+    N_OUT_F,
+    N_OUT_I,
+    N_REC,
+    N_REC_I,
+    O_ARRIVAL_STEP,
+    O_EXCEED3,
+    O_FINAL_NEES,
+    O_FINAL_SIGMA,
+    O_FINAL_TRUE_ERR,
+    O_FIXES,
+    O_GOAL_MISS,
+    O_MAX_SIGMA,
+    O_MAX_TRUE_ERR,
+    O_STEPS,
+    PHASE_ENROUTE,
+    PHASE_LANDED,
+    R_EST_E,
+    R_EST_N,
+    R_EST_PSI,
+    R_P00,
+    R_P01,
+    R_P02,
+    R_P11,
+    R_P12,
+    R_P22,
+    R_TRUE_E,
+    R_TRUE_N,
+    R_TRUE_PSI,
+    R_U,
+)
+from .model import FlightModel
+from .truth import initial_truth, truth_move
+
+_JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
+
+
+@njit(**_JIT)
+def _fly(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arrival,
+         out_f, out_i, nees_row, record, rec_f, rec_i):
+    """One flight of the compiled vehicle.  Fills out_f (N_OUT_F,), out_i (N_OUT_I,), and
+    nees_row (max_steps + 1,) with the 2-D position NEES per step (NaN after the end);
+    when `record`, rows of rec_f (>= max_steps + 1, N_REC) and rec_i (.., N_REC_I)."""
+    n_towers = towers.shape[0]
+    max_steps = icfg[I_MAX_STEPS]
+    fix_interval = icfg[I_FIX_INTERVAL]
+    noise = cfg[C_NOISE]
+    v = cfg[C_V]
+    dt = cfg[C_DT]
+    qv = cfg[C_QV]
+    qw = cfg[C_QW]
+    last_fix = np.empty(n_towers, dtype=np.int64)
+    for j in range(n_towers):
+        last_fix[j] = -fix_interval
+    fix_tower = np.empty(n_towers, dtype=np.int64)
+    fix_z = np.empty((n_towers, 2))
+    ge = path_e[path_e.shape[0] - 1]
+    gn = path_n[path_n.shape[0] - 1]
+
+    te, tn, tp = initial_truth(key, cfg)
+    xe = cfg[C_START_E]
+    xn = cfg[C_START_N]
+    xp = cfg[C_START_PSI]
+    p00 = cfg[C_SIG0] * cfg[C_SIG0]
+    p11 = p00
+    p22 = cfg[C_HSIG0] * cfg[C_HSIG0]
+    p01 = 0.0
+    p02 = 0.0
+    p12 = 0.0
+    phase = PHASE_ENROUTE
+    seg = 0
+    arrival = -1
+    max_err = 0.0
+    max_sigma = 0.0
+    exceed = 0
+    total_fixes = 0
+    goal_miss = math.nan
+    final_err = math.nan
+    final_sigma = math.nan
+    final_nees = math.nan
+    for k in range(nees_row.shape[0]):
+        nees_row[k] = math.nan
+    t = 0
+    u = 0.0
+    while True:
+        # fixes at this step's true position
+        n_fix = measure_fixes(te, tn, tp, t, key, towers, last_fix, fix_interval, noise, fix_tower, fix_z)
+        used = 0
+        for q in range(n_fix):
+            j = fix_tower[q]
+            if not estimate_can_use_fix(xe, xn, towers[j, 0], towers[j, 1]):
+                continue
+            xe, xn, xp, p00, p01, p02, p11, p12, p22 = ekf_fix_update(
+                xe, xn, xp, p00, p01, p02, p11, p12, p22, towers[j, 0], towers[j, 1], towers[j, 3], towers[j, 4],
+                fix_z[q, 0], fix_z[q, 1])
+            used += 1
+        total_fixes += used
+        # statistics after this step's fixes
+        de = te - xe
+        dn = tn - xn
+        err = math.sqrt(de * de + dn * dn)
+        sigma = position_sigma_sym(p00, p01, p11)
+        nees = position_nees(de, dn, p00, p01, p11)
+        nees_row[t] = nees
+        if err > max_err:
+            max_err = err
+        if sigma > max_sigma:
+            max_sigma = sigma
+        if err > 3.0 * sigma:
+            exceed += 1
+        # guidance on the estimate (also decides arrival)
+        u, phase, seg, arrived_now = guidance_command(xe, xn, xp, phase, seg, path_e, path_n, seg_len, accept_m,
+                                                      cfg, icfg)
+        if record:
+            rec_f[t, R_TRUE_E] = te
+            rec_f[t, R_TRUE_N] = tn
+            rec_f[t, R_TRUE_PSI] = tp
+            rec_f[t, R_EST_E] = xe
+            rec_f[t, R_EST_N] = xn
+            rec_f[t, R_EST_PSI] = xp
+            rec_f[t, R_P00] = p00
+            rec_f[t, R_P01] = p01
+            rec_f[t, R_P02] = p02
+            rec_f[t, R_P11] = p11
+            rec_f[t, R_P12] = p12
+            rec_f[t, R_P22] = p22
+            rec_f[t, R_U] = u
+            rec_i[t, 0] = seg
+            rec_i[t, 1] = phase
+            rec_i[t, 2] = used
+        if arrived_now:
+            arrival = t
+            goal_miss = math.sqrt((te - ge) ** 2 + (tn - gn) ** 2)
+            final_err = err
+            final_sigma = sigma
+            final_nees = nees
+            if stop_at_arrival:
+                break
+        if t >= max_steps or phase == PHASE_LANDED:
+            break
+        # t -> t + 1: predict at the estimate, the truth moves
+        c = math.cos(xp)
+        s = math.sin(xp)
+        p00, p01, p02, p11, p12, p22 = predict_sym_cs(p00, p01, p02, p11, p12, p22, c, s, v, dt, qv, qw)
+        xe += v * dt * c
+        xn += v * dt * s
+        xp = wrap_pi_scalar(xp + u * dt)
+        t += 1
+        te, tn, tp = truth_move(te, tn, tp, u, t, key, n_towers, cfg)
+    out_f[O_GOAL_MISS] = goal_miss
+    out_f[O_MAX_TRUE_ERR] = max_err
+    out_f[O_MAX_SIGMA] = max_sigma
+    out_f[O_FINAL_TRUE_ERR] = final_err
+    out_f[O_FINAL_SIGMA] = final_sigma
+    out_f[O_FINAL_NEES] = final_nees
+    out_i[O_ARRIVAL_STEP] = arrival
+    out_i[O_STEPS] = t
+    out_i[O_FIXES] = total_fixes
+    out_i[O_EXCEED3] = exceed
+    return t
+
+
+@njit(parallel=True, **_JIT)
+def _fly_batch_kernel(keys, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, out_f, out_i, nees):
+    rec_f = np.empty((0, N_REC))
+    rec_i = np.empty((0, N_REC_I), dtype=np.int64)
+    for k in prange(keys.shape[0]):
+        _fly(keys[k], path_e, path_n, seg_len, accept_m, towers, cfg, icfg, True,
+             out_f[k], out_i[k], nees[k], False, rec_f, rec_i)
+
+
+@njit(**_JIT)
+def _fly_record_kernel(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arrival,
+                       out_f, out_i, nees, rec_f, rec_i):
+    return _fly(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arrival,
+                out_f, out_i, nees, True, rec_f, rec_i)
+
+
+def fly_batch(model: FlightModel, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fly one flight per key (uint64 (F,)) until each believes it arrived (or max_steps).
+
+    Returns out_f (F, N_OUT_F), out_i (F, N_OUT_I) and nees (F, max_steps + 1):
+    the 2-D position NEES per step, NaN after the flight ended.
+    """
+    keys = np.ascontiguousarray(keys, dtype=np.uint64)
+    if keys.ndim != 1:
+        raise ValueError(f"keys must have shape (F,), got {keys.shape}")
+    n = keys.shape[0]
+    out_f = np.empty((n, N_OUT_F))
+    out_i = np.empty((n, N_OUT_I), dtype=np.int64)
+    nees = np.empty((n, model.params.max_steps + 1))
+    if n:
+        _fly_batch_kernel(keys, *model.kernel_args(), out_f, out_i, nees)
+    return out_f, out_i, nees
+
+
+@dataclass(frozen=True, eq=False)
+class FlightRecord:
+    """One compiled flight, every step recorded (rows 0..steps).
+
+    rec_f (N, N_REC): truth e/n/psi, estimate e/n/psi, the 6 entries of P, u
+    rec_i (N, N_REC_I): segment, phase, fixes applied at that step
+    out_f, out_i: the flight's summary (see fly_batch)
+    """
+
+    rec_f: np.ndarray
+    rec_i: np.ndarray
+    out_f: np.ndarray
+    out_i: np.ndarray
+
+    @property
+    def covariance(self) -> np.ndarray:
+        return cov_from_sym(self.rec_f[:, R_P00:R_P22 + 1])
+
+
+def fly_record(model: FlightModel, key: int, stop_at_arrival: bool = True, max_steps: int | None = None) -> FlightRecord:
+    """Fly one compiled flight and record every step (the test oracle's other side)."""
+    steps_cap = model.params.max_steps if max_steps is None else int(max_steps)
+    rows = steps_cap + 1
+    rec_f = np.full((rows, N_REC), np.nan)
+    rec_i = np.zeros((rows, N_REC_I), dtype=np.int64)
+    out_f = np.empty(N_OUT_F)
+    out_i = np.empty(N_OUT_I, dtype=np.int64)
+    nees = np.empty(rows)
+    pl = model.plan
+    t = _fly_record_kernel(np.uint64(key), pl.path_e, pl.path_n, pl.seg_len_m, pl.accept_m,
+                           np.ascontiguousarray(model.params.towers), model.cfg(), model.icfg(steps_cap),
+                           stop_at_arrival, out_f, out_i, nees, rec_f, rec_i)
+    return FlightRecord(rec_f[: t + 1], rec_i[: t + 1], out_f, out_i)
+
+
+def cov_from_sym(sym: np.ndarray) -> np.ndarray:
+    cov = np.empty(sym.shape[:-1] + (3, 3))
+    cov[..., 0, 0] = sym[..., 0]
+    cov[..., 0, 1] = cov[..., 1, 0] = sym[..., 1]
+    cov[..., 0, 2] = cov[..., 2, 0] = sym[..., 2]
+    cov[..., 1, 1] = sym[..., 3]
+    cov[..., 1, 2] = cov[..., 2, 1] = sym[..., 4]
+    cov[..., 2, 2] = sym[..., 5]
+    return cov

@@ -1,0 +1,92 @@
+"""`FlightModel`: everything one simulated flight needs, and the config vectors the kernels read."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ScenarioError
+from ..model.guidance import LAW_CARROT
+from ..model.params import ModelParams
+from .layout import (
+    C_BIAS,
+    C_CARROT,
+    C_DT,
+    C_GAIN,
+    C_GOAL_E,
+    C_GOAL_N,
+    C_GOAL_R,
+    C_HSIG0,
+    C_LOITER_R,
+    C_NOISE,
+    C_QV,
+    C_QW,
+    C_SIG0,
+    C_START_E,
+    C_START_N,
+    C_START_PSI,
+    C_UMAX,
+    C_V,
+    C_WIND_E,
+    C_WIND_N,
+    I_END,
+    I_FIX_INTERVAL,
+    I_LAW,
+    I_MAX_STEPS,
+    N_CFG,
+    N_ICFG,
+)
+from .plan import FlightPlan
+from .truth import Drift
+
+MAX_TOWERS = 10_000
+
+
+@dataclass(frozen=True, eq=False)
+class FlightModel:
+    """Everything a flight needs: the model numbers, the drift, the plan, the guidance law id."""
+
+    params: ModelParams
+    plan: FlightPlan
+    drift: Drift = Drift()
+    guidance_law: int = LAW_CARROT  # a mavplan.model.guidance LAW_* id
+
+    def __post_init__(self) -> None:
+        if self.params.n_towers > MAX_TOWERS:
+            raise ScenarioError(f"{self.params.n_towers} towers, more than {MAX_TOWERS}")
+
+    def cfg(self) -> np.ndarray:
+        p, d = self.params, self.drift
+        cfg = np.zeros(N_CFG)
+        cfg[C_V] = p.speed_mps
+        cfg[C_UMAX] = p.max_turn_rate_rad_s
+        cfg[C_DT] = p.dt_s
+        cfg[C_GAIN] = p.heading_gain_per_s
+        cfg[C_CARROT] = p.carrot_distance_m
+        cfg[C_QV] = p.speed_psd_m2_per_s
+        cfg[C_QW] = p.gyro_psd_rad2_per_s
+        cfg[C_SIG0] = p.initial_sigma_m
+        cfg[C_HSIG0] = p.initial_heading_sigma_rad
+        cfg[C_GOAL_E], cfg[C_GOAL_N] = self.plan.goal_en
+        cfg[C_GOAL_R] = p.goal_radius_m
+        cfg[C_BIAS] = d.gyro_bias_rad_s
+        cfg[C_WIND_E] = d.wind_e_mps
+        cfg[C_WIND_N] = d.wind_n_mps
+        cfg[C_NOISE] = d.noise_scale
+        cfg[C_LOITER_R] = self.plan.loiter_radius_m
+        cfg[C_START_E], cfg[C_START_N], cfg[C_START_PSI] = (float(x) for x in p.start)
+        return cfg
+
+    def icfg(self, max_steps: int | None = None) -> np.ndarray:
+        icfg = np.zeros(N_ICFG, dtype=np.int64)
+        icfg[I_END] = self.plan.end_kind
+        icfg[I_MAX_STEPS] = self.params.max_steps if max_steps is None else max_steps
+        icfg[I_FIX_INTERVAL] = self.params.fix_interval_steps
+        icfg[I_LAW] = self.guidance_law
+        return icfg
+
+    def kernel_args(self) -> tuple:
+        pl = self.plan
+        return (pl.path_e, pl.path_n, pl.seg_len_m, pl.accept_m, np.ascontiguousarray(self.params.towers),
+                self.cfg(), self.icfg())

@@ -1,0 +1,103 @@
+"""The true vehicle: the Dubins car flown with the noise the estimator models, plus drift it does not.
+
+Per step the distance flown is ``v dt + sqrt(q_v dt) N(0,1)`` and the
+heading turns by ``(u + bias) dt + sqrt(q_w dt) N(0,1)`` (speed error and
+gyro error, white, with the spectral densities ``q_v`` and ``q_w`` of the
+scenario); a steady wind moves the truth by ``wind dt``.  The true start is
+``S`` plus a draw from ``P0``; the vehicle believes it starts exactly at
+``S``.  `Drift` holds what the planner does not know (gyro bias, wind) and a
+switch that scales all noise (0: noise off).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from numba import njit
+
+from ..errors import ScenarioError
+from ..model.angles import wrap_pi_scalar
+from .layout import (
+    C_BIAS,
+    C_DT,
+    C_HSIG0,
+    C_NOISE,
+    C_QV,
+    C_QW,
+    C_SIG0,
+    C_START_E,
+    C_START_N,
+    C_START_PSI,
+    C_V,
+    C_WIND_E,
+    C_WIND_N,
+)
+from .noise import INIT_SALT, draw_counter, normal_draw
+
+_JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
+
+
+@dataclass(frozen=True)
+class Drift:
+    """Drift the planner does not know about (zero by default), and a noise switch.
+
+    gyro_bias_rad_s  added to the true turn rate [rad/s]
+    wind_e_mps, wind_n_mps  steady wind velocity (where the air goes) [m/s]
+    noise_scale      1 = the scenario's noise model; 0 = no noise at all
+                     (initial error, dead-reckoning noise and fix noise off)
+    """
+
+    gyro_bias_rad_s: float = 0.0
+    wind_e_mps: float = 0.0
+    wind_n_mps: float = 0.0
+    noise_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("gyro_bias_rad_s", "wind_e_mps", "wind_n_mps", "noise_scale"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ScenarioError(f"drift {name} must be a finite number, got {value!r}")
+        if abs(self.gyro_bias_rad_s) > 1.0 or math.hypot(self.wind_e_mps, self.wind_n_mps) > 100.0:
+            raise ScenarioError("drift out of range: |gyro bias| <= 57 deg/s and wind <= 100 m/s")
+        if not 0.0 <= self.noise_scale <= 10.0:
+            raise ScenarioError(f"drift noise_scale must be in [0, 10], got {self.noise_scale}")
+
+    @classmethod
+    def from_user(cls, gyro_bias_deg_per_s: float = 0.0, wind_mps: float = 0.0, wind_deg: float = 0.0,
+                  noise_scale: float = 1.0) -> Drift:
+        """From the CLI's units: bias [deg/s]; wind speed [m/s] and the compass direction
+        it blows FROM [deg] (meteorological convention, as a METAR gives it)."""
+        for name, value in (("--gyro-bias-deg-per-s", gyro_bias_deg_per_s), ("--wind-mps", wind_mps),
+                            ("--wind-deg", wind_deg)):
+            if not math.isfinite(value):
+                raise ScenarioError(f"{name} must be a finite number, got {value}")
+        if wind_mps < 0:
+            raise ScenarioError(f"--wind-mps must be >= 0, got {wind_mps}")
+        to_rad = math.radians(wind_deg + 180.0)  # where the air goes, compass
+        return cls(gyro_bias_rad_s=math.radians(gyro_bias_deg_per_s), wind_e_mps=wind_mps * math.sin(to_rad),
+                   wind_n_mps=wind_mps * math.cos(to_rad), noise_scale=noise_scale)
+
+
+@njit(**_JIT)
+def initial_truth(key, cfg):
+    """True start (e, n, psi): S plus a draw from P0 (scaled by cfg[C_NOISE])."""
+    k = key ^ INIT_SALT
+    scale = cfg[C_NOISE]
+    e = cfg[C_START_E] + scale * cfg[C_SIG0] * normal_draw(k, 0)
+    n = cfg[C_START_N] + scale * cfg[C_SIG0] * normal_draw(k, 1)
+    psi = wrap_pi_scalar(cfg[C_START_PSI] + scale * cfg[C_HSIG0] * normal_draw(k, 2))
+    return e, n, psi
+
+
+@njit(**_JIT)
+def truth_move(e, n, psi, u, t_next, key, n_towers, cfg):
+    """Truth from step t_next - 1 to t_next with commanded turn rate `u` [rad/s]."""
+    dt = cfg[C_DT]
+    scale = cfg[C_NOISE]
+    dist = cfg[C_V] * dt + scale * math.sqrt(cfg[C_QV] * dt) * normal_draw(key, draw_counter(t_next, n_towers, 0))
+    dpsi = (u + cfg[C_BIAS]) * dt + scale * math.sqrt(cfg[C_QW] * dt) * normal_draw(
+        key, draw_counter(t_next, n_towers, 1))
+    e2 = e + dist * math.cos(psi) + cfg[C_WIND_E] * dt
+    n2 = n + dist * math.sin(psi) + cfg[C_WIND_N] * dt
+    return e2, n2, wrap_pi_scalar(psi + dpsi)
