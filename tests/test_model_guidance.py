@@ -9,7 +9,15 @@ from hypothesis import strategies as st
 
 from mavplan.model import ModelParams, rollout_trajectory
 from mavplan.model.angles import wrap_pi_scalar
-from mavplan.model.guidance import carrot_turn_rate, path_arrays
+from mavplan.errors import ScenarioError
+from mavplan.model.guidance import (
+    LAW_CARROT,
+    accept_radii,
+    carrot_turn_rate,
+    guidance_law_id,
+    path_arrays,
+    path_turn_rate,
+)
 
 CARROT, SWITCH, GAIN, UMAX = 100.0, 50.0, 1.0, 0.2
 
@@ -59,6 +67,32 @@ def test_switch_cascades_and_stops_at_the_last_segment():
     # the last segment never advances, even on top of G
     _, seg = steer([(0, 0), (100, 0)], 100.0, 0.0, 0.0)
     assert seg == 0
+
+
+def test_each_point_switches_at_its_own_acceptance_radius():
+    """The vehicle's mission items carry one radius each (param2); the planner's are all switch_radius_m."""
+    pts = np.array([(0, 0), (500, 0), (500, 800), (2000, 800)], dtype=float)
+    path_e, path_n, seg_len = path_arrays(pts[0], pts[1:-1], pts[-1])
+    radii = np.array([0.0, 30.0, 300.0, 150.0])
+
+    def steer_at(e, n, seg=0):
+        return path_turn_rate(LAW_CARROT, e, n, 0.0, path_e, path_n, seg_len, radii, seg, CARROT, GAIN, UMAX)
+
+    assert steer_at(460.0, 0.0)[1] == 0  # 40 m from W1: outside its 30 m radius
+    assert steer_at(475.0, 0.0)[1] == 1  # inside it
+    assert steer_at(500.0, 520.0, seg=1)[1] == 2  # 280 m short of W2, inside its 300 m radius
+    # one radius everywhere is the planner's guidance, bit for bit
+    uniform = accept_radii(4, SWITCH, 150.0)
+    assert uniform.tolist() == [0.0, SWITCH, SWITCH, 150.0]
+    for e, n, psi, seg in [(440.0, 0.0, 0.1, 0), (460.0, 3.0, -0.2, 0), (520.0, 700.0, 1.5, 1)]:
+        assert path_turn_rate(LAW_CARROT, e, n, psi, path_e, path_n, seg_len, uniform, seg, CARROT, GAIN, UMAX) == \
+            carrot_turn_rate(e, n, psi, path_e, path_n, seg_len, seg, CARROT, SWITCH, GAIN, UMAX)
+
+
+def test_guidance_laws_are_named():
+    assert guidance_law_id("carrot") == LAW_CARROT
+    with pytest.raises(ScenarioError, match="unknown guidance law 'l2'; known: carrot"):
+        guidance_law_id("l2")
 
 
 def test_carrot_follows_the_corner_and_is_clamped_at_goal():
