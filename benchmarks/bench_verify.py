@@ -12,7 +12,7 @@ prints, measured in the same run:
 * the wall time of 1000 flights (target < 60 s on a 2-core machine), and
   of the whole ``mavplan verify`` command in a fresh process (imports,
   scenario, mission and warm numba cache included), in process and on the
-  default local process pool (issue 8).
+  default local process pool (`mavplan.cluster`).
 """
 
 from __future__ import annotations
