@@ -35,9 +35,9 @@ from mavplan.formats import write_mission  # noqa: E402
 from mavplan.mission import mission_items  # noqa: E402
 from mavplan.planners import plan_scenario  # noqa: E402
 from mavplan.scenario import load_scenario  # noqa: E402
+from mavplan.sim import SimulatedFlight  # noqa: E402
 from mavplan.verify import run_verification, spec_from_mission  # noqa: E402
 from sitl_stub.flying import flight_key  # noqa: E402
-from mavplan.sim import SimulatedFlight  # noqa: E402
 
 SCENARIO = os.path.join(ROOT, "missions", "two_towns.yaml")
 

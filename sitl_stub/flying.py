@@ -43,8 +43,14 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from mavplan.errors import ScenarioError
 from mavplan.mission_item import MissionItem, deg_to_e7
 from mavplan.model.params import ModelParams
-
-from mavplan.sim import END_NAMES, PHASE_LANDED, Drift, FlightModel, flight_plan_from_items, flight_plan_from_waypoints
+from mavplan.sim import (
+    END_NAMES,
+    PHASE_LANDED,
+    Drift,
+    FlightModel,
+    flight_plan_from_items,
+    flight_plan_from_waypoints,
+)
 from mavplan.sim.ekf_filterpy import SimulatedFlight, StepEvents
 
 M = mavlink2

@@ -12,9 +12,9 @@ from mavplan.link.client import LinkOptions, MissionClient
 from mavplan.link.transport import MavlinkTransport
 from mavplan.mission import mission_items
 from mavplan.model.params import ModelParams
+from mavplan.sim import O_ARRIVAL_STEP, O_GOAL_MISS, FlightModel, flight_plan_from_items, fly_record
 from sitl_stub import StubConfig, StubRunner
 from sitl_stub.flying import PLANE_MODE_AUTO, FlightOptions, FlyingVehicle, flight_key
-from mavplan.sim import O_ARRIVAL_STEP, O_GOAL_MISS, FlightModel, flight_plan_from_items, fly_record
 
 from fixed_plan import PLAN_WAYPOINTS, fixed_plan_scenario  # tests/fixed_plan.py
 

@@ -219,3 +219,18 @@ def test_tower_at_the_start_does_not_break_the_estimator():
     for _ in range(50):
         flight.step()
     assert np.all(np.isfinite(flight.ekf.x)) and np.all(np.isfinite(flight.ekf.P))
+
+
+def test_the_library_never_imports_the_stub():
+    """mavplan (the library, its simulator included) does not import sitl_stub; the stub imports mavplan."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    offenders = []
+    for path in sorted((root / "mavplan").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module or ""] if isinstance(node, ast.ImportFrom) and node.level == 0 else []
+            offenders += [f"{path.relative_to(root)}: {n}" for n in names if n.split(".")[0] == "sitl_stub"]
+    assert offenders == []

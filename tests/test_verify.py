@@ -16,6 +16,7 @@ from scipy import stats
 from mavplan.errors import UsageError, VerificationError
 from mavplan.formats import write_mission
 from mavplan.mission import mission_items
+from mavplan.sim import Drift
 from mavplan.verify import (
     VerifySpec,
     check_success,
@@ -26,7 +27,6 @@ from mavplan.verify import (
     run_verification,
     spec_from_mission,
 )
-from mavplan.sim import Drift
 
 from fixed_plan import PLAN_WAYPOINTS, SCENARIO, fixed_plan_scenario  # tests/fixed_plan.py
 

@@ -82,10 +82,9 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from ..sim import Drift
-
     from ..batch import format_summary, output_stems, run_batch
     from ..progress import progress_for
+    from ..sim import Drift
 
     output_stems(args.scenarios)  # name clashes fail before a cluster starts
     drift = Drift.from_user(args.gyro_bias_deg_per_s, args.wind_mps, args.wind_deg)

@@ -97,9 +97,8 @@ def load_mission_and_scenario(mission: str, scenario_path: str | None):
 
 
 def run(args) -> int:
-    from ..sim import Drift
-
     from ..progress import progress_for
+    from ..sim import Drift
     from ..verify import check_success, format_report, spec_from_mission
 
     scenario, items = load_mission_and_scenario(args.mission, args.scenario)

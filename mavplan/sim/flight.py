@@ -258,7 +258,8 @@ class FlightRecord:
         return cov_from_sym(self.rec_f[:, R_P00:R_P22 + 1])
 
 
-def fly_record(model: FlightModel, key: int, stop_at_arrival: bool = True, max_steps: int | None = None) -> FlightRecord:
+def fly_record(model: FlightModel, key: int, stop_at_arrival: bool = True,
+               max_steps: int | None = None) -> FlightRecord:
     """Fly one compiled flight and record every step (the test oracle's other side)."""
     steps_cap = model.params.max_steps if max_steps is None else int(max_steps)
     rows = steps_cap + 1
