@@ -12,7 +12,7 @@ prints, measured in the same run:
 * the wall time of 1000 flights (target < 60 s on a 2-core machine), and
   of the whole ``mavplan verify`` command in a fresh process (imports,
   scenario, mission and warm numba cache included), in process and on the
-  default local process pool.
+  default local process pool (`mavplan.cluster`).
 """
 
 from __future__ import annotations
@@ -35,9 +35,9 @@ from mavplan.formats import write_mission  # noqa: E402
 from mavplan.mission import mission_items  # noqa: E402
 from mavplan.planners import plan_scenario  # noqa: E402
 from mavplan.scenario import load_scenario  # noqa: E402
+from mavplan.sim import SimulatedFlight  # noqa: E402
 from mavplan.verify import run_verification, spec_from_mission  # noqa: E402
 from sitl_stub.flying import flight_key  # noqa: E402
-from sitl_stub.vehicle import SimulatedFlight  # noqa: E402
 
 SCENARIO = os.path.join(ROOT, "missions", "two_towns.yaml")
 
