@@ -473,8 +473,8 @@ def figure_title(scenario, trajectory, *, source: str | None = None) -> str:
 
 def draw_map(ax, scenario, waypoints_en: np.ndarray, trajectory) -> dict:
     """Panel 1: towers, S, G, straight line, path, waypoints, ellipses.  Returns what it chose (scale, interval)."""
-    from matplotlib.patheffects import withStroke
     from matplotlib.patches import Circle, Ellipse
+    from matplotlib.patheffects import withStroke
 
     km = 1e-3
     halo = [withStroke(linewidth=2.5, foreground="white")]  # labels stay legible over lines and discs

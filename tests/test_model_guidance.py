@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from mavplan.errors import ScenarioError
 from mavplan.model import ModelParams, rollout_trajectory
 from mavplan.model.angles import wrap_pi_scalar
-from mavplan.errors import ScenarioError
 from mavplan.model.guidance import (
     LAW_CARROT,
     accept_radii,
