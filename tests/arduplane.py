@@ -1,0 +1,218 @@
+"""ArduPlane SITL for integration tests: the real autopilot in a private network namespace.
+
+The SITL binary (``../shared/ardupilot-sitl/arduplane`` next to the repository)
+opens UDP and TCP ports on every interface, so it only ever runs inside a
+private network namespace, where nothing outside this machine can reach it.
+The test code that talks MAVLink to it has to live in that namespace too, so
+a test does not talk to the vehicle itself.  It names a *driver*, a plain
+function ``driver(sitl, **args) -> dict`` in some file, and `run_driver`
+re-executes this module inside ``unshare -n`` (root; the loopback interface
+brought up with ``ip link set lo up``) or ``unshare -rn`` (an unprivileged
+user namespace).  There the module starts ArduPlane in a temporary directory,
+calls the driver with a `Sitl` (its ``connect`` string is what
+`mavplan.link.transport.MavlinkTransport` wants), stops ArduPlane and prints
+the driver's result as one JSON line on stdout, which `run_driver` returns to
+the test::
+
+    import arduplane
+    pytestmark = [pytest.mark.arduplane, pytest.mark.skipif(arduplane.skip_reason() is not None,
+                                                            reason=arduplane.skip_reason() or "")]
+
+    def _driver(sitl, n):            # runs in the namespace, next to ArduPlane
+        ...                          # MissionClient(MavlinkTransport(sitl.connect)) ...
+        return {"items": n}
+
+    def test_x():
+        assert arduplane.run_driver(__file__, "_driver", {"n": 3})["items"] == 3
+
+A script can use the same entry point from the command line:
+``python tests/arduplane.py FILE FUNCTION '{"n": 3}'`` run inside a namespace.
+
+Timing: ArduPlane runs ``SPEEDUP`` times faster than real time; its own
+timeouts run in simulated time, ours in wall time.  10 holds on a loaded
+2-core machine (the simulation falls behind the wall clock there at 20 and
+more when other jobs run).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+# ../shared next to the checkout; a worktree one folder deeper finds it one level up
+SITL_DIR = next((d for d in (REPO.parent / "shared" / "ardupilot-sitl", REPO.parents[1] / "shared" / "ardupilot-sitl")
+                 if d.is_dir()), REPO.parent / "shared" / "ardupilot-sitl")
+BINARY = SITL_DIR / "arduplane"
+DEFAULTS = SITL_DIR / "plane.parm"
+SPEEDUP = 10
+PORT = 14550  # inside the namespace nothing else uses it
+# two_towns' start, heading 60 deg (the README's example)
+HOME = (12.9716, 77.5946, 920.0, 60.0)
+STOP_TIMEOUT_S = 10.0
+
+
+class HarnessError(RuntimeError):
+    """The driver or ArduPlane failed; the message carries the tail of their output."""
+
+
+@lru_cache(maxsize=1)
+def namespace_prefix() -> tuple[tuple[str, ...] | None, str]:
+    """(argv prefix that runs a command in a fresh network namespace, "") or (None, why not)."""
+    if shutil.which("unshare") is None:
+        return None, "no unshare(1) on this machine"
+    if shutil.which("ip") is None:
+        return None, "no ip(8) to bring up loopback in a network namespace"
+    tried = []
+    candidates = [("unshare", "-n")] if os.geteuid() == 0 else []
+    candidates.append(("unshare", "-rn"))
+    for prefix in candidates:
+        try:
+            r = subprocess.run([*prefix, "ip", "link", "set", "lo", "up"], check=False, capture_output=True,
+                               text=True, timeout=10)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            tried.append(f"{' '.join(prefix)}: {exc}")
+            continue
+        if r.returncode == 0:
+            return prefix, ""
+        tried.append(f"{' '.join(prefix)}: {(r.stderr or r.stdout).strip() or f'exit {r.returncode}'}")
+    return None, "cannot create a private network namespace (" + "; ".join(tried) + ")"
+
+
+def skip_reason() -> str | None:
+    """Why ArduPlane SITL tests cannot run here, or None when they can."""
+    if not BINARY.is_file():
+        return f"ArduPlane SITL binary not found at ../shared/ardupilot-sitl/{BINARY.name}"
+    if not os.access(BINARY, os.X_OK):
+        return "ArduPlane SITL binary is not executable"
+    if not DEFAULTS.is_file():
+        return "plane.parm missing next to the ArduPlane SITL binary"
+    prefix, why = namespace_prefix()
+    if prefix is None:
+        return why
+    return None
+
+
+def run_driver(file: str | Path, function: str, args: dict | None = None, timeout_s: float = 300.0,
+               home: tuple[float, float, float, float] = HOME, speedup: int = SPEEDUP) -> dict:
+    """Run ``function(sitl, **args)`` from ``file`` next to a fresh ArduPlane in a private namespace.
+
+    Returns the driver's dict (JSON round trip).  Raises `HarnessError` when the
+    namespace cannot be made, the driver raises, or nothing comes back within
+    ``timeout_s`` wall seconds.
+    """
+    prefix, why = namespace_prefix()
+    if prefix is None:
+        raise HarnessError(why)
+    payload = json.dumps({"args": args or {}, "home": list(home), "speedup": speedup})
+    # bring loopback up, then become the driver; "$0" "$@" keep the arguments intact
+    argv = [*prefix, "sh", "-c", 'ip link set lo up && exec "$0" "$@"',
+            sys.executable, str(Path(__file__).resolve()), str(Path(file).resolve()), function, payload]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
+    try:
+        r = subprocess.run(argv, check=False, capture_output=True, text=True, timeout=timeout_s, env=env, cwd=REPO)
+    except subprocess.TimeoutExpired as exc:
+        raise HarnessError(f"driver {function} gave no answer within {timeout_s:.0f} s; stderr: "
+                           f"{_tail(exc.stderr)}") from None
+    lines = [ln for ln in r.stdout.splitlines() if ln.startswith("{")]
+    if r.returncode != 0 or not lines:
+        raise HarnessError(f"driver {function} failed (exit {r.returncode}): {_tail(r.stderr)}")
+    return json.loads(lines[-1])
+
+
+def _tail(text, n: int = 2000) -> str:
+    if isinstance(text, bytes):
+        text = text.decode("utf-8", "replace")
+    return (text or "")[-n:]
+
+
+@dataclass
+class Sitl:
+    """A running ArduPlane (inside the namespace).  ``connect`` is for pymavlink/MavlinkTransport."""
+
+    process: subprocess.Popen
+    workdir: Path
+    connect: str
+    speedup: int
+    home: tuple[float, float, float, float]
+
+    def alive(self) -> bool:
+        return self.process.poll() is None
+
+    def log_tail(self, n: int = 2000) -> str:
+        try:
+            return (self.workdir / "arduplane.out").read_text(errors="replace")[-n:]
+        except OSError:
+            return ""
+
+
+def start_sitl(workdir: Path, home: tuple[float, float, float, float] = HOME, speedup: int = SPEEDUP,
+               port: int = PORT) -> Sitl:
+    """Start ArduPlane in ``workdir`` (wiped eeprom), sending MAVLink to 127.0.0.1:``port``.
+
+    Call this only inside a private network namespace (see `run_driver`).
+    """
+    lat, lon, alt, hdg = home
+    argv = [str(BINARY), "-w", "--model", "plane", "--speedup", str(int(speedup)), "--defaults", str(DEFAULTS),
+            "-I0", "--home", f"{lat:.7f},{lon:.7f},{alt:g},{hdg:g}",
+            "--serial0", f"udpclient:127.0.0.1:{port}", "--serial1", "none", "--serial2", "none"]
+    with open(workdir / "arduplane.out", "wb") as out:  # the child keeps its own descriptor
+        proc = subprocess.Popen(argv, cwd=workdir, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    return Sitl(proc, workdir, f"udpin:127.0.0.1:{port}", int(speedup), tuple(home))
+
+
+def stop_sitl(sitl: Sitl) -> None:
+    if sitl.process.poll() is None:
+        sitl.process.terminate()
+        try:
+            sitl.process.wait(STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            sitl.process.kill()
+            sitl.process.wait(STOP_TIMEOUT_S)
+
+
+def _load(file: str):
+    spec = importlib.util.spec_from_file_location(f"_arduplane_driver_{Path(file).stem}", file)
+    if spec is None or spec.loader is None:
+        raise HarnessError(f"cannot load driver file {file}")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def main(argv: list[str]) -> int:
+    """``arduplane.py FILE FUNCTION JSON``: start ArduPlane, run the driver, print its dict as JSON."""
+    if len(argv) != 3:
+        print("usage: arduplane.py FILE FUNCTION '{\"args\": {...}, \"home\": [...], \"speedup\": N}'",
+              file=sys.stderr)
+        return 2
+    file, function, payload = argv
+    spec = json.loads(payload)
+    sys.path.insert(0, str(Path(__file__).resolve().parent))  # drivers may `import arduplane`
+    driver = getattr(_load(file), function)
+    with tempfile.TemporaryDirectory(prefix="arduplane-") as tmp:
+        sitl = start_sitl(Path(tmp), tuple(spec.get("home", HOME)), int(spec.get("speedup", SPEEDUP)))
+        t0 = time.monotonic()
+        try:
+            result = driver(sitl, **spec.get("args", {}))
+        except BaseException:
+            print(f"ArduPlane output (tail): {sitl.log_tail()}", file=sys.stderr)
+            raise
+        finally:
+            stop_sitl(sitl)
+        result = dict(result, driver_wall_s=round(time.monotonic() - t0, 3))
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
