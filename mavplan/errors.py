@@ -10,11 +10,15 @@ prints ``mavplan: error: <message>`` on one line and exits with
     3   malformed mission file (.waypoints, .plan, ...)
     4   no feasible path: the planner could not meet the bound
     5   file system error (cannot read or write a file)
-    10  no heartbeat from the vehicle within the timeout
+    6   environment error: the worker pool or cluster was lost or ran out of time
+    10  no heartbeat from the vehicle within the timeout, or the link cannot be
+        opened (port in use, no such serial device)
     11  the link timed out in the middle of a mission transfer
     12  the vehicle rejected the mission (MAV_MISSION_RESULT named)
     13  read-back mismatch: the vehicle holds something else than was sent
     14  verification failed: Monte Carlo or live flight broke the promise
+    15  the vehicle refused a command (COMMAND_ACK not ACCEPTED, e.g. ARM refused)
+    16  the flight did not end within its time limit
 """
 
 from __future__ import annotations
@@ -60,6 +64,12 @@ class FileError(MavplanError):
     exit_code = 5
 
 
+class ClusterError(MavplanError):
+    """The worker pool or the Dask cluster lost tasks or did not finish them in time."""
+
+    exit_code = 6
+
+
 class LinkError(MavplanError):
     """Base of the MAVLink link errors."""
 
@@ -72,16 +82,28 @@ class NoHeartbeatError(LinkError):
     exit_code = 10
 
 
+class LinkOpenError(NoHeartbeatError):
+    """The link itself could not be opened (port in use, no such device)."""
+
+
 class TransferTimeoutError(LinkError):
     """The vehicle stopped answering in the middle of a transfer."""
 
     exit_code = 11
 
 
+class UploadPartialError(TransferTimeoutError):
+    """An upload timed out after some items were sent: the vehicle may hold a mix."""
+
+
 class MissionRejectedError(LinkError):
     """The vehicle answered MISSION_ACK with an error result."""
 
     exit_code = 12
+
+
+class UploadRejectedPartialError(MissionRejectedError):
+    """The vehicle rejected an upload after some items were sent: it may hold a mix."""
 
 
 class ReadbackMismatchError(LinkError):
@@ -94,3 +116,19 @@ class VerificationError(MavplanError):
     """A flight (live or Monte Carlo) broke what the plan promised."""
 
     exit_code = 14
+
+
+class CommandRefusedError(LinkError):
+    """The vehicle answered a COMMAND_LONG with a COMMAND_ACK other than ACCEPTED."""
+
+    exit_code = 15
+
+
+class FlightTimeoutError(LinkError):
+    """The flight did not end (or the vehicle did not get ready to arm) within its time limit."""
+
+    exit_code = 16
+
+
+class StubKeyError(ValueError):
+    """The SITL stub's signing key file is malformed (the stub exits 2 with its message)."""

@@ -1,11 +1,20 @@
-"""``python -m sitl_stub --connect udpout:127.0.0.1:14550``: a mission-serving fake ArduPlane."""
+"""``python -m sitl_stub --connect udpout:127.0.0.1:14550``: a mission-serving fake ArduPlane.
+
+It answers only the local host unless told otherwise: a ``udpout:``
+endpoint sends from (and so listens on) ``--bind`` (default 127.0.0.1);
+``udpin:HOST:PORT`` / ``tcpin:HOST:PORT`` listen on HOST.  Anyone who can
+reach the stub can replace or clear its mission: bind to another address
+(``--bind 0.0.0.0``, ``udpin:0.0.0.0:PORT``) only on a network you trust.
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
 
-from .runner import StubKeyError, StubRunner, read_key_file
+from mavplan.errors import MavplanError, StubKeyError
+
+from .runner import DEFAULT_BIND_HOST, StubRunner, read_key_file
 from .server import ParkedVehicle, StubConfig
 
 
@@ -20,9 +29,13 @@ def _home(text: str) -> tuple[float, float, float]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m sitl_stub", description=__doc__)
+    p = argparse.ArgumentParser(prog="python -m sitl_stub", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--connect", default="udpout:127.0.0.1:14550",
                    help="pymavlink connection string: udpout:HOST:PORT (default, like ArduPilot SITL), udpin:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT")
+    p.add_argument("--bind", default=DEFAULT_BIND_HOST, metavar="ADDR",
+                   help=f"local address a udpout: endpoint sends from and answers on (default {DEFAULT_BIND_HOST}: "
+                   "the local host only; 0.0.0.0 answers every network, to reach a ground station elsewhere)")
     p.add_argument("--sysid", type=int, default=1, help="MAVLink system id (default 1)")
     p.add_argument("--compid", type=int, default=1, help="MAVLink component id (default 1)")
     p.add_argument("--max-items", type=int, default=1000, help="largest mission accepted; more gets MAV_MISSION_NO_SPACE")
@@ -44,6 +57,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wind-mps", type=float, default=0.0, help="unknown steady wind speed")
     p.add_argument("--wind-deg", type=float, default=0.0, help="compass direction the wind blows from")
     p.add_argument("--no-noise", action="store_true", help="fly without any noise (truth = plan = estimate)")
+    p.add_argument("--refuse-arm", action="store_true", help="answer every ARM command with MAV_RESULT_DENIED "
+                   "(with --scenario; to test a ground station's handling of a refused command)")
+    p.add_argument("--arm-ready-after-s", type=float, default=0.0, metavar="S",
+                   help="answer ARM with MAV_RESULT_TEMPORARILY_REJECTED until S simulated seconds after start, "
+                   "as ArduPlane does until its pre-arm checks pass (with --scenario; default 0)")
     p.add_argument("-q", "--quiet", action="store_true")
     return p
 
@@ -53,7 +71,6 @@ def _vehicle(args):
     if not args.scenario:
         lat, lon, alt = args.home
         return ParkedVehicle(lat, lon, alt)
-    from mavplan.errors import MavplanError
     from mavplan.scenario import load_scenario
 
     from .flying import FlightOptions, FlyingVehicle
@@ -64,7 +81,8 @@ def _vehicle(args):
                                 noise_scale=0.0 if args.no_noise else 1.0)
         return FlyingVehicle(load_scenario(args.scenario),
                              FlightOptions(speedup=args.speedup, telemetry_hz=args.telemetry_hz, seed=args.seed,
-                                           drift=drift, sysid=args.sysid, compid=args.compid))
+                                           drift=drift, sysid=args.sysid, compid=args.compid,
+                                           refuse_arm=args.refuse_arm, arm_ready_after_s=args.arm_ready_after_s))
     except MavplanError as exc:
         raise ValueError(str(exc)) from None
 
@@ -78,12 +96,13 @@ def main(argv: list[str] | None = None) -> int:
                             frames_as_float=not args.int_frames)
         key = read_key_file(args.signing_key) if args.signing_key else None
         runner = StubRunner(args.connect, config, _vehicle(args), signing_key=key,
-                            heartbeat_hz=args.heartbeat_hz)
-    except (ValueError, StubKeyError, OSError) as exc:
+                            heartbeat_hz=args.heartbeat_hz, bind_host=args.bind)
+    except (ValueError, StubKeyError, OSError, MavplanError) as exc:
         print(f"sitl_stub: error: {exc}", file=sys.stderr)
         return 2
     if not args.quiet:
-        print(f"sitl_stub: system {config.sysid} component {config.compid} on {args.connect}"
+        bound = f" from {args.bind}" if args.connect.startswith("udpout:") else ""
+        print(f"sitl_stub: system {config.sysid} component {config.compid} on {args.connect}{bound}"
               + (" (signed)" if key else ""), file=sys.stderr)
     try:
         runner.run(args.duration_s)

@@ -3,7 +3,9 @@
 It speaks the part of ArduPlane's MAVLink a ground station needs to fly a
 mission:
 
-* commands (COMMAND_LONG, answered with COMMAND_ACK): MAV_CMD_COMPONENT_ARM_DISARM,
+* commands (COMMAND_LONG, answered with COMMAND_ACK): MAV_CMD_COMPONENT_ARM_DISARM
+  (refused with DENIED under ``refuse_arm``; TEMPORARILY_REJECTED, as
+  ArduPlane before its pre-arm checks pass, until ``arm_ready_after_s``),
   MAV_CMD_MISSION_START (sets AUTO and starts the mission; a mission in
   progress resumes, as ArduPlane does with its default MIS_RESTART = 0; a
   finished one is flown again, from home),
@@ -78,8 +80,12 @@ class FlightOptions:
     drift: Drift = Drift()
     sysid: int = 1
     compid: int = 1
+    refuse_arm: bool = False  # answer every ARM with MAV_RESULT_DENIED
+    arm_ready_after_s: float = 0.0  # answer ARM TEMPORARILY_REJECTED until this long after boot (simulated s)
 
     def __post_init__(self) -> None:
+        if not (0.0 <= self.arm_ready_after_s <= 86400.0):
+            raise ValueError(f"arm_ready_after_s must be in [0, 86400], got {self.arm_ready_after_s}")
         if not (0 < self.speedup <= MAX_SPEEDUP):
             raise ValueError(f"speedup must be in (0, {MAX_SPEEDUP:g}], got {self.speedup}")
         if not (0 < self.telemetry_hz <= 200):
@@ -223,6 +229,10 @@ class FlyingVehicle:
     def _command(self, command: int, msg: Any) -> int:
         if command == M.MAV_CMD_COMPONENT_ARM_DISARM:
             if msg.param1 == 1.0:
+                if self.options.refuse_arm:
+                    return M.MAV_RESULT_DENIED
+                if self.boot_s < self.options.arm_ready_after_s:  # pre-arm checks not passed yet
+                    return M.MAV_RESULT_TEMPORARILY_REJECTED
                 self.armed = True
                 self._maybe_launch()
                 return M.MAV_RESULT_ACCEPTED

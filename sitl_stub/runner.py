@@ -1,4 +1,9 @@
-"""The socket side of the stub: one pymavlink connection and a bounded loop.
+"""The socket side of the stub: one MAVLink endpoint and a bounded loop.
+
+The endpoint is mavplan's own (`mavplan.link.transport.MavlinkEndpoint`),
+the one the ground side opens too; a ``udpout:`` endpoint binds to
+``bind_host`` (127.0.0.1 unless told otherwise), so that nobody but the
+local host can talk to the stub.
 
 The loop sends HEARTBEAT at ``heartbeat_hz``, decodes what arrives (MAVLink 2
 codec of its own, robust parsing: garbage becomes BAD_DATA and is counted),
@@ -16,17 +21,16 @@ import threading
 import time
 from dataclasses import dataclass
 
-from pymavlink import mavutil
-from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+from mavplan.errors import StubKeyError
+from mavplan.link.transport import MavlinkEndpoint
 
 from .server import MissionServer, MissionStore, ParkedVehicle, StubConfig, Vehicle
 
 MAX_READS_PER_LOOP = 256
 KEY_HEX_DIGITS = 64
+DEFAULT_BIND_HOST = "127.0.0.1"
 
-
-class StubKeyError(ValueError):
-    pass
+__all__ = ["DEFAULT_BIND_HOST", "RunnerStats", "StubKeyError", "StubRunner", "read_key_file"]
 
 
 def read_key_file(path: str) -> bytes:
@@ -51,32 +55,21 @@ class RunnerStats:
     sent: int = 0
 
 
-class _Writer:
-    def __init__(self, conn) -> None:
-        self._conn = conn
-
-    def write(self, buf: bytes) -> None:
-        self._conn.write(buf)
-
-
 class StubRunner:
     """Run a `MissionServer` and a vehicle on a pymavlink connection string."""
 
     def __init__(self, connect: str, config: StubConfig | None = None, vehicle: Vehicle | None = None,
                  signing_key: bytes | None = None, heartbeat_hz: float = 1.0, tick_hz: float = 50.0,
-                 store: MissionStore | None = None, log=None) -> None:
+                 store: MissionStore | None = None, log=None, bind_host: str | None = DEFAULT_BIND_HOST) -> None:
+        """``bind_host``: the local address a ``udpout:`` endpoint sends from and answers on
+        (None: every interface).  ``udpin:``/``tcpin:`` listen where their HOST says."""
         self.config = config or StubConfig()
         if not (0 < heartbeat_hz <= 100 and 0 < tick_hz <= 1000):
             raise ValueError("heartbeat_hz must be in (0, 100] and tick_hz in (0, 1000]")
         self.connect = connect
-        self._conn = mavutil.mavlink_connection(connect, source_system=self.config.sysid,
-                                                source_component=self.config.compid, autoreconnect=False, retries=1)
-        self.mav = mavlink2.MAVLink(_Writer(self._conn), srcSystem=self.config.sysid, srcComponent=self.config.compid)
-        self.mav.robust_parsing = True
-        self._conn.mav = self.mav
-        self._conn.first_byte = False
-        if signing_key is not None:
-            self._conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=None, link_id=0)
+        self.endpoint = MavlinkEndpoint(connect, self.config.sysid, self.config.compid, signing_key, link_id=0,
+                                        bind_host=bind_host)
+        self.mav = self.endpoint.mav
         self.vehicle = vehicle if vehicle is not None else ParkedVehicle()
         self.server = MissionServer(self.config, self.mav, self.vehicle, store)
         self.heartbeat_period_s = 1.0 / heartbeat_hz
@@ -91,25 +84,18 @@ class StubRunner:
         return self.server.store
 
     def local_port(self) -> int:
-        return self._conn.port.getsockname()[1]
+        return self.endpoint.local_port()
 
     def _send(self, msgs) -> None:
         for m in msgs:
             self.mav.send(m)
             self.stats.sent += 1
 
-    def _read(self, now_s: float) -> None:
-        for _ in range(MAX_READS_PER_LOOP):
-            try:
-                data = self._conn.recv(4096)
-            except OSError:
-                return
-            if not data:
-                return
-            if isinstance(data, str):
-                data = data.encode("latin-1")
-            for m in self.mav.parse_buffer(data) or []:
-                self._dispatch(m, now_s)
+    def _read(self, timeout_s: float) -> None:
+        msgs = self.endpoint.read(timeout_s, MAX_READS_PER_LOOP)
+        now_s = time.monotonic()
+        for m in msgs:
+            self._dispatch(m, now_s)
 
     def _dispatch(self, m, now_s: float) -> None:
         self.stats.packets += 1
@@ -143,8 +129,7 @@ class StubRunner:
                 self.mav.heartbeat_send(t, ap, base, custom, status)
                 self.stats.sent += 1
             wait = min(next_hb, last_tick + self.tick_period_s) - now
-            if self._conn.select(max(0.0, min(wait, 0.05))):
-                self._read(time.monotonic())
+            self._read(max(0.0, min(wait, 0.05)))
             now = time.monotonic()
             if now - last_tick >= self.tick_period_s:
                 dt = now - last_tick
@@ -170,10 +155,7 @@ class StubRunner:
         self.close()
 
     def close(self) -> None:
-        try:
-            self._conn.close()
-        except OSError:
-            pass
+        self.endpoint.close()
 
     def __enter__(self) -> "StubRunner":
         return self

@@ -1,7 +1,7 @@
-"""High-level link operations: wait for the vehicle, upload, download, clear, verify.
+"""High-level link operations: wait for the vehicle, upload, download, clear, verify, fly.
 
-`MissionClient` drives the state machines of `mavplan.link.protocol` over a
-`MavlinkTransport` on the monotonic clock.  Every wait is bounded: the
+`MissionClient` drives the state machines of `mavplan.link.protocol` and
+`mavplan.link.flight` over a `MavlinkTransport` on the monotonic clock.  Every wait is bounded: the
 heartbeat wait by ``heartbeat_timeout_s``, every transfer by its retry policy
 and, as a last guard, by a wall-clock cap derived from it.
 
@@ -17,11 +17,21 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-from ..errors import LinkError, MissionFormatError, NoHeartbeatError, ReadbackMismatchError, TransferTimeoutError
+from ..errors import (
+    FlightTimeoutError,
+    LinkError,
+    MavplanError,
+    MissionFormatError,
+    NoHeartbeatError,
+    ReadbackMismatchError,
+    TransferTimeoutError,
+    UploadPartialError,
+)
 from ..mission_item import MAV_MISSION_TYPE_MISSION, MissionItem
 from .compare import describe_differences, mission_differences
 from .messages import MAV_AUTOPILOT_INVALID, MAV_TYPE_GCS, Heartbeat, LinkMessage, result_name
-from .protocol import Clear, Download, RetryPolicy, Upload, UploadPartialError, Transfer
+from .flight import Flight, FlightStatus
+from .protocol import Clear, Download, RetryPolicy, Transfer, Upload
 from .transport import MavlinkTransport, Received
 
 MAX_POLL_S = 0.25
@@ -147,28 +157,43 @@ class MissionClient:
 
     def run(self, transfer: Transfer, items_hint: int = 0) -> None:
         """Drive ``transfer`` to its end; raise its error, if any."""
+        cap_s = self._cap_s(transfer, items_hint)
+        progress = self._progress
+        self._drive(transfer, cap_s, TransferTimeoutError,
+                    None if progress is None else lambda: progress(transfer.name, *transfer.items_done))
+
+    def fly(self, flight: Flight, progress: Callable[[FlightStatus], None] | None = None) -> FlightStatus:
+        """Drive ``flight`` (arm, AUTO, start, follow) to its end; raise its error, if any."""
+        p = flight.policy
+        cap_s = (p.arm_ready_timeout_s + p.mode_confirm_timeout_s + p.flight_timeout_s + p.telemetry_grace_s
+                 + 4 * (p.command_retries + 1) * p.command_timeout_s) * 1.5 + 5.0
+        self._drive(flight, cap_s, FlightTimeoutError, None if progress is None else lambda: progress(flight.status))
+        return flight.status
+
+    def _drive(self, machine: Transfer | Flight, cap_s: float, cap_error: type[MavplanError],
+               on_step: Callable[[], None] | None) -> None:
+        """The loop under `run` and `fly`: poll, hand messages from the vehicle in, send what comes out."""
         self._ensure_target()
         start = self._clock()
-        self._send_all(transfer.start(start))
-        cap_s = self._cap_s(transfer, items_hint)
-        while not transfer.done:
+        self._send_all(machine.start(start))
+        while not machine.done:
             now = self._clock()
-            if now - start > cap_s:  # cannot happen with a correct retry policy: a last guard
-                raise TransferTimeoutError(f"{transfer.name}: gave up after {cap_s:.1f} s")
+            if now - start > cap_s:  # cannot happen with correct time limits: a last guard
+                raise cap_error(f"{machine.name}: gave up after {cap_s:.1f} s")
             self._heartbeat_if_due(now)
-            wait = min(transfer.deadline_s, self._next_gcs_heartbeat_s) - now
+            wait = min(machine.deadline_s, self._next_gcs_heartbeat_s) - now
             for r in self.transport.poll(max(0.0, min(wait, MAX_POLL_S))):
                 if self._for_us(r):
-                    self._send_all(transfer.on_message(r.msg, self._clock()))
-                    if transfer.done:
+                    self._send_all(machine.on_message(r.msg, self._clock()))
+                    if machine.done:
                         break
-            self._send_all(transfer.on_timer(self._clock()))
-            if self._progress is not None:
-                self._progress(transfer.name, *transfer.items_done)
-        if transfer.error is not None:
-            raise self._with_signing_hint(transfer.error)
+            self._send_all(machine.on_timer(self._clock()))
+            if on_step is not None:
+                on_step()
+        if machine.error is not None:
+            raise self._with_signing_hint(machine.error)
 
-    def _with_signing_hint(self, error: LinkError) -> LinkError:
+    def _with_signing_hint(self, error: MavplanError) -> MavplanError:
         if isinstance(error, TransferTimeoutError) and self.vehicle_signs and not self.transport.signing:
             return type(error)(f"{error}; the vehicle signs its messages (MAVLink 2 signing) and this link has no "
                                "--signing-key: a vehicle that requires signing ignores unsigned commands")

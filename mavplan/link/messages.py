@@ -1,8 +1,10 @@
-"""The mission-protocol messages the ground side deals with, as plain values.
+"""The MAVLink messages the ground side deals with, as plain values.
 
-The protocol state machines (`mavplan.link.protocol`) take and return these;
-only `mavplan.link.transport` knows pymavlink's message classes.  Result
-codes are named through pymavlink's generated MAV_MISSION_RESULT enum.
+The state machines of the mission protocol (`mavplan.link.protocol`) and of
+the flight commands (`mavplan.link.flight`) take and return these; only
+`mavplan.link.transport` knows pymavlink's message classes.  Result codes
+are named through pymavlink's generated MAV_MISSION_RESULT, MAV_RESULT and
+MAV_CMD enums.
 """
 
 from __future__ import annotations
@@ -26,6 +28,24 @@ MAV_MISSION_OPERATION_CANCELLED = 15
 # MAV_TYPE / MAV_AUTOPILOT values used to tell a vehicle from a ground station
 MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+
+# MAV_RESULT values the flight commands branch on (common.xml)
+MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_TEMPORARILY_REJECTED = 1
+MAV_RESULT_DENIED = 2
+MAV_RESULT_UNSUPPORTED = 3
+MAV_RESULT_FAILED = 4
+MAV_RESULT_IN_PROGRESS = 5
+
+# MAV_CMD numbers of the flight commands
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_CMD_DO_SET_MODE = 176
+MAV_CMD_MISSION_START = 300
+
+# MISSION_CURRENT.mission_state
+MISSION_STATE_COMPLETE = 5
 
 # non-INT frame each *_INT frame comes back as from ArduPilot
 INT_FRAME_TO_FLOAT_FRAME = {5: 0, 6: 3, 11: 10}
@@ -36,6 +56,22 @@ def result_name(result: int) -> str:
     entry = _mavlink.enums["MAV_MISSION_RESULT"].get(result)
     if entry is None or entry.name.endswith("_ENUM_END"):
         return f"unknown MAV_MISSION_RESULT {result}"
+    return entry.name
+
+
+def command_result_name(result: int) -> str:
+    """MAV_RESULT code -> its name, e.g. 1 -> 'MAV_RESULT_TEMPORARILY_REJECTED'."""
+    entry = _mavlink.enums["MAV_RESULT"].get(result)
+    if entry is None or entry.name.endswith("_ENUM_END"):
+        return f"unknown MAV_RESULT {result}"
+    return entry.name
+
+
+def command_name(command: int) -> str:
+    """MAV_CMD number -> its name, e.g. 400 -> 'MAV_CMD_COMPONENT_ARM_DISARM'."""
+    entry = _mavlink.enums["MAV_CMD"].get(command)
+    if entry is None or entry.name.endswith("_ENUM_END"):
+        return f"MAV_CMD {command}"
     return entry.name
 
 
@@ -52,10 +88,15 @@ class Heartbeat:
     autopilot: int
     base_mode: int = 0
     system_status: int = 0
+    custom_mode: int = 0  # the autopilot's own mode number (ArduPlane: 10 AUTO)
 
     @property
     def is_vehicle(self) -> bool:
         return self.type != MAV_TYPE_GCS and self.autopilot != MAV_AUTOPILOT_INVALID
+
+    @property
+    def armed(self) -> bool:
+        return bool(self.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
 
 
 @dataclass(frozen=True)
@@ -96,4 +137,55 @@ class MissionClearAll:
     mission_type: int = MAV_MISSION_TYPE_MISSION
 
 
-LinkMessage = Heartbeat | MissionCount | MissionRequest | MissionItemInt | MissionAck | MissionRequestList | MissionClearAll
+@dataclass(frozen=True)
+class CommandLong:
+    """COMMAND_LONG; ``confirmation`` counts the resends (0 first)."""
+
+    command: int
+    params: tuple[float, float, float, float, float, float, float] = (0.0,) * 7
+    confirmation: int = 0
+
+
+@dataclass(frozen=True)
+class CommandAck:
+    command: int
+    result: int
+
+
+@dataclass(frozen=True)
+class MissionCurrent:
+    seq: int
+    total: int = 0  # 0: not sent (older autopilots)
+    mission_state: int = 0  # MISSION_STATE, 0: unknown
+
+
+@dataclass(frozen=True)
+class MissionItemReached:
+    seq: int
+
+
+@dataclass(frozen=True)
+class StatusText:
+    severity: int
+    text: str
+
+
+@dataclass(frozen=True)
+class NamedValueFloat:
+    name: str
+    value: float
+    time_boot_ms: int = 0
+
+
+@dataclass(frozen=True)
+class GlobalPositionInt:
+    """The parts of GLOBAL_POSITION_INT the flight uses: the time, and where (degE7)."""
+
+    time_boot_ms: int
+    lat_e7: int = 0
+    lon_e7: int = 0
+
+
+LinkMessage = (Heartbeat | MissionCount | MissionRequest | MissionItemInt | MissionAck | MissionRequestList
+               | MissionClearAll | CommandLong | CommandAck | MissionCurrent | MissionItemReached | StatusText
+               | NamedValueFloat | GlobalPositionInt)

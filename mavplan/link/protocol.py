@@ -8,7 +8,8 @@ returning the messages to send next:
     out = t.on_timer(now_s)         # call when now_s >= t.deadline_s
 
 until ``t.done``; then ``t.error`` is None (success, ``t.result`` holds the
-value) or the `LinkError` to raise.  Time is whatever monotonic clock the
+value) or the error to raise (a `LinkError`; a `UsageError` when the
+vehicle holds more items than the download accepts).  Time is whatever monotonic clock the
 caller passes in, so the machines are tested with a fake clock.
 
 How the protocol is lived with (ArduPilot's MissionItemProtocol.cpp, PX4's
@@ -35,7 +36,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..errors import LinkError, MissionRejectedError, TransferTimeoutError
+from ..errors import (
+    LinkError,
+    MavplanError,
+    MissionRejectedError,
+    TransferTimeoutError,
+    UploadPartialError,
+    UploadRejectedPartialError,
+    UsageError,
+)
 from ..mission_item import MAV_MISSION_TYPE_MISSION, MissionItem
 from .messages import (
     MAV_MISSION_ACCEPTED,
@@ -73,14 +82,6 @@ class RetryPolicy:
             raise ValueError(f"max_retries must be in 0..1000, got {self.max_retries}")
 
 
-class UploadPartialError(TransferTimeoutError):
-    """An upload timed out after some items were sent: the vehicle may hold a mix."""
-
-
-class UploadRejectedPartialError(MissionRejectedError):
-    """The vehicle rejected an upload after some items were sent: it may hold a mix."""
-
-
 def _mix_warning(sent: int, total: int) -> str:
     return (
         f"; {sent} of {total} items had been sent, and an autopilot whose uploads are not atomic "
@@ -99,7 +100,7 @@ class Transfer:
         self.policy = policy
         self.deadline_s = math.inf
         self.done = False
-        self.error: LinkError | None = None
+        self.error: MavplanError | None = None
         self.retries = 0  # resends since the last progress
         self.total_resends = 0
         self._last_sent: list[LinkMessage] = []
@@ -117,7 +118,7 @@ class Transfer:
         """(items transferred, items in all), for a progress display; (0, 0) while unknown."""
         return (0, 0)
 
-    def _finish(self, error: LinkError | None = None) -> None:
+    def _finish(self, error: MavplanError | None = None) -> None:
         self.done = True
         self.error = error
         self.deadline_s = math.inf
@@ -292,8 +293,10 @@ class Download(Transfer):
             if self.count is not None:
                 return []  # a repeated COUNT (our request list went twice): ignore
             if msg.count > self.max_items:
-                self._finish(TransferTimeoutError(
-                    f"download: vehicle announces {msg.count} items, more than the limit {self.max_items}"))
+                # nothing timed out and the vehicle refused nothing: the caller's limit says no
+                self._finish(UsageError(
+                    f"download: the vehicle holds {msg.count} items, more than the {self.max_items} "
+                    "this download accepts (max_items)"))
                 return [MissionAck(MAV_MISSION_OPERATION_CANCELLED, self.mission_type)]
             self.count = msg.count
             self._progress()

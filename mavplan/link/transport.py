@@ -1,12 +1,20 @@
 """A small adapter between `mavplan.link.messages` values and a pymavlink link.
 
-pymavlink's ``mavutil.mavlink_connection`` opens the link from a connection
+`MavlinkEndpoint` is the one place a MAVLink connection is opened: by the
+ground (`MavlinkTransport`, under the mission client and the flight) and by
+the SITL stub (`sitl_stub.runner`, which handles pymavlink's messages
+itself).  pymavlink's ``mavutil.mavlink_connection`` opens the link from a connection
 string (``udpin:HOST:PORT`` / ``udp:HOST:PORT`` listen, ``udpout:HOST:PORT``
 sends, ``tcp:HOST:PORT`` connects, ``tcpin:HOST:PORT`` listens, a serial
 device ``/dev/ttyUSB0`` or ``/dev/ttyUSB0,57600``).  Only its byte I/O is
 used: messages are coded by a MAVLink 2 codec of this transport's own, so
 pymavlink's process-wide dialect switch (the ``MAVLINK20`` environment
 variable) is never touched.
+
+A UDP endpoint that sends first (``udpout:``) binds its socket to
+``bind_host`` when given (the stub binds to 127.0.0.1 unless told
+otherwise), so that it answers nobody but the local host.  A serial device
+needs pyserial; a missing one (or a missing device) is a `LinkOpenError`.
 
 Signing (MAVLink 2): with a key, every outgoing message is signed and every
 incoming message must carry a valid signature; the rest are counted in
@@ -15,34 +23,41 @@ incoming message must carry a valid signature; the rest are counted in
 
 from __future__ import annotations
 
+import ipaddress
 import re
+import socket
 from dataclasses import dataclass
 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from ..errors import NoHeartbeatError, UsageError
+from ..errors import LinkOpenError, UsageError
 from ..mission_item import MissionItem
 from .messages import (
+    CommandAck,
+    CommandLong,
+    GlobalPositionInt,
     Heartbeat,
     LinkMessage,
     MissionAck,
     MissionClearAll,
     MissionCount,
+    MissionCurrent,
     MissionItemInt,
+    MissionItemReached,
     MissionRequest,
     MissionRequestList,
+    NamedValueFloat,
+    StatusText,
 )
+
+__all__ = ["LinkOpenError", "MavlinkEndpoint", "MavlinkTransport", "Received", "check_connect_string", "decode"]
 
 MAV_COMP_ID_MISSIONPLANNER = 190
 MAX_READS_PER_POLL = 256
 
 _CONNECT_RE = re.compile(r"^(udp|udpin|udpout|tcp|tcpin):[^:\s]+:\d{1,5}$")
 _SERIAL_RE = re.compile(r"^(/dev/[^,\s]+|COM\d+)(,\d+)?$")
-
-
-class LinkOpenError(NoHeartbeatError):
-    """The link itself could not be opened (port in use, no such device)."""
 
 
 def check_connect_string(connect: str) -> tuple[str, int | None]:
@@ -89,11 +104,16 @@ def item_from_mavlink(m) -> MissionItem:
         x=m.x, y=m.y, z=m.z, mission_type=m.mission_type)
 
 
+def _text(value) -> str:
+    text = value if isinstance(value, str) else bytes(value).decode("ascii", "replace")
+    return text.rstrip("\x00")
+
+
 def decode(m) -> LinkMessage | None:
     """pymavlink message -> LinkMessage, or None for every other kind."""
     kind = m.get_type()
     if kind == "HEARTBEAT":
-        return Heartbeat(m.type, m.autopilot, m.base_mode, m.system_status)
+        return Heartbeat(m.type, m.autopilot, m.base_mode, m.system_status, m.custom_mode)
     if kind == "MISSION_COUNT":
         return MissionCount(m.count, m.mission_type)
     if kind == "MISSION_REQUEST_INT":
@@ -104,7 +124,101 @@ def decode(m) -> LinkMessage | None:
         return MissionItemInt(item_from_mavlink(m))
     if kind == "MISSION_ACK":
         return MissionAck(m.type, m.mission_type)
+    if kind == "NAMED_VALUE_FLOAT":
+        return NamedValueFloat(_text(m.name), float(m.value), int(m.time_boot_ms))
+    if kind == "GLOBAL_POSITION_INT":
+        return GlobalPositionInt(int(m.time_boot_ms), int(m.lat), int(m.lon))
+    if kind == "MISSION_CURRENT":
+        return MissionCurrent(int(m.seq), int(getattr(m, "total", 0) or 0), int(getattr(m, "mission_state", 0) or 0))
+    if kind == "MISSION_ITEM_REACHED":
+        return MissionItemReached(int(m.seq))
+    if kind == "COMMAND_ACK":
+        return CommandAck(int(m.command), int(m.result))
+    if kind == "STATUSTEXT":
+        return StatusText(int(m.severity), _text(m.text))
+    if kind == "COMMAND_LONG":
+        return CommandLong(int(m.command), (m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7),
+                           int(m.confirmation))
     return None
+
+
+class MavlinkEndpoint:
+    """One pymavlink connection with a MAVLink 2 codec of its own: bytes in, pymavlink messages out.
+
+    ``mav`` is the codec (encode and send with ``mav.<message>_send``);
+    `read` returns the decoded pymavlink messages, BAD_DATA included (a
+    packet that failed the signature check is BAD_DATA whose reason names
+    the signature).
+    """
+
+    def __init__(self, connect: str, source_system: int, source_component: int,
+                 signing_key: bytes | None = None, link_id: int = 1, baud: int = 57600,
+                 bind_host: str | None = None) -> None:
+        device, dev_baud = check_connect_string(connect)
+        self.connect = connect
+        try:
+            self.conn = mavutil.mavlink_connection(
+                device, baud=dev_baud or baud, source_system=source_system, source_component=source_component,
+                autoreconnect=False, retries=1)
+        except ImportError as exc:  # pymavlink imports pyserial only for a serial device
+            raise LinkOpenError(f"cannot open link {connect}: serial links need pyserial ({exc})") from None
+        except (OSError, ValueError) as exc:
+            raise LinkOpenError(f"cannot open link {connect}: {getattr(exc, 'strerror', None) or exc}") from None
+        if bind_host is not None and connect.startswith("udpout:"):
+            self._bind(bind_host)
+        self.mav = mavlink2.MAVLink(_Writer(self.conn), srcSystem=source_system, srcComponent=source_component)
+        self.mav.robust_parsing = True
+        self.conn.mav = self.mav  # so setup_signing below configures our codec
+        self.conn.first_byte = False  # never let pymavlink switch dialects process-wide
+        if signing_key is not None:
+            if len(signing_key) != 32:
+                self.close()
+                raise UsageError(f"signing key must be 32 bytes, got {len(signing_key)}")
+            self.conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=None, link_id=link_id)
+
+    def _bind(self, bind_host: str) -> None:
+        host = self.connect.split(":")[1]
+        try:
+            dest = ipaddress.ip_address(socket.gethostbyname(host))
+            local = ipaddress.ip_address(socket.gethostbyname(bind_host))
+            if local.is_loopback and not dest.is_loopback:
+                raise LinkOpenError(f"cannot send to {host} from the loopback address {bind_host}: bind to an "
+                                    "address of a network that reaches it (e.g. --bind 0.0.0.0)")
+            self.conn.port.bind((bind_host, 0))
+        except (OSError, ValueError) as exc:
+            self.close()
+            raise LinkOpenError(f"cannot bind {self.connect} to {bind_host}: "
+                                f"{getattr(exc, 'strerror', None) or exc}") from None
+        except LinkOpenError:
+            self.close()
+            raise
+
+    def local_port(self) -> int:
+        """The local UDP/TCP port (useful after binding port 0)."""
+        return self.conn.port.getsockname()[1]
+
+    def read(self, timeout_s: float, max_reads: int = MAX_READS_PER_POLL) -> list:
+        """Wait up to ``timeout_s`` for data; return the pymavlink messages decoded (maybe none)."""
+        out: list = []
+        if timeout_s > 0 and not self.conn.select(timeout_s):
+            return out
+        for _ in range(max_reads):
+            try:
+                data = self.conn.recv(4096)
+            except OSError:
+                data = b""  # ICMP port unreachable and the like: the peer is not there (yet)
+            if not data:
+                break
+            if isinstance(data, str):
+                data = data.encode("latin-1")
+            out.extend(self.mav.parse_buffer(data) or ())
+        return out
+
+    def close(self) -> None:
+        try:
+            self.conn.close()
+        except OSError:
+            pass
 
 
 class MavlinkTransport:
@@ -112,27 +226,18 @@ class MavlinkTransport:
 
     def __init__(self, connect: str, source_system: int = 255, source_component: int = MAV_COMP_ID_MISSIONPLANNER,
                  signing_key: bytes | None = None, link_id: int = 1, baud: int = 57600) -> None:
-        device, dev_baud = check_connect_string(connect)
+        check_connect_string(connect)
         if not 1 <= source_system <= 255:
             raise UsageError(f"--source-system must be 1..255, got {source_system}")
+        if signing_key is not None and len(signing_key) != 32:
+            raise UsageError(f"signing key must be 32 bytes, got {len(signing_key)}")
         self.connect = connect
         self.source_system = source_system
         self.source_component = source_component
-        try:
-            self._conn = mavutil.mavlink_connection(
-                device, baud=dev_baud or baud, source_system=source_system, source_component=source_component,
-                autoreconnect=False, retries=1)
-        except (OSError, ValueError) as exc:
-            raise LinkOpenError(f"cannot open link {connect}: {getattr(exc, 'strerror', None) or exc}") from None
-        self._mav = mavlink2.MAVLink(_Writer(self._conn), srcSystem=source_system, srcComponent=source_component)
-        self._mav.robust_parsing = True
-        self._conn.mav = self._mav  # so setup_signing below configures our codec
-        self._conn.first_byte = False  # never let pymavlink switch dialects process-wide
+        self.endpoint = MavlinkEndpoint(connect, source_system, source_component, signing_key, link_id, baud)
+        self._conn = self.endpoint.conn
+        self._mav = self.endpoint.mav
         self.signing = signing_key is not None
-        if signing_key is not None:
-            if len(signing_key) != 32:
-                raise UsageError(f"signing key must be 32 bytes, got {len(signing_key)}")
-            self._conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=None, link_id=link_id)
         self.bad_signature_packets = 0  # signed, but not with our key (or replayed)
         self.unsigned_packets_dropped = 0  # unsigned while we require signing
         self.bad_data_packets = 0
@@ -142,8 +247,7 @@ class MavlinkTransport:
     # -- addressing -------------------------------------------------------------------------------
     def local_port(self) -> int:
         """The local UDP/TCP port (useful after binding port 0)."""
-        sock = getattr(self._conn, "port", None)
-        return sock.getsockname()[1]
+        return self.endpoint.local_port()
 
     # -- sending ----------------------------------------------------------------------------------
     def send(self, msg: LinkMessage, target_system: int, target_component: int) -> None:
@@ -165,8 +269,10 @@ class MavlinkTransport:
             mav.mission_request_list_send(ts, tc, msg.mission_type)
         elif isinstance(msg, MissionClearAll):
             mav.mission_clear_all_send(ts, tc, msg.mission_type)
+        elif isinstance(msg, CommandLong):
+            mav.command_long_send(ts, tc, msg.command, msg.confirmation, *msg.params)
         elif isinstance(msg, Heartbeat):
-            mav.heartbeat_send(msg.type, msg.autopilot, msg.base_mode, 0, msg.system_status)
+            mav.heartbeat_send(msg.type, msg.autopilot, msg.base_mode, msg.custom_mode, msg.system_status)
         else:
             raise TypeError(f"cannot send {type(msg).__name__}")
 
@@ -174,19 +280,8 @@ class MavlinkTransport:
     def poll(self, timeout_s: float) -> list[Received]:
         """Wait up to ``timeout_s`` for data; return every message decoded (maybe none)."""
         out: list[Received] = []
-        if timeout_s > 0 and not self._conn.select(timeout_s):
-            return out
-        for _ in range(MAX_READS_PER_POLL):
-            try:
-                data = self._conn.recv(4096)
-            except OSError:
-                data = b""  # ICMP port unreachable and the like: the peer is not there (yet)
-            if not data:
-                break
-            if isinstance(data, str):
-                data = data.encode("latin-1")
-            for m in self._mav.parse_buffer(data) or []:
-                self._accept(m, out)
+        for m in self.endpoint.read(timeout_s):
+            self._accept(m, out)
         return out
 
     def _accept(self, m, out: list[Received]) -> None:
@@ -212,10 +307,7 @@ class MavlinkTransport:
                             getattr(m, "target_system", 0), getattr(m, "target_component", 0), signed))
 
     def close(self) -> None:
-        try:
-            self._conn.close()
-        except OSError:
-            pass
+        self.endpoint.close()
 
     def __enter__(self) -> "MavlinkTransport":
         return self
