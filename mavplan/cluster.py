@@ -43,7 +43,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
-from .errors import MavplanError, UsageError
+from .errors import ClusterError, UsageError
 
 ProgressFn = Callable[[int, int], None]
 Task = tuple  # the positional arguments of one call
@@ -218,7 +218,7 @@ class ProcessPoolBackend(_ContextMixin):
                 done, not_done = wait(not_done, timeout=left, return_when=FIRST_COMPLETED)
                 if not done:
                     self._drop_pool(kill=True)
-                    raise MavplanError(f"the local pool did not finish {len(tasks)} tasks within "
+                    raise ClusterError(f"the local pool did not finish {len(tasks)} tasks within "
                                        f"{self.timeout_s:g} s")
                 for future in done:
                     index = futures[future]
@@ -239,7 +239,7 @@ class ProcessPoolBackend(_ContextMixin):
                 self.restarts += 1
         lost = [i for i, r in enumerate(results) if r is missing]
         if lost:
-            raise MavplanError(f"{len(lost)} of {len(tasks)} tasks lost: worker processes died in all "
+            raise ClusterError(f"{len(lost)} of {len(tasks)} tasks lost: worker processes died in all "
                                f"{self.retries + 1} attempts (out of memory? killed?)")
         return results
 
@@ -316,9 +316,9 @@ class DaskBackend(_ContextMixin):
             # by position: result i is task i's, whatever order they finished in
             return client.gather(futures)
         except distributed.KilledWorker as exc:
-            raise MavplanError(f"Dask gave up on a task after its workers died repeatedly: {exc}") from None
+            raise ClusterError(f"Dask gave up on a task after its workers died repeatedly: {exc}") from None
         except TimeoutError:
-            raise MavplanError(f"the Dask cluster did not finish {len(tasks)} tasks within {self.timeout_s:g} s") from None
+            raise ClusterError(f"the Dask cluster did not finish {len(tasks)} tasks within {self.timeout_s:g} s") from None
         finally:
             client.cancel(futures + list(shared.values()))
 

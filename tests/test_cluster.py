@@ -25,7 +25,7 @@ from mavplan.cluster import (
     timed_chunk,
     verify_on,
 )
-from mavplan.errors import MavplanError, UsageError
+from mavplan.errors import ClusterError, UsageError
 from mavplan.mission import mission_items
 from mavplan.scenario import load_scenario
 from mavplan.verify import chunk_sizes, reduce_chunks, run_verification, spec_from_mission
@@ -146,8 +146,9 @@ def test_local_pool_task_error_propagates(spec):
 
 def test_local_pool_gives_up_after_its_retries(spec, tmp_path):
     with ProcessPoolBackend(2, retries=0, timeout_s=TIMEOUT_S) as backend:
-        with pytest.raises(MavplanError, match="tasks lost: worker processes died in all 1 attempts"):
+        with pytest.raises(ClusterError, match="tasks lost: worker processes died in all 1 attempts") as err:
             backend.map(kill_once, [(str(tmp_path), *t) for t in _tasks(spec)])
+    assert err.value.exit_code == 6  # an environment error, not a bug (1)
 
 
 def test_local_pool_timeout_stops_running_tasks():
@@ -155,8 +156,9 @@ def test_local_pool_timeout_stops_running_tasks():
 
     start = time.monotonic()
     with ProcessPoolBackend(2, timeout_s=1.0) as backend:
-        with pytest.raises(MavplanError, match="did not finish 2 tasks within 1 s"):
+        with pytest.raises(ClusterError, match="did not finish 2 tasks within 1 s") as err:
             backend.map(time.sleep, [(60,), (60,)])
+    assert err.value.exit_code == 6
     assert time.monotonic() - start < 30  # the sleeping workers were stopped, not waited for
 
 

@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import json
+import os
 import socket
+import subprocess
+import sys
+from pathlib import Path
 
 
 from mavplan.cli import main
@@ -65,3 +69,65 @@ def test_fly_without_a_vehicle_is_no_heartbeat(capsys):
     code = main(["fly", "--connect", f"udpin:127.0.0.1:{port}", "--heartbeat-timeout-s", "0.5"])
     err = capsys.readouterr().err
     assert code == 10 and "no HEARTBEAT" in err and err.count("\n") == 1
+
+
+def _flying_stub(scenario, **options):
+    vehicle = FlyingVehicle(scenario, FlightOptions(telemetry_hz=20.0, seed=3, **options))
+    ground = MavlinkTransport("udpin:127.0.0.1:0")
+    port = ground.local_port()
+    stub = StubRunner(f"udpout:127.0.0.1:{port}", StubConfig(), vehicle, heartbeat_hz=20.0)
+    return vehicle, ground, port, stub
+
+
+def test_refused_arm_is_exit_15_naming_the_command(capsys):
+    vehicle, ground, port, stub = _flying_stub(fixed_plan_scenario(), refuse_arm=True)
+    ground.close()
+    stub.start(duration_s=30.0)
+    try:
+        code = main(["fly", "--connect", f"udpin:127.0.0.1:{port}", "--timeout-s", "10"])
+    finally:
+        stub.stop()
+    err = capsys.readouterr().err
+    assert code == 15, err
+    assert err == "mavplan: error: the vehicle answered MAV_CMD_COMPONENT_ARM_DISARM with MAV_RESULT_DENIED\n"
+    assert not vehicle.armed and stub.stats.internal_errors == 0
+
+
+def test_arm_waits_for_a_vehicle_not_ready_then_a_flight_timeout_is_exit_16(capsys):
+    """ARM is TEMPORARILY_REJECTED for the stub's first 30 simulated s (3 s wall at 10x): retried until
+    accepted; the flight (1400 s simulated, 140 s wall) then runs out of --timeout-s."""
+    scenario = fixed_plan_scenario()
+    vehicle, ground, port, stub = _flying_stub(scenario, speedup=10.0, arm_ready_after_s=30.0)
+    stub.start(duration_s=60.0)
+    try:
+        MissionClient(ground, LinkOptions(heartbeat_timeout_s=5.0)).upload(mission_items(scenario, PLAN_WAYPOINTS))
+        ground.close()
+        assert vehicle.boot_s < 30.0  # the first ARM goes to a vehicle that is not ready
+        code = main(["fly", "--connect", f"udpin:127.0.0.1:{port}", "--timeout-s", "1"])
+        armed_in_auto = vehicle.armed and vehicle.mode == PLANE_MODE_AUTO and vehicle.boot_s >= 30.0
+    finally:
+        stub.stop()
+        ground.close()
+    err = capsys.readouterr().err
+    assert code == 16, err
+    assert "the mission did not end within 1 s" in err and err.count("\n") == 1
+    assert armed_in_auto and vehicle.launches == 1
+
+
+def test_serial_link_to_a_missing_device_is_one_line_exit_10(capsys):
+    device = "/dev/ttyMAVPLAN_MISSING0"  # serial connection strings name a device under /dev
+    code = main(["fly", "--connect", f"{device},57600", "--heartbeat-timeout-s", "0.5"])
+    err = capsys.readouterr().err
+    assert code == 10 and err.startswith(f"mavplan: error: cannot open link {device},57600: ") and err.count("\n") == 1
+
+
+def test_serial_link_without_pyserial_says_so_in_one_line():
+    """pymavlink imports pyserial only for a serial device; without it: exit 10 and why, not a traceback."""
+    root = Path(__file__).resolve().parents[1]
+    code = ("import sys; sys.modules['serial'] = None\n"  # as if pyserial were not installed
+            "from mavplan.cli import main\n"
+            "sys.exit(main(['download', '--connect', '/dev/ttyMAVPLAN_MISSING0,57600', '-o', 'x.waypoints']))")
+    env = {**os.environ, "PYTHONPATH": str(root) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    proc = subprocess.run([sys.executable, "-c", code], cwd=root, env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 10, proc.stderr
+    assert "serial links need pyserial" in proc.stderr and proc.stderr.count("\n") == 1

@@ -209,6 +209,14 @@ def test_download_empty_and_denied_and_timeout():
     assert isinstance(dl.error, TransferTimeoutError) and "0 of 3" in str(dl.error)
 
 
+def test_download_of_more_items_than_accepted_is_not_a_timeout():
+    dl = Download(policy=POLICY, max_items=10)
+    dl.start(0.0)
+    assert dl.on_message(MissionCount(11), 0.0) == [MissionAck(MAV_MISSION_OPERATION_CANCELLED)]
+    assert dl.done and type(dl.error) is UsageError and dl.error.exit_code == 2
+    assert str(dl.error) == "download: the vehicle holds 11 items, more than the 10 this download accepts (max_items)"
+
+
 def test_clear():
     c = Clear(policy=POLICY)
     assert c.start(0.0) == [MissionClearAll()]

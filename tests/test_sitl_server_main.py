@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from mavplan.errors import MissionRejectedError
+from mavplan.errors import LinkOpenError, MissionRejectedError
 from mavplan.link.client import LinkOptions, MissionClient
 from mavplan.link.protocol import RetryPolicy
 from mavplan.link.transport import MavlinkTransport
@@ -88,3 +88,43 @@ def test_stub_over_tcp():
     finally:
         ground.close()
         stub.stop()
+
+
+def test_stub_answers_the_local_host_only_unless_told_otherwise():
+    ground = MavlinkTransport("udpin:127.0.0.1:0")
+    stub = StubRunner(f"udpout:127.0.0.1:{ground.local_port()}", heartbeat_hz=10).start(10.0)
+    try:
+        assert MissionClient(ground, OPTIONS).wait_heartbeat() == (1, 1)
+        assert stub.endpoint.conn.port.getsockname()[0] == "127.0.0.1"  # not 0.0.0.0: not reachable from outside
+    finally:
+        ground.close()
+        stub.stop()
+    # a ground station elsewhere cannot be reached from the loopback address: said at once
+    with pytest.raises(LinkOpenError, match=r"cannot send to 192\.0\.2\.1 from the loopback address 127\.0\.0\.1.*--bind"):
+        StubRunner("udpout:192.0.2.1:14550")
+    StubRunner("udpout:192.0.2.1:14550", bind_host="0.0.0.0").close()  # told otherwise
+
+
+def test_stub_help_says_it_binds_to_loopback():
+    proc = run_stub("--help")
+    out, _ = proc.communicate(timeout=15)
+    assert proc.returncode == 0
+    assert "--bind ADDR" in out and "default 127.0.0.1" in out and "--refuse-arm" in out
+
+
+def test_stub_process_refuse_arm_makes_fly_exit_15():
+    port_holder = MavlinkTransport("udpin:127.0.0.1:0")
+    port = port_holder.local_port()
+    port_holder.close()
+    proc = run_stub("--connect", f"udpout:127.0.0.1:{port}", "--scenario", os.path.join(ROOT, "missions", "two_towns.yaml"),
+                    "--refuse-arm", "--duration-s", "40", "--heartbeat-hz", "10", "-q")
+    try:
+        env = {**os.environ, "PYTHONPATH": ROOT + os.pathsep + os.environ.get("PYTHONPATH", "")}
+        fly = subprocess.run([sys.executable, "-m", "mavplan", "fly", "--connect", f"udpin:127.0.0.1:{port}",
+                              "--heartbeat-timeout-s", "30", "--timeout-s", "5"], cwd=ROOT, env=env,
+                             capture_output=True, text=True, timeout=60)
+        assert fly.returncode == 15, fly.stderr
+        assert fly.stderr == "mavplan: error: the vehicle answered MAV_CMD_COMPONENT_ARM_DISARM with MAV_RESULT_DENIED\n"
+    finally:
+        proc.kill()
+        proc.communicate()

@@ -1,0 +1,217 @@
+"""The flight state machine (`mavplan.link.flight`) on a fake clock, without sockets."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from mavplan.errors import CommandRefusedError, FlightTimeoutError, TransferTimeoutError
+from mavplan.link.flight import (
+    PHASE_CONFIRM_MODE,
+    PHASE_FOLLOW,
+    PHASE_START,
+    Flight,
+    FlightPolicy,
+    acceptance_radius_m,
+    distance_m,
+)
+from mavplan.link.messages import (
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_DO_SET_MODE,
+    MAV_CMD_MISSION_START,
+    MAV_MODE_FLAG_SAFETY_ARMED,
+    MAV_RESULT_ACCEPTED,
+    MAV_RESULT_DENIED,
+    MAV_RESULT_IN_PROGRESS,
+    MAV_RESULT_TEMPORARILY_REJECTED,
+    MISSION_STATE_COMPLETE,
+    CommandAck,
+    CommandLong,
+    GlobalPositionInt,
+    Heartbeat,
+    MissionCurrent,
+    MissionItemReached,
+    NamedValueFloat,
+    StatusText,
+)
+from mavplan.mission_item import MissionItem
+
+POLICY = FlightPolicy(command_timeout_s=1.0, command_retries=3, arm_ready_timeout_s=10.0, arm_retry_interval_s=2.0,
+                      mode_confirm_timeout_s=3.0, flight_timeout_s=100.0, telemetry_grace_s=1.0)
+AUTO = 10
+
+
+def hb(armed: bool, mode: int) -> Heartbeat:
+    return Heartbeat(1, 3, MAV_MODE_FLAG_SAFETY_ARMED if armed else 0, 4 if armed else 3, mode)
+
+
+def commands(out) -> list[int]:
+    assert all(isinstance(m, CommandLong) for m in out)
+    return [m.command for m in out]
+
+
+def to_follow(f: Flight, t: float = 0.0) -> float:
+    """ARM, AUTO (confirmed by the heartbeat), MISSION_START, all accepted at once."""
+    assert commands(f.start(t)) == [MAV_CMD_COMPONENT_ARM_DISARM]
+    assert commands(f.on_message(CommandAck(MAV_CMD_COMPONENT_ARM_DISARM, MAV_RESULT_ACCEPTED), t)) == [MAV_CMD_DO_SET_MODE]
+    assert f.on_message(hb(True, 0), t) == []  # a heartbeat before the change: still MANUAL
+    assert f.on_message(CommandAck(MAV_CMD_DO_SET_MODE, MAV_RESULT_ACCEPTED), t) == []
+    assert f.phase == PHASE_CONFIRM_MODE
+    assert commands(f.on_message(hb(True, AUTO), t + 0.5)) == [MAV_CMD_MISSION_START]
+    assert f.phase == PHASE_START
+    assert f.on_message(CommandAck(MAV_CMD_MISSION_START, MAV_RESULT_ACCEPTED), t + 0.6) == []
+    assert f.phase == PHASE_FOLLOW
+    return t + 0.6
+
+
+def test_commands_in_order_then_mission_complete_with_arrival_values():
+    f = Flight(POLICY)
+    t = to_follow(f)
+    f.on_message(MissionCurrent(1, 4, 3), t)
+    for seq in (1, 2):
+        f.on_message(MissionItemReached(seq), t)
+    f.on_message(NamedValueFloat("EST_SIG", 12.5, 1000), t)
+    f.on_message(NamedValueFloat("TRUE_ERR", 7.0, 1000), t)
+    f.on_message(StatusText(6, "Mission complete (loiter) miss 3.0 m"), t + 1)
+    assert f.status.complete and not f.done  # waits for the arrival values
+    for name, value in (("GOAL_MISS", 3.0), ("ARR_ERR", 4.0), ("ARR_TIME", 1500.0)):
+        f.on_message(NamedValueFloat(name, value, 2000), t + 1.1)
+    assert f.done and f.error is None and f.ended_by == "complete"
+    s = f.status
+    assert s.reached == [1, 2] and s.max_sigma_m == 12.5 and s.goal_miss_m == 3.0 and s.arrival_time_s == 1500.0
+
+
+def test_lost_ack_is_resent_with_confirmation_counting_then_times_out():
+    f = Flight(POLICY)
+    first = f.start(0.0)
+    assert first[0].confirmation == 0 and first[0].params[0] == 1.0
+    assert f.on_timer(0.5) == []  # not yet
+    again = f.on_timer(1.0)
+    assert commands(again) == [MAV_CMD_COMPONENT_ARM_DISARM] and again[0].confirmation == 1
+    assert len(f.on_timer(2.0)) == 1
+    assert f.on_timer(3.0) == [] and f.done
+    assert isinstance(f.error, TransferTimeoutError) and f.error.exit_code == 11
+    assert "no COMMAND_ACK for MAV_CMD_COMPONENT_ARM_DISARM after 3 tries of 1 s" in str(f.error)
+
+
+def test_refused_command_is_its_own_error_naming_command_and_result():
+    f = Flight(POLICY)
+    f.start(0.0)
+    f.on_message(CommandAck(MAV_CMD_COMPONENT_ARM_DISARM, MAV_RESULT_ACCEPTED), 0.0)
+    f.on_message(CommandAck(MAV_CMD_DO_SET_MODE, MAV_RESULT_DENIED), 0.1)
+    assert f.done and isinstance(f.error, CommandRefusedError) and f.error.exit_code == 15
+    assert str(f.error) == "the vehicle answered MAV_CMD_DO_SET_MODE with MAV_RESULT_DENIED"
+
+
+def test_ack_of_another_command_is_ignored_and_in_progress_waits():
+    f = Flight(POLICY)
+    f.start(0.0)
+    assert f.on_message(CommandAck(MAV_CMD_MISSION_START, MAV_RESULT_DENIED), 0.1) == [] and not f.done
+    assert f.on_message(CommandAck(MAV_CMD_COMPONENT_ARM_DISARM, MAV_RESULT_IN_PROGRESS), 0.9) == []
+    assert f.deadline_s == pytest.approx(1.9)  # the vehicle is on it: the wait starts again
+    assert commands(f.on_message(CommandAck(MAV_CMD_COMPONENT_ARM_DISARM, MAV_RESULT_ACCEPTED), 1.5)) == [
+        MAV_CMD_DO_SET_MODE]
+
+
+def test_arm_is_retried_while_the_vehicle_is_not_ready_then_goes_on():
+    f = Flight(POLICY)
+    f.start(0.0)
+    not_ready = CommandAck(MAV_CMD_COMPONENT_ARM_DISARM, MAV_RESULT_TEMPORARILY_REJECTED)
+    assert f.on_message(not_ready, 0.1) == [] and not f.done
+    assert f.on_message(not_ready, 0.2) == []  # the same refusal twice (a duplicate): one retry only
+    assert f.on_timer(1.0) == []  # waits the retry interval, no resend
+    assert commands(f.on_timer(2.1)) == [MAV_CMD_COMPONENT_ARM_DISARM]
+    f.on_message(not_ready, 2.2)
+    assert commands(f.on_timer(4.2)) == [MAV_CMD_COMPONENT_ARM_DISARM]
+    assert commands(f.on_message(CommandAck(MAV_CMD_COMPONENT_ARM_DISARM, MAV_RESULT_ACCEPTED), 4.3)) == [
+        MAV_CMD_DO_SET_MODE]
+    assert f.status.arm_attempts == 3
+
+
+def test_arm_not_ready_for_too_long_is_a_refusal():
+    f = Flight(POLICY)
+    f.start(0.0)
+    t = 0.0
+    for _ in range(20):
+        if f.done:
+            break
+        f.on_message(CommandAck(MAV_CMD_COMPONENT_ARM_DISARM, MAV_RESULT_TEMPORARILY_REJECTED), t)
+        t = f.deadline_s if math.isfinite(f.deadline_s) else t
+        f.on_timer(t)
+    assert f.done and isinstance(f.error, CommandRefusedError)
+    assert "TEMPORARILY_REJECTED for 10 s" in str(f.error) and "not ready to arm" in str(f.error)
+    assert t <= POLICY.arm_ready_timeout_s + POLICY.command_timeout_s
+
+
+def test_mode_not_confirmed_by_heartbeat_is_a_refusal():
+    f = Flight(POLICY)
+    f.start(0.0)
+    f.on_message(CommandAck(MAV_CMD_COMPONENT_ARM_DISARM, MAV_RESULT_ACCEPTED), 0.0)
+    f.on_message(CommandAck(MAV_CMD_DO_SET_MODE, MAV_RESULT_ACCEPTED), 0.1)
+    f.on_message(hb(True, 0), 1.0)
+    assert f.on_timer(3.0) == [] and not f.done
+    f.on_timer(3.1)
+    assert isinstance(f.error, CommandRefusedError) and "HEARTBEAT still says mode 0 after 3 s" in str(f.error)
+
+
+def test_flight_that_does_not_end_is_a_flight_timeout():
+    f = Flight(POLICY)
+    t = to_follow(f)
+    f.on_message(MissionCurrent(2, 5, 3), t + 50)
+    assert f.on_timer(t + 99) == [] and not f.done
+    f.on_timer(t + 100)
+    assert isinstance(f.error, FlightTimeoutError) and f.error.exit_code == 16
+    assert "did not end within 100 s (at item 2 of 5)" in str(f.error)
+
+
+def test_reaching_the_last_item_ends_the_flight_without_mission_complete():
+    """ArduPlane at a final NAV_LOITER_UNLIM: MISSION_ITEM_REACHED of the last seq, never COMPLETE."""
+    f = Flight(POLICY)
+    t = to_follow(f)
+    f.on_message(MissionCurrent(3, 4, 3), t)
+    f.on_message(MissionItemReached(2), t)
+    assert not f.status.reached_last
+    f.on_message(MissionItemReached(3), t + 1)
+    assert f.status.reached_last and not f.done  # the grace for the arrival values
+    f.on_timer(t + 2)
+    assert f.done and f.error is None and f.ended_by == "reached last item" and not f.status.complete
+
+
+def test_being_inside_the_last_items_radius_ends_the_flight():
+    last = MissionItem(seq=3, frame=6, command=17, param3=-80.0, x=-353000000, y=1491000000, z=100.0)
+    f = Flight(POLICY, last_item=last)
+    t = to_follow(f)
+    f.on_message(MissionCurrent(3, 4, 3), t)
+    far = 0.003e7  # 0.003 deg of latitude: ~334 m
+    f.on_message(GlobalPositionInt(1000, last.x + int(far), last.y), t)
+    assert not f.status.reached_last
+    f.on_message(GlobalPositionInt(2000, last.x + int(0.001e7), last.y), t + 1)  # ~111 m < 80 + 90
+    assert f.status.reached_last and f.ended_by == "reached last item"
+
+
+def test_mission_state_complete_and_disarm_end_the_flight():
+    f = Flight(POLICY)
+    t = to_follow(f)
+    f.on_message(MissionCurrent(4, 5, MISSION_STATE_COMPLETE), t)
+    assert f.status.complete and f.ended_by == "complete"
+    g = Flight(POLICY)
+    t = to_follow(g)
+    g.on_message(hb(True, AUTO), t)
+    g.on_message(hb(False, AUTO), t + 1)
+    assert g.ended_by == "disarmed" and not g.status.complete
+
+
+def test_geometry_helpers():
+    assert distance_m(0, 0, 10_000_000, 0) == pytest.approx(111_195, rel=1e-4)  # one degree of latitude
+    wp = MissionItem(seq=1, frame=6, command=16, param2=30.0)
+    assert acceptance_radius_m(wp, 90.0) == 30.0
+    assert acceptance_radius_m(MissionItem(seq=1, frame=6, command=16), 90.0) == 90.0
+    assert acceptance_radius_m(MissionItem(seq=1, frame=6, command=17, param3=-60.0), 90.0) == 150.0
+
+
+@pytest.mark.parametrize("field, value", [("command_timeout_s", 0.0), ("flight_timeout_s", math.inf),
+                                          ("arm_ready_timeout_s", -1.0), ("command_retries", 0)])
+def test_policy_rejects_bad_values(field, value):
+    with pytest.raises(ValueError, match=field):
+        FlightPolicy(**{field: value})
