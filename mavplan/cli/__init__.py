@@ -38,8 +38,9 @@ def build_parser() -> argparse.ArgumentParser:
             "  mavplan plan missions/two_towns.yaml -o two_towns.waypoints\n"
             "  mavplan COMMAND --help            options and examples of one command\n"
             "\nexit codes: 0 ok, 1 internal error, 2 bad input, 3 malformed mission file, 4 infeasible,\n"
-            "5 file error, 10 no heartbeat, 11 link timeout, 12 rejected by the vehicle,\n"
-            "13 read-back mismatch, 14 verification failed (see README.md)"
+            "5 file error, 6 worker pool / cluster error, 10 no heartbeat (or link not opened),\n"
+            "11 link timeout, 12 mission rejected by the vehicle, 13 read-back mismatch,\n"
+            "14 verification failed, 15 command refused by the vehicle, 16 flight timed out (see README.md)"
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )

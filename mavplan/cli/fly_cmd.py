@@ -17,14 +17,17 @@ examples:
   mavplan upload two_towns.waypoints --connect udpin:127.0.0.1:14550
   mavplan fly --connect udpin:127.0.0.1:14550 --goal-radius-m 150
 
-Waits for the vehicle's heartbeat, arms it, sets AUTO (ArduPlane custom mode
-10), sends MAV_CMD_MISSION_START, then follows MISSION_CURRENT,
+Waits for the vehicle's heartbeat, arms it (again every second for up to
+60 s while it is not ready), sets AUTO (ArduPlane custom mode 10, confirmed
+by its HEARTBEAT), sends MAV_CMD_MISSION_START, then follows MISSION_CURRENT,
 MISSION_ITEM_REACHED and the simulator's EST_SIG / TRUE_ERR values on a
-progress line (stderr, terminals only) until the mission ends.
+progress line (stderr, terminals only) until the mission is complete or the
+last item is reached.
 
 exit codes: 0 every item reached in order (and the true position inside
---goal-radius-m, if given), 14 otherwise, 10 no heartbeat, 11 no command
-ACK or the mission did not end within --timeout-s, 12 a command was refused.
+--goal-radius-m, if given), 14 otherwise, 10 no heartbeat (or the link
+cannot be opened), 11 no command ACK, 15 a command was refused (MAV_CMD and
+MAV_RESULT named), 16 the mission did not end within --timeout-s.
 """
 
 
