@@ -1,11 +1,14 @@
 """A small stand-in for an ArduPlane SITL vehicle on a MAVLink link.
 
 ``server``  the vehicle side of the mission protocol and the atomic mission store
-``runner``  the socket side: a pymavlink connection, heartbeat, the loop
-``python -m sitl_stub --connect udpout:127.0.0.1:14550`` runs it.
+``runner``  the socket side: the MAVLink endpoint, heartbeat, the loop
+``python -m sitl_stub --connect udpout:127.0.0.1:14550`` runs it (it answers
+the local host only unless given ``--bind``).
 
-It imports nothing from the ground side (``mavplan.link``, ``mavplan.cli``),
-so the two implementations of the protocol test each other.
+It shares no protocol logic with the ground side: from ``mavplan.link`` it
+takes only the endpoint (``transport.MavlinkEndpoint``: the connection, the
+MAVLink 2 codec, signing), the one place a link is opened, and nothing from
+``mavplan.cli``; so the two implementations of the protocol test each other.
 """
 
 from .server import MissionServer, MissionStore, ParkedVehicle, StubConfig, Vehicle
