@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from fixed_plan import PLAN_WAYPOINTS, fixed_plan_scenario  # tests/fixed_plan.py
 
 from mavplan.cli import main
 from mavplan.fly import FlightOutcome, check_outcome
@@ -19,8 +20,6 @@ from mavplan.model.params import ModelParams
 from sitl_stub import StubConfig, StubRunner
 from sitl_stub.flying import PLANE_MODE_AUTO, FlightOptions, FlyingVehicle, flight_key
 from sitl_stub.vehicle import O_ARRIVAL_STEP, O_GOAL_MISS, FlightModel, flight_plan_from_items, fly_record
-
-from fixed_plan import PLAN_WAYPOINTS, fixed_plan_scenario  # tests/fixed_plan.py
 
 
 def test_live_flight_over_udp(capsys):
@@ -128,6 +127,6 @@ def test_serial_link_without_pyserial_says_so_in_one_line():
             "from mavplan.cli import main\n"
             "sys.exit(main(['download', '--connect', '/dev/ttyMAVPLAN_MISSING0,57600', '-o', 'x.waypoints']))")
     env = {**os.environ, "PYTHONPATH": str(root) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    proc = subprocess.run([sys.executable, "-c", code], cwd=root, env=env, capture_output=True, text=True, timeout=60)
+    proc = subprocess.run([sys.executable, "-c", code], cwd=root, env=env, capture_output=True, text=True, timeout=60, check=False)
     assert proc.returncode == 10, proc.stderr
     assert "serial links need pyserial" in proc.stderr and proc.stderr.count("\n") == 1

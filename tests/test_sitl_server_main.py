@@ -122,7 +122,7 @@ def test_stub_process_refuse_arm_makes_fly_exit_15():
         env = {**os.environ, "PYTHONPATH": ROOT + os.pathsep + os.environ.get("PYTHONPATH", "")}
         fly = subprocess.run([sys.executable, "-m", "mavplan", "fly", "--connect", f"udpin:127.0.0.1:{port}",
                               "--heartbeat-timeout-s", "30", "--timeout-s", "5"], cwd=ROOT, env=env,
-                             capture_output=True, text=True, timeout=60)
+                             capture_output=True, text=True, timeout=60, check=False)
         assert fly.returncode == 15, fly.stderr
         assert fly.stderr == "mavplan: error: the vehicle answered MAV_CMD_COMPONENT_ARM_DISARM with MAV_RESULT_DENIED\n"
     finally:

@@ -16,6 +16,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from ..errors import (
     FlightTimeoutError,
@@ -29,12 +30,29 @@ from ..errors import (
 )
 from ..mission_item import MAV_MISSION_TYPE_MISSION, MissionItem
 from .compare import describe_differences, mission_differences
-from .messages import MAV_AUTOPILOT_INVALID, MAV_TYPE_GCS, Heartbeat, LinkMessage, result_name
 from .flight import Flight, FlightStatus
+from .messages import MAV_AUTOPILOT_INVALID, MAV_TYPE_GCS, Heartbeat, LinkMessage, result_name
 from .protocol import Clear, Download, RetryPolicy, Transfer, Upload
 from .transport import MavlinkTransport, Received
 
 MAX_POLL_S = 0.25
+
+
+class Machine(Protocol):
+    """What `MissionClient` drives: a transfer of `protocol`, or a `Flight`."""
+
+    name: str
+    done: bool
+    deadline_s: float
+
+    @property
+    def error(self) -> MavplanError | None: ...
+
+    def start(self, now_s: float) -> list[LinkMessage]: ...
+
+    def on_message(self, msg: LinkMessage, now_s: float) -> list[LinkMessage]: ...
+
+    def on_timer(self, now_s: float) -> list[LinkMessage]: ...
 
 
 @dataclass(frozen=True)
@@ -155,7 +173,7 @@ class MissionClient:
         p = transfer.policy
         return (items + 2) * (p.max_retries + 1) * p.timeout_s * 2 + 1.0
 
-    def run(self, transfer: Transfer, items_hint: int = 0) -> None:
+    def run(self, transfer: Upload | Download | Clear, items_hint: int = 0) -> None:
         """Drive ``transfer`` to its end; raise its error, if any."""
         cap_s = self._cap_s(transfer, items_hint)
         progress = self._progress
@@ -170,7 +188,7 @@ class MissionClient:
         self._drive(flight, cap_s, FlightTimeoutError, None if progress is None else lambda: progress(flight.status))
         return flight.status
 
-    def _drive(self, machine: Transfer | Flight, cap_s: float, cap_error: type[MavplanError],
+    def _drive(self, machine: Machine, cap_s: float, cap_error: type[MavplanError],
                on_step: Callable[[], None] | None) -> None:
         """The loop under `run` and `fly`: poll, hand messages from the vehicle in, send what comes out."""
         self._ensure_target()
