@@ -125,7 +125,7 @@ class CommandRefusedError(LinkError):
 
 
 class FlightTimeoutError(LinkError):
-    """The flight did not end (or the vehicle did not get ready to arm) within its time limit."""
+    """The flight did not end within its time limit (the vehicle is still flying)."""
 
     exit_code = 16
 
