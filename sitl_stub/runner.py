@@ -92,10 +92,7 @@ class StubRunner:
             self.stats.sent += 1
 
     def _read(self, timeout_s: float) -> None:
-        msgs = self.endpoint.read(timeout_s, MAX_READS_PER_LOOP)
-        now_s = time.monotonic()
-        for m in msgs:
-            self._dispatch(m, now_s)
+        self.endpoint.read(timeout_s, MAX_READS_PER_LOOP, on_message=lambda m: self._dispatch(m, time.monotonic()))
 
     def _dispatch(self, m, now_s: float) -> None:
         self.stats.packets += 1

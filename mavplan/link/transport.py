@@ -197,8 +197,12 @@ class MavlinkEndpoint:
         """The local UDP/TCP port (useful after binding port 0)."""
         return self.conn.port.getsockname()[1]
 
-    def read(self, timeout_s: float, max_reads: int = MAX_READS_PER_POLL) -> list:
-        """Wait up to ``timeout_s`` for data; return the pymavlink messages decoded (maybe none)."""
+    def read(self, timeout_s: float, max_reads: int = MAX_READS_PER_POLL, on_message=None) -> list:
+        """Wait up to ``timeout_s`` for data; return the pymavlink messages decoded (maybe none).
+
+        With ``on_message`` each message is handed to it as soon as its packet
+        is decoded (a server answers before it reads on) and none is returned.
+        """
         out: list = []
         if timeout_s > 0 and not self.conn.select(timeout_s):
             return out
@@ -211,7 +215,12 @@ class MavlinkEndpoint:
                 break
             if isinstance(data, str):
                 data = data.encode("latin-1")
-            out.extend(self.mav.parse_buffer(data) or ())
+            msgs = self.mav.parse_buffer(data) or ()
+            if on_message is None:
+                out.extend(msgs)
+            else:
+                for m in msgs:
+                    on_message(m)
         return out
 
     def close(self) -> None:
