@@ -87,8 +87,11 @@ def fly_mission(connect: str, timeout_s: float = 600.0, heartbeat_timeout_s: flo
     check_connect_string(connect)
     if not heartbeat_timeout_s > 0:
         raise UsageError(f"--heartbeat-timeout-s must be > 0, got {heartbeat_timeout_s}")
-    policy = FlightPolicy(command_timeout_s=COMMAND_TIMEOUT_S, command_retries=COMMAND_RETRIES,
-                          arm_ready_timeout_s=arm_ready_timeout_s, flight_timeout_s=timeout_s)
+    try:
+        policy = FlightPolicy(command_timeout_s=COMMAND_TIMEOUT_S, command_retries=COMMAND_RETRIES,
+                              arm_ready_timeout_s=arm_ready_timeout_s, flight_timeout_s=timeout_s)
+    except ValueError as exc:
+        raise UsageError(f"fly: {exc}") from None
     start = time.monotonic()
     with MavlinkTransport(connect, source_system=GCS_SYSTEM, source_component=GCS_COMPONENT) as transport:
         client = MissionClient(transport, LinkOptions(heartbeat_timeout_s=heartbeat_timeout_s,
