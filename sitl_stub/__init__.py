@@ -13,7 +13,7 @@ MAVLink 2 codec, signing), the one place a link is opened, and nothing from
 ``mavplan.cli``; so the two implementations of the protocol test each other.
 """
 
-from .server import MissionServer, MissionStore, ParkedVehicle, StubConfig, Vehicle
 from .runner import StubRunner, read_key_file
+from .server import MissionServer, MissionStore, ParkedVehicle, StubConfig, Vehicle
 
 __all__ = ["MissionServer", "MissionStore", "ParkedVehicle", "StubConfig", "StubRunner", "Vehicle", "read_key_file"]

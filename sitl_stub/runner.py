@@ -139,7 +139,7 @@ class StubRunner:
                     self.stats.internal_errors += 1
                     self._log(f"internal error in tick: {type(exc).__name__}: {exc}")
 
-    def start(self, duration_s: float | None = 60.0) -> "StubRunner":
+    def start(self, duration_s: float | None = 60.0) -> StubRunner:
         """Run in a daemon thread (for tests); bounded by ``duration_s``."""
         self._thread = threading.Thread(target=self.run, args=(duration_s,), name="sitl_stub", daemon=True)
         self._thread.start()
@@ -154,7 +154,7 @@ class StubRunner:
     def close(self) -> None:
         self.endpoint.close()
 
-    def __enter__(self) -> "StubRunner":
+    def __enter__(self) -> StubRunner:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -9,8 +9,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-from fixed_plan import PLAN_WAYPOINTS, fixed_plan_scenario  # tests/fixed_plan.py
-
 from mavplan.cli import main
 from mavplan.fly import FlightOutcome, check_outcome
 from mavplan.link.client import LinkOptions, MissionClient
@@ -20,6 +18,8 @@ from mavplan.model.params import ModelParams
 from mavplan.sim import O_ARRIVAL_STEP, O_GOAL_MISS, FlightModel, flight_plan_from_items, fly_record
 from sitl_stub import StubConfig, StubRunner
 from sitl_stub.flying import PLANE_MODE_AUTO, FlightOptions, FlyingVehicle, flight_key
+
+from fixed_plan import PLAN_WAYPOINTS, fixed_plan_scenario  # tests/fixed_plan.py
 
 
 def test_live_flight_over_udp(capsys):

@@ -148,8 +148,8 @@ class LossyProxy:
                 self._drain(self._b_sock, 1, now)
             self._flush(time.monotonic())
 
-    def start(self, duration_s: float = 60.0) -> "LossyProxy":
-        if not (0 < duration_s and math.isfinite(duration_s)):
+    def start(self, duration_s: float = 60.0) -> LossyProxy:
+        if not (duration_s > 0 and math.isfinite(duration_s)):
             raise ValueError("duration_s must be finite and > 0")
         self._thread = threading.Thread(target=self.run, args=(duration_s,), name="lossy_proxy", daemon=True)
         self._thread.start()
@@ -162,7 +162,7 @@ class LossyProxy:
         self._a_sock.close()
         self._b_sock.close()
 
-    def __enter__(self) -> "LossyProxy":
+    def __enter__(self) -> LossyProxy:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -318,7 +318,7 @@ class MavlinkTransport:
     def close(self) -> None:
         self.endpoint.close()
 
-    def __enter__(self) -> "MavlinkTransport":
+    def __enter__(self) -> MavlinkTransport:
         return self
 
     def __exit__(self, *exc) -> None:
