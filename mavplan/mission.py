@@ -9,6 +9,12 @@ becomes, for ``mission.autopilot: ardupilot`` (the default):
               home on upload; ground stations draw it.
     seq 1     NAV_TAKEOFF (if ``mission.takeoff``): param1 = takeoff pitch,
               z = ``takeoff_altitude_m`` (default cruise altitude)
+    next      DO_CHANGE_SPEED: param1 = 0 (airspeed), param2 = the airspeed
+              to hold, param3 = -1 (throttle unchanged), param4 = 0; frame
+              MAV_FRAME_MISSION (2), no position, as QGroundControl writes
+              it.  Both autopilots run the DO items that follow a NAV item
+              while that item runs, so the speed holds from launch (the
+              climb-out) on, where the plan starts counting.
     ...       NAV_WAYPOINT for W1..WK, z = ``vehicle.altitude_m``,
               param2 = acceptance radius = ``guidance.switch_radius_m``
               (so the autopilot switches where the planner did)
@@ -19,7 +25,16 @@ becomes, for ``mission.autopilot: ardupilot`` (the default):
                         clockwise, as ArduPilot and PX4 read it);
               land:     NAV_LAND, z = 0 (G assumed at home elevation).
 
-Every item but home is in MAV_FRAME_GLOBAL_RELATIVE_ALT (3): altitudes are
+The speed item: autopilots hold the airspeed the pitot measures, the
+equivalent airspeed (EAS); the planner's ``vehicle.speed_mps`` is the true
+airspeed (TAS), the speed through the air.  The item says
+``speed_mps / EAS2TAS`` with EAS2TAS from the standard atmosphere at the
+cruise altitude AMSL (home AMSL + ``vehicle.altitude_m``;
+`mavplan.atmosphere`), or ``vehicle.eas2tas`` when the scenario gives it.
+`flown_speed_mps` turns a mission's speed item back into the true
+airspeed the simulated vehicle flies.
+
+Every item but home and the speed item is in MAV_FRAME_GLOBAL_RELATIVE_ALT (3): altitudes are
 above home, as both autopilots expect for a mission flown from its launch
 point.  For ``px4`` the list differs in two ways: there is no home item
 (PX4 takes home from where it armed; seq 0 is the takeoff or the first
@@ -45,14 +60,17 @@ import math
 
 import numpy as np
 
-from .errors import UsageError
+from . import atmosphere
+from .errors import ScenarioError, UsageError
 from .mission_item import (
+    MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_LOITER_UNLIM,
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL,
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    MAV_FRAME_MISSION,
     MissionItem,
     deg_to_e7,
 )
@@ -60,6 +78,8 @@ from .scenario import Scenario
 
 MAX_MISSION_ITEMS = 10_000
 MIN_CLIMB_PITCH_DEG = 5.0
+SPEED_TYPE_AIRSPEED = 0.0  # DO_CHANGE_SPEED param1
+THROTTLE_UNCHANGED = -1.0  # DO_CHANGE_SPEED param3
 
 
 def f32(value: float) -> float:
@@ -76,7 +96,7 @@ def mission_items(scenario: Scenario, waypoints_en: np.ndarray) -> list[MissionI
         raise UsageError(f"waypoints_en must have shape (K, 2), got {wps.shape}")
     if not np.all(np.isfinite(wps)):
         raise UsageError("waypoints_en holds a non-finite coordinate")
-    if wps.shape[0] + 3 > MAX_MISSION_ITEMS:
+    if wps.shape[0] + 4 > MAX_MISSION_ITEMS:
         raise UsageError(f"{wps.shape[0]} waypoints make more than {MAX_MISSION_ITEMS} mission items")
 
     opts = scenario.mission
@@ -86,11 +106,11 @@ def mission_items(scenario: Scenario, waypoints_en: np.ndarray) -> list[MissionI
     cruise_alt = f32(scenario.vehicle.altitude_m)
     items: list[MissionItem] = []
 
-    def add(command: int, x: int, y: int, z: float, p1=0.0, p2=0.0, p3=0.0, p4=0.0):
+    def add(command: int, x: int, y: int, z: float, p1=0.0, p2=0.0, p3=0.0, p4=0.0, item_frame=None):
         items.append(
             MissionItem(
                 seq=len(items),
-                frame=MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                frame=MAV_FRAME_GLOBAL_RELATIVE_ALT if item_frame is None else item_frame,
                 command=command,
                 current=0,
                 autocontinue=1,
@@ -116,6 +136,8 @@ def mission_items(scenario: Scenario, waypoints_en: np.ndarray) -> list[MissionI
         east, north = climb_out_point_en(scenario)
         t_lat, t_lon = latlon_e7(east, north)
         add(MAV_CMD_NAV_TAKEOFF, t_lat, t_lon, takeoff_alt, p1=opts.takeoff_pitch_deg, p4=yaw)
+    add(MAV_CMD_DO_CHANGE_SPEED, 0, 0, 0.0, p1=SPEED_TYPE_AIRSPEED, p2=commanded_airspeed_mps(scenario),
+        p3=THROTTLE_UNCHANGED, item_frame=MAV_FRAME_MISSION)
 
     if len(wps):
         lat, lon = frame.latlon_from_en(wps[:, 0], wps[:, 1])
@@ -138,6 +160,43 @@ def mission_items(scenario: Scenario, waypoints_en: np.ndarray) -> list[MissionI
     else:  # land
         add(MAV_CMD_NAV_LAND, g_lat, g_lon, 0.0, p4=yaw)
     return items
+
+
+def cruise_altitude_amsl_m(scenario: Scenario) -> float:
+    """The cruise altitude above mean sea level: home AMSL + ``vehicle.altitude_m`` [m]."""
+    home = scenario.mission.home_altitude_m
+    return (home if home is not None else scenario.origin.alt_m) + scenario.vehicle.altitude_m
+
+
+def eas2tas(scenario: Scenario) -> float:
+    """TAS / EAS at the cruise altitude: ``vehicle.eas2tas``, else the standard atmosphere's."""
+    if scenario.vehicle.eas2tas is not None:
+        return scenario.vehicle.eas2tas
+    try:
+        return atmosphere.eas2tas(cruise_altitude_amsl_m(scenario))
+    except ValueError as exc:
+        raise ScenarioError(f"{scenario.source}: {exc}; set vehicle.eas2tas") from None
+
+
+def commanded_airspeed_mps(scenario: Scenario) -> float:
+    """The airspeed (EAS) the speed item commands: ``vehicle.speed_mps / eas2tas`` [m/s]."""
+    return scenario.vehicle.speed_mps / eas2tas(scenario)
+
+
+def flown_speed_mps(scenario: Scenario, commanded_mps: float | None) -> float:
+    """The true airspeed a vehicle flies on a mission whose speed item says ``commanded_mps``
+    (EAS; None: the mission has none, the vehicle flies ``vehicle.speed_mps``) [m/s].
+
+    The speed item is float32 on the wire, so the speed back from a mission
+    this module wrote differs from ``vehicle.speed_mps`` in the 7th digit:
+    within 1e-6 relative it is ``vehicle.speed_mps`` exactly, and the
+    simulator and the planner fly the same numbers.
+    """
+    planned = scenario.vehicle.speed_mps
+    if commanded_mps is None:
+        return planned
+    tas = float(commanded_mps) * eas2tas(scenario)
+    return planned if abs(tas - planned) <= 1e-6 * planned else tas
 
 
 def climb_out_point_en(scenario: Scenario) -> tuple[float, float]:

@@ -27,6 +27,32 @@ MAV_CMD_NAV_LOITER_UNLIM = 17
 MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
 MAV_CMD_NAV_LAND = 21
 MAV_CMD_NAV_TAKEOFF = 22
+MAV_CMD_NAV_LOITER_TO_ALT = 31
+MAV_CMD_DO_CHANGE_SPEED = 178
+
+# Commands whose x, y, z are a position (params 5-7 = latitude, longitude,
+# altitude in the item's frame).  Every other command (DO_*, CONDITION_*,
+# NAV_RETURN_TO_LAUNCH, ...) carries no location: its frame and x/y/z mean
+# nothing, and ArduPilot answers them in frame 0 with zero x/y/z on
+# read-back whatever was sent (`mavplan.link.compare` ignores those fields).
+LOCATION_COMMANDS = frozenset({
+    16,   # NAV_WAYPOINT
+    17,   # NAV_LOITER_UNLIM
+    18,   # NAV_LOITER_TURNS
+    19,   # NAV_LOITER_TIME
+    21,   # NAV_LAND
+    22,   # NAV_TAKEOFF
+    31,   # NAV_LOITER_TO_ALT
+    82,   # NAV_SPLINE_WAYPOINT
+    84,   # NAV_VTOL_TAKEOFF
+    85,   # NAV_VTOL_LAND
+    94,   # NAV_PAYLOAD_PLACE
+    179,  # DO_SET_HOME
+    189,  # DO_LAND_START
+    192,  # DO_REPOSITION
+    195,  # DO_SET_ROI_LOCATION
+    201,  # DO_SET_ROI
+})
 
 MAV_MISSION_TYPE_MISSION = 0
 

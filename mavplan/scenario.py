@@ -38,6 +38,7 @@ class Vehicle:
     speed_mps: float
     min_turn_radius_m: float
     altitude_m: float = 120.0
+    eas2tas: float | None = None  # TAS / EAS of the airspeed command; None: standard atmosphere (mavplan.atmosphere)
 
     @property
     def max_turn_rate_rad_s(self) -> float:
@@ -213,6 +214,7 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
         speed_mps=v.number("speed_mps", gt=0.0, le=400.0),
         min_turn_radius_m=v.number("min_turn_radius_m", gt=0.0, le=100_000.0),
         altitude_m=v.number("altitude_m", default=120.0, gt=0.0, le=20_000.0),
+        eas2tas=v.number("eas2tas", default=None, ge=0.5, le=3.0),
     )
     v.finish()
 

@@ -76,9 +76,10 @@ def test_upload_200_items_and_read_them_back():
     assert r["commands_back"] == [16, 22, 178, 17]
 
 
-@pytest.mark.xfail(strict=True, reason="ArduPlane answers frame 0 (MAV_FRAME_GLOBAL) for a DO_ item whatever frame "
-                   "was sent (here 2, MAV_FRAME_MISSION, as QGC writes it) and mavplan.link.compare compares frames "
-                   "of items without a location; remove this mark when the compare ignores them")
 def test_do_item_in_mission_frame_verifies():
+    """ArduPlane answers frame 0 for a DO_ item whatever frame was sent (here 2, MAV_FRAME_MISSION, as
+    QGroundControl and mavplan write it); the read-back compare ignores frame and x/y/z of such items."""
     r = arduplane.run_driver(__file__, "_upload_and_read_back", {"n": 10, "do_frame": 2}, timeout_s=120.0)
     assert "error" not in r, r.get("error")
+    assert r["report"]["verified"] and r["differences"] == []
+    assert r["frames_sent"] == [2, 3, 6] and r["frames_back"] == [0, 3]

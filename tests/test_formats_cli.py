@@ -22,9 +22,9 @@ def test_convert_chain_keeps_the_items(tmp_path, capsys):
     src = DATA / "two_towns.waypoints"
     plan, back, txt = tmp_path / "m.plan", tmp_path / "back.waypoints", tmp_path / "m.txt"
     assert main(["convert", str(src), str(plan)]) == 0
-    assert capsys.readouterr().out == f"{src}: 9 items -> {plan}\n"
+    assert capsys.readouterr().out == f"{src}: 10 items -> {plan}\n"
     assert main(["convert", str(plan), str(back), "--json"]) == 0
-    assert json.loads(capsys.readouterr().out) == {"input": str(plan), "output": str(back), "items": 9}
+    assert json.loads(capsys.readouterr().out) == {"input": str(plan), "output": str(back), "items": 10}
     assert back.read_bytes() == src.read_bytes()  # .waypoints -> .plan -> .waypoints: byte for byte
     assert main(["convert", str(back), str(txt), "-q"]) == 0  # .txt: MAVProxy's name for the same format
     assert capsys.readouterr().out == ""

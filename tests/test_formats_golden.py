@@ -89,7 +89,10 @@ def test_golden_maps_are_well_formed():
     scenario, items, trajectory = load_case("two_towns")
     gj = json.loads((DATA / "two_towns.geojson").read_text())
     kinds = [f["properties"]["kind"] for f in gj["features"]]
-    assert kinds.count("item") == len(items) and kinds.count("tower") == len(scenario.towers)
+    # maps draw the items with a position: all but the speed item (frame MAV_FRAME_MISSION, no location)
+    located = [it for it in items if it.command != 178]
+    assert len(located) == len(items) - 1
+    assert kinds.count("item") == len(located) and kinds.count("tower") == len(scenario.towers)
     assert {"route", "goal", "start", "trajectory"} <= set(kinds)
     for f in gj["features"]:
         if f["geometry"]["type"] == "Polygon":
@@ -99,7 +102,7 @@ def test_golden_maps_are_well_formed():
             area = sum(a[0] * b[1] - b[0] * a[1] for a, b in zip(ring, ring[1:]))
             assert area > 0
     route = next(f for f in gj["features"] if f["properties"]["kind"] == "route")
-    assert route["geometry"]["coordinates"] == [[it.y / 1e7, it.x / 1e7] for it in items]
+    assert route["geometry"]["coordinates"] == [[it.y / 1e7, it.x / 1e7] for it in located]
     traj = next(f for f in gj["features"] if f["properties"]["kind"] == "trajectory")
     assert len(traj["geometry"]["coordinates"]) == len(trajectory.t_s)
 

@@ -11,7 +11,7 @@ import pytest
 from mavplan import plot
 from mavplan.errors import ScenarioError, UsageError
 from mavplan.link.compare import looks_like_home, mission_differences
-from mavplan.mission import is_home_item, mission_items
+from mavplan.mission import eas2tas, is_home_item, mission_items
 from mavplan.mission_item import (
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_LOITER_UNLIM,
@@ -72,7 +72,7 @@ def test_plot_draws_the_points_the_simulated_vehicle_flies(scenario, items, home
     np.testing.assert_allclose(drawn, flown, rtol=0, atol=1e-9)
     np.testing.assert_allclose(drawn, PLAN_WAYPOINTS, rtol=0, atol=0.02)
     path = flown_path(mission)
-    assert path.home == home and [p.seq for p in path.points] == list(range(2, len(items)))
+    assert path.home == home and [p.seq for p in path.points] == list(range(3, len(items)))  # 2: the speed item
 
 
 def test_read_back_skips_the_home_the_vehicle_does_not_fly(items):
@@ -89,7 +89,9 @@ def test_flown_path_of_a_mavplan_mission(scenario, items):
     path = flown_path(items)
     assert path.home == items[0] and path.n_items == len(items)
     assert path.takeoff_seq == 1 and path.takeoff_altitude_m == scenario.vehicle.altitude_m  # the default
-    assert path.speed_mps is None
+    # the speed item right after the takeoff: the airspeed (EAS) that flies the planned true airspeed
+    assert items[2].command == 178 and path.speed_mps == items[2].param2
+    assert path.speed_mps == pytest.approx(scenario.vehicle.speed_mps / eas2tas(scenario), rel=1e-7)
     assert path.end_kind == END_LOITER and path.end.command == MAV_CMD_NAV_LOITER_UNLIM
     assert path.loiter_radius_m == pytest.approx(120.0)
     assert [p.acceptance_radius_m for p in path.waypoints] == [scenario.guidance.switch_radius_m] * len(PLAN_WAYPOINTS)

@@ -132,6 +132,15 @@ def test_out_of_range_zero_speed_and_latitude(tmp_path, capsys):
     expect_rejected(tmp_path, capsys, _edit(origin__lat=95), "origin.lat must be <= 90, got 95")
 
 
+def test_eas2tas_is_optional_and_bounded(tmp_path, capsys):
+    from mavplan.scenario import scenario_from_dict
+
+    assert scenario_from_dict(_edit()).vehicle.eas2tas is None  # default: the standard atmosphere
+    assert scenario_from_dict(_edit(vehicle__eas2tas=1.107)).vehicle.eas2tas == 1.107
+    expect_rejected(tmp_path, capsys, _edit(vehicle__eas2tas=0.2), "vehicle.eas2tas must be >= 0.5, got 0.2")
+    expect_rejected(tmp_path, capsys, _edit(vehicle__eas2tas=4), "vehicle.eas2tas must be <= 3, got 4")
+
+
 def test_not_finite_number(tmp_path, capsys):
     text = yaml.safe_dump(BASE, sort_keys=False).replace("speed_mps: 18", "speed_mps: .nan")
     expect_rejected(tmp_path, capsys, text, "vehicle.speed_mps must be a finite number")

@@ -7,6 +7,11 @@ ArduPilot facts this lives with (ArduPlane 4.7 SITL):
 - items come back with the non-INT frame numbers (3 for 6, 0 for 5, 10 for
   11): frames are compared modulo that mapping.
 - an empty mission reads back as one item (home) after a clear.
+- a command that carries no location (DO_CHANGE_SPEED and every other
+  command outside `mavplan.mission_item.LOCATION_COMMANDS`) comes back in
+  frame 0 (MAV_FRAME_GLOBAL) whatever frame was sent, with x/y/z as the
+  vehicle stores them: for those, frame, x, y and z are not compared
+  (they mean nothing); params 1-4 still are.
 
 Parameters are float32 on the wire and compared as float32 (NaN equals NaN);
 ``x``/``y`` are degE7 integers and compared exactly; ``z`` is compared to
@@ -20,7 +25,7 @@ import math
 import struct
 from collections.abc import Sequence
 
-from ..mission_item import MissionItem
+from ..mission_item import LOCATION_COMMANDS, MissionItem
 from ..mission_path import is_home as looks_like_home  # seq 0 as ArduPilot keeps home
 from .messages import INT_FRAME_TO_FLOAT_FRAME
 
@@ -47,7 +52,8 @@ def item_differences(sent: MissionItem, got: MissionItem, z_tolerance_m: float =
     diffs = []
     if sent.command != got.command:
         diffs.append(f"command {sent.command}->{got.command}")
-    if normal_frame(sent.frame) != normal_frame(got.frame):
+    located = sent.command in LOCATION_COMMANDS
+    if located and normal_frame(sent.frame) != normal_frame(got.frame):
         diffs.append(f"frame {sent.frame}->{got.frame}")
     if sent.autocontinue != got.autocontinue:
         diffs.append(f"autocontinue {sent.autocontinue}->{got.autocontinue}")
@@ -55,6 +61,8 @@ def item_differences(sent: MissionItem, got: MissionItem, z_tolerance_m: float =
         a, b = getattr(sent, name), getattr(got, name)
         if not _same_f32(a, b):
             diffs.append(f"{name} {a!r}->{b!r}")
+    if not located:
+        return diffs
     if sent.x != got.x:
         diffs.append(f"x {sent.x}->{got.x}")
     if sent.y != got.y:
