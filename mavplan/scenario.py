@@ -73,11 +73,38 @@ class Tower:
     bearing_sigma_deg: float = 3.0
 
 
+GUIDANCE_LAWS = ("carrot", "l1")  # mavplan.model.guidance.GUIDANCE_LAWS
+
+
 @dataclass(frozen=True)
 class Guidance:
     carrot_distance_m: float
     heading_gain_per_s: float
     switch_radius_m: float
+    law: str = "carrot"  # carrot: the rabbit-carrot law; l1: ArduPlane's L1 law (docs/model.md "Guidance laws")
+    navl1_period_s: float = 15.0  # ArduPlane NAVL1_PERIOD
+    navl1_damping: float = 0.75  # NAVL1_DAMPING
+    navl1_xtrack_i: float = 0.02  # NAVL1_XTRACK_I [1/s]
+    roll_limit_deg: float = 65.0  # ROLL_LIMIT_DEG (the turn rate is also clipped to v / min_turn_radius_m)
+
+
+@dataclass(frozen=True)
+class Wind:
+    """The known steady wind (docs/model.md "Wind"): speed, the compass direction it blows FROM, its noise."""
+
+    speed_mps: float = 0.0
+    from_deg: float = 0.0
+    noise_m_per_sqrt_s: float = 0.0  # wind uncertainty as position process noise: q_wind = noise^2 [m^2/s]
+
+    @property
+    def east_mps(self) -> float:
+        """East component of the wind vector (where the air goes) [m/s]: -speed sin(from)."""
+        return -self.speed_mps * math.sin(math.radians(self.from_deg))
+
+    @property
+    def north_mps(self) -> float:
+        """North component [m/s]: -speed cos(from)."""
+        return -self.speed_mps * math.cos(math.radians(self.from_deg))
 
 
 @dataclass(frozen=True)
@@ -123,6 +150,7 @@ class Scenario:
     planner: Planner
     mission: MissionOptions = field(default_factory=MissionOptions)
     source: str = "<scenario>"
+    wind: Wind = field(default_factory=Wind)
 
     @property
     def straight_line_m(self) -> float:
@@ -130,8 +158,8 @@ class Scenario:
 
     @property
     def straight_line_time_s(self) -> float:
-        """Time to fly the straight line S -> G at cruise speed, minus the goal radius."""
-        return max(0.0, self.straight_line_m - self.goal_radius_m) / self.vehicle.speed_mps
+        """Time to fly the straight line S -> G at cruise speed (ground speed in the wind), minus the goal radius."""
+        return max(0.0, self.straight_line_m - self.goal_radius_m) / _ground_speed_to_goal(self)
 
     @property
     def max_time_s(self) -> float:
@@ -241,8 +269,14 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
         carrot_distance_m=gd.number("carrot_distance_m", default=2.0 * r_min, gt=0.0),
         heading_gain_per_s=gd.number("heading_gain_per_s", default=1.0, gt=0.0, le=100.0),
         switch_radius_m=gd.number("switch_radius_m", default=r_min, gt=0.0),
+        law=gd.choice("law", GUIDANCE_LAWS, default="carrot"),
+        navl1_period_s=gd.number("navl1_period_s", default=15.0, ge=1.0, le=60.0),
+        navl1_damping=gd.number("navl1_damping", default=0.75, ge=0.6, le=1.0),
+        navl1_xtrack_i=gd.number("navl1_xtrack_i", default=0.02, ge=0.0, le=0.1),
+        roll_limit_deg=gd.number("roll_limit_deg", default=65.0, gt=0.0, le=89.0),
     )
     gd.finish()
+    wind = _wind(top, vehicle, source)
 
     p = top.section("planner", optional=True)
     planner = Planner(
@@ -292,7 +326,31 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
         planner=planner,
         mission=mission,
         source=source,
+        wind=wind,
     )
+
+
+def _wind(top: _Section, vehicle: Vehicle, source: str) -> Wind:
+    w = top.section("wind", optional=True)
+    wind = Wind(
+        speed_mps=w.number("speed_mps", default=0.0, ge=0.0, le=400.0),
+        from_deg=w.number("from_deg", default=0.0, ge=-360.0, le=360.0),
+        noise_m_per_sqrt_s=w.number("noise_m_per_sqrt_s", default=0.0, ge=0.0, le=100.0),
+    )
+    w.finish()
+    if wind.speed_mps >= vehicle.speed_mps:
+        raise ScenarioError(f"{source}: wind.speed_mps must be below vehicle.speed_mps ({vehicle.speed_mps:g}): "
+                            f"got {wind.speed_mps:g}; the aircraft could not make way against it")
+    return Wind(wind.speed_mps, wind.from_deg % 360.0, wind.noise_m_per_sqrt_s)
+
+
+def _ground_speed_to_goal(scenario: Scenario) -> float:
+    """Ground speed [m/s] along S -> G in the scenario's wind (the airspeed in calm air)."""
+    from .model.wind import ground_speed_mps
+
+    de = scenario.goal_east_m - scenario.start_east_m
+    dn = scenario.goal_north_m - scenario.start_north_m
+    return float(ground_speed_mps(scenario.vehicle.speed_mps, scenario.wind.east_mps, scenario.wind.north_mps, de, dn))
 
 
 def _towers(top: _Section, origin: LocalFrame, source: str) -> tuple[Tower, ...]:

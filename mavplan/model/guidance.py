@@ -18,15 +18,37 @@ does two things:
    ``i``, clamped to ``[0, L_i]``.  Unless ``W(i+1)`` is ``G``: if ``s >=
    L_i`` or ``|p - W(i+1)| <= accept_m[i+1]``, advance ``i``, recompute
    ``s`` and test again.
-2. *Steering* with the law named by its id (``law``):
+2. *Steering* with the law named by its id (``law``).  Both laws steer the
+   *ground track*: the ground velocity is ``v (cos psi, sin psi) + w`` (v
+   airspeed, psi air heading, w the known wind (east, north) [m/s]).
 
    ``LAW_CARROT`` (rabbit-carrot, `carrot_steer`): carrot = the point at arc
    length ``s + carrot_m`` along the polyline from segment ``i`` on, clamped
-   at ``G``; ``u = clip(gain * wrap(atan2(carrot - p) - psi), -u_max, u_max)``.
+   at ``G`` and at the climb-out point; ``chi`` = ground course
+   ``atan2(vn, ve)`` (``= psi`` in calm air, where it is not computed);
+   ``u = clip(gain * wrap(atan2(carrot - p) - chi), -u_max, u_max)``.
 
-   A second law sits beside it: a ``LAW_*`` id, a ``*_steer`` function
-   with the same inputs (the state, the path, the active segment and ``s``),
-   and one more branch in `path_turn_rate`.
+   ``LAW_L1`` (ArduPlane's L1 law, `l1_steer` over
+   `mavplan.model.l1_guidance.l1_law`, parameters ``l1_cfg = (NAVL1_PERIOD
+   [s], NAVL1_DAMPING, NAVL1_XTRACK_I [1/s], roll limit [rad])``): the line
+   from ``A = W(i)`` to ``B = W(i+1)``, with the ground velocity as its
+   ``(ve, vn)``; on the leg that starts at the climb-out point ``A`` is the
+   position itself (pure pursuit of ``B``, as ArduPlane flies its first leg
+   after a takeoff); ``u = -g tan(bank) / v``, clipped to ``+-u_max``.  The
+   law keeps two numbers from step to step (the cross-track integrator and
+   the last ``Nu``): `path_turn_rate` takes and returns them (0, 0 at the
+   start; the carrot law passes them through).  The integrator is never
+   reset by the step length (``dt_reset_s`` = infinity).
+
+   Switching is ArduPlane's for both laws: within the acceptance radius, or
+   past the finish line (``s >= L_i``).
+
+*Climb-out.*  ``climb_pt`` is the index of the climb-out point T in the
+path (1: right after S) or -1.  Its acceptance radius is 0 (switched past
+at its finish line only), the carrot walk stops at it (so the vehicle
+flies the leg S -> T straight along the start heading, as ArduPlane climbs
+out holding its course), and the L1 law flies the leg after it by pure
+pursuit.
 
 Degenerate paths: a zero-length segment (two equal consecutive points) has
 ``s = 0 = L_i`` and is therefore switched past at once; the carrot walk
@@ -46,12 +68,18 @@ from numba import njit
 
 from ..errors import ScenarioError
 from .angles import wrap_pi_scalar
+from .l1_guidance import l1_law
 
 _JIT = dict(cache=True, fastmath=False, error_model="numpy")
 
 # guidance law ids (`path_turn_rate`'s `law`)
 LAW_CARROT = 0
-GUIDANCE_LAWS = {"carrot": LAW_CARROT}
+LAW_L1 = 1
+GUIDANCE_LAWS = {"carrot": LAW_CARROT, "l1": LAW_L1}
+G_MPS2 = 9.80665  # standard gravity, for the L1 law's coordinated turn
+# columns of `path_turn_rate`'s l1_cfg
+L1_PERIOD, L1_DAMPING, L1_XTRACK_I, L1_ROLL_LIMIT = range(4)
+N_L1_CFG = 4
 
 
 def guidance_law_id(name: str) -> int:
@@ -104,12 +132,13 @@ def switch_segment(e, n, path_e, path_n, seg_len_m, accept_m, seg):
 
 
 @njit(inline="always", **_JIT)
-def carrot_steer(e, n, psi, path_e, path_n, seg_len_m, seg, s, carrot_m, gain, u_max):
-    """Rabbit-carrot turn rate [rad/s]: steer at the point `carrot_m` [m] ahead of the projection `s` on `seg`."""
+def carrot_steer(e, n, chi, path_e, path_n, seg_len_m, seg, s, climb_pt, carrot_m, gain, u_max):
+    """Rabbit-carrot turn rate [rad/s]: steer the course `chi` at the point `carrot_m` [m] ahead of the
+    projection `s` on `seg` (the walk stops at G and at the climb-out point `climb_pt`)."""
     last = path_e.shape[0] - 2
     remaining = s + carrot_m
     j = seg
-    while j < last and remaining > seg_len_m[j]:
+    while j < last and remaining > seg_len_m[j] and j + 1 != climb_pt:
         remaining -= seg_len_m[j]
         j += 1
     if remaining >= seg_len_m[j]:
@@ -120,33 +149,70 @@ def carrot_steer(e, n, psi, path_e, path_n, seg_len_m, seg, s, carrot_m, gain, u
         ce = path_e[j] + f * (path_e[j + 1] - path_e[j])
         cn = path_n[j] + f * (path_n[j + 1] - path_n[j])
     psi_d = math.atan2(cn - n, ce - e)
-    return _clip(gain * wrap_pi_scalar(psi_d - psi), u_max)
+    return _clip(gain * wrap_pi_scalar(psi_d - chi), u_max)
 
 
 @njit(inline="always", **_JIT)
-def path_turn_rate(law, e, n, psi, path_e, path_n, seg_len_m, accept_m, seg, carrot_m, gain, u_max):
-    """Turn-rate command [rad/s] and active segment at state (e [m], n [m], psi [rad]).
+def l1_steer(e, n, psi, ve, vn, airspeed_mps, path_e, path_n, seg, climb_pt, dt_s, l1_cfg, xtrack_i, last_nu,
+             u_max):
+    """L1 turn rate [rad/s] on segment `seg` (pure pursuit on the leg after the climb-out point),
+    clipped to +-u_max; returns ``(u, xtrack_i, nu)``."""
+    be = path_e[seg + 1]
+    bn = path_n[seg + 1]
+    if seg == climb_pt:
+        ae = e
+        an = n
+    else:
+        ae = path_e[seg]
+        an = path_n[seg]
+    u, _bank, xtrack_i, nu, _l1, _xt = l1_law(
+        e, n, psi, ve, vn, airspeed_mps, ae, an, be, bn, xtrack_i, last_nu, dt_s, math.inf,
+        l1_cfg[L1_PERIOD], l1_cfg[L1_DAMPING], l1_cfg[L1_XTRACK_I], l1_cfg[L1_ROLL_LIMIT], G_MPS2)
+    return _clip(u, u_max), xtrack_i, nu
 
-    law: a ``LAW_*`` id; path_e, path_n, accept_m: (K+2,) [m]; seg_len_m:
-    (K+1,) [m]; seg: active segment on entry (0 at the start); carrot_m [m];
-    gain [1/s]; u_max [rad/s].  Returns ``(u, seg)``.  An unknown law id
-    (callers check names with `guidance_law_id`) commands no turn.
+
+@njit(inline="always", **_JIT)
+def path_turn_rate(law, e, n, psi, wind_e, wind_n, path_e, path_n, seg_len_m, accept_m, seg, climb_pt,
+                   carrot_m, gain, u_max, airspeed_mps, dt_s, l1_cfg, xtrack_i, last_nu):
+    """Turn-rate command [rad/s] and active segment at state (e [m], n [m], psi [rad]): the one guidance.
+
+    law: a ``LAW_*`` id; wind_e, wind_n: known wind [m/s]; path_e, path_n,
+    accept_m: (K+2,) [m]; seg_len_m: (K+1,) [m]; seg: active segment on
+    entry (0 at the start); climb_pt: index of the climb-out point or -1;
+    carrot_m [m]; gain [1/s]; u_max [rad/s]; airspeed_mps [m/s]; dt_s [s]
+    (the step, for the L1 integrator); l1_cfg (4,): see ``L1_*``;
+    xtrack_i, last_nu [rad]: the L1 state (0, 0 at the start).  Returns
+    ``(u, seg, xtrack_i, last_nu)``.  An unknown law id (callers check
+    names with `guidance_law_id`) commands no turn.
     """
     seg, s = switch_segment(e, n, path_e, path_n, seg_len_m, accept_m, seg)
     if law == LAW_CARROT:
-        return carrot_steer(e, n, psi, path_e, path_n, seg_len_m, seg, s, carrot_m, gain, u_max), seg
-    return 0.0, seg
+        chi = psi
+        if wind_e != 0.0 or wind_n != 0.0:
+            chi = math.atan2(airspeed_mps * math.sin(psi) + wind_n, airspeed_mps * math.cos(psi) + wind_e)
+        u = carrot_steer(e, n, chi, path_e, path_n, seg_len_m, seg, s, climb_pt, carrot_m, gain, u_max)
+        return u, seg, xtrack_i, last_nu
+    if law == LAW_L1:
+        ve = airspeed_mps * math.cos(psi) + wind_e
+        vn = airspeed_mps * math.sin(psi) + wind_n
+        u, xtrack_i, last_nu = l1_steer(e, n, psi, ve, vn, airspeed_mps, path_e, path_n, seg, climb_pt, dt_s,
+                                        l1_cfg, xtrack_i, last_nu, u_max)
+        return u, seg, xtrack_i, last_nu
+    return 0.0, seg, xtrack_i, last_nu
 
 
 @njit(**_JIT)
-def carrot_turn_rate(e, n, psi, path_e, path_n, seg_len_m, seg, carrot_m, switch_m, gain, u_max):
-    """`path_turn_rate` with the carrot law and one acceptance radius `switch_m` [m] for every point.
+def carrot_turn_rate(e, n, psi, path_e, path_n, seg_len, seg, carrot_m, switch_m, gain, u_max):
+    """`path_turn_rate` with the carrot law, calm air, no climb-out and one acceptance radius
+    `switch_m` [m] for every point.
 
     Allocates the radii on every call: for hand cases, not for step loops
     (those pass `accept_radii` once).  Returns ``(u, seg)``.
     """
     accept_m = np.full(path_e.shape[0], switch_m)
-    return path_turn_rate(LAW_CARROT, e, n, psi, path_e, path_n, seg_len_m, accept_m, seg, carrot_m, gain, u_max)
+    u, seg, _xi, _nu = path_turn_rate(LAW_CARROT, e, n, psi, 0.0, 0.0, path_e, path_n, seg_len, accept_m, seg, -1,
+                                      carrot_m, gain, u_max, 1.0, 1.0, np.zeros(N_L1_CFG), 0.0, 0.0)
+    return u, seg
 
 
 @njit(**_JIT)
@@ -191,3 +257,36 @@ def accept_radii(n_points: int, switch_m: float, goal_m: float) -> np.ndarray:
     accept[0] = 0.0
     accept[-1] = float(goal_m)
     return accept
+
+
+def l1_config(params) -> np.ndarray:
+    """The (4,) ``l1_cfg`` of `path_turn_rate` from a `ModelParams`."""
+    cfg = np.empty(N_L1_CFG)
+    cfg[L1_PERIOD] = params.navl1_period_s
+    cfg[L1_DAMPING] = params.navl1_damping
+    cfg[L1_XTRACK_I] = params.navl1_xtrack_i
+    cfg[L1_ROLL_LIMIT] = params.roll_limit_rad
+    return cfg
+
+
+def planner_path(params, waypoints_en):
+    """The planner's path arrays for W1..WK: ``(path_e, path_n, seg_len_m, accept_m, climb_pt)``.
+
+    waypoints_en (K, 2) or (P, K, 2) [m].  The path is S, [T], W1..WK, G:
+    with a climb-out point T (``params.climb_out``, (2,) [m]) it is a fixed
+    point right after S with acceptance radius 0 and ``climb_pt = 1``, so
+    every planner gets the climb-out leg without knowing it; otherwise
+    ``climb_pt = -1`` and the path is S, W1..WK, G as before.  The
+    acceptance radii are `accept_radii` (one row for every path of a batch).
+    """
+    w = np.asarray(waypoints_en, dtype=np.float64)
+    climb_pt = -1
+    if params.climb_out.shape[0] == 2:
+        t = np.broadcast_to(params.climb_out, w.shape[:-2] + (1, 2))
+        w = np.concatenate([t, w], axis=-2)
+        climb_pt = 1
+    path_e, path_n, seg_len = path_arrays(params.start, w, params.goal)
+    accept = accept_radii(path_e.shape[-1], params.switch_radius_m, params.goal_radius_m)
+    if climb_pt > 0:
+        accept[climb_pt] = 0.0  # the climb-out ends at T's finish line
+    return path_e, path_n, seg_len, accept, climb_pt

@@ -80,7 +80,15 @@ def l1_distance_m(period_s, damping, groundspeed_mps):
 @njit(**_JIT)
 def l1_turn_rate(e, n, psi, ve, vn, airspeed_mps, ae, an, be, bn, xtrack_i, last_nu, dt_s,
                  period_s, damping, xtrack_i_gain, roll_limit_rad, g_mps2):
-    """One L1 step towards the line A -> B.
+    """`l1_law` as ArduPlane runs it: a step longer than 0.1 s resets the integrator (see `l1_law`)."""
+    return l1_law(e, n, psi, ve, vn, airspeed_mps, ae, an, be, bn, xtrack_i, last_nu, dt_s, DT_RESET_S,
+                  period_s, damping, xtrack_i_gain, roll_limit_rad, g_mps2)
+
+
+@njit(inline="always", **_JIT)
+def l1_law(e, n, psi, ve, vn, airspeed_mps, ae, an, be, bn, xtrack_i, last_nu, dt_s, dt_reset_s,
+           period_s, damping, xtrack_i_gain, roll_limit_rad, g_mps2):
+    """One L1 step towards the line A -> B (inlined; `l1_turn_rate` is the compiled entry).
 
     e, n [m]: position; psi [rad]: heading (CCW from east; used when the ground
     speed is below 0.1 m/s and by the indecision guard); ve, vn [m/s]: ground
@@ -95,9 +103,13 @@ def l1_turn_rate(e, n, psi, ve, vn, airspeed_mps, ae, an, be, bn, xtrack_i, last
     down, ArduPilot's sign), the integrator and ``Nu`` (before its +-pi/2 clip)
     to pass back next step, the L1 distance [m] and the cross-track error [m]
     (positive = left of the track).
+
+    dt_reset_s [s]: a step longer than this resets the integrator and counts
+    as this long (ArduPilot: 0.1 s, a gap in its update loop; the model, which
+    steps at ``dt_s`` = 1 s by design, passes infinity: no reset).
     """
-    if dt_s > DT_RESET_S:
-        dt_s = DT_RESET_S
+    if dt_s > dt_reset_s:
+        dt_s = dt_reset_s
         xtrack_i = 0.0
     gs = math.hypot(ve, vn)
     if gs < MIN_GROUNDSPEED_MPS:

@@ -8,7 +8,7 @@ arrays are copied and made read-only, so a `ModelParams` is a value.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from functools import cached_property
 from typing import TYPE_CHECKING
 
@@ -52,6 +52,14 @@ class ModelParams:
     goal_radius_m           arrival ball radius [m]
     max_steps               steps simulated at most: ceil(max_time_s / dt_s)
     sigma_bound_m           feasibility bound on sigma(t) [m]
+    guidance_law            a `mavplan.model.guidance` LAW_* id (LAW_CARROT = 0, LAW_L1 = 1)
+    navl1_period_s          L1 period (ArduPlane NAVL1_PERIOD) [s]
+    navl1_damping           L1 damping (NAVL1_DAMPING) [-]
+    navl1_xtrack_i          L1 cross-track integrator gain (NAVL1_XTRACK_I) [1/s]
+    roll_limit_rad          L1 bank limit (ROLL_LIMIT_DEG) [rad]; u is also clipped to u_max
+    wind_e_mps, wind_n_mps  the known steady wind, where the air goes (east, north) [m/s]
+    wind_psd_m2_per_s       q_wind = wind.noise_m_per_sqrt_s^2: position process noise [m^2/s]
+    climb_out               (2,) the climb-out point T (east_m, north_m), or (0,): none
     """
 
     speed_mps: float
@@ -71,6 +79,15 @@ class ModelParams:
     goal_radius_m: float
     max_steps: int
     sigma_bound_m: float
+    guidance_law: int = 0
+    navl1_period_s: float = 15.0
+    navl1_damping: float = 0.75
+    navl1_xtrack_i: float = 0.02
+    roll_limit_rad: float = math.radians(65.0)
+    wind_e_mps: float = 0.0
+    wind_n_mps: float = 0.0
+    wind_psd_m2_per_s: float = 0.0
+    climb_out: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self) -> None:
         positive = (
@@ -84,8 +101,17 @@ class ModelParams:
             "initial_heading_sigma_rad",
             "goal_radius_m",
             "sigma_bound_m",
+            "navl1_period_s",
+            "navl1_damping",
+            "roll_limit_rad",
         )
-        non_negative = ("speed_psd_m2_per_s", "gyro_psd_rad2_per_s")
+        non_negative = ("speed_psd_m2_per_s", "gyro_psd_rad2_per_s", "navl1_xtrack_i", "wind_psd_m2_per_s")
+        for name in ("wind_e_mps", "wind_n_mps"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
+                    or not math.isfinite(float(value)):
+                raise ScenarioError(f"ModelParams.{name} must be a finite number, got {value!r}")
+            object.__setattr__(self, name, float(value))
         for f in fields(self):
             name = f.name
             if name in positive or name in non_negative:
@@ -97,13 +123,23 @@ class ModelParams:
                     word = "> 0" if name in positive else ">= 0"
                     raise ScenarioError(f"ModelParams.{name} must be a finite number {word}, got {value!r}")
                 object.__setattr__(self, name, value)
-        for name, low in (("fix_interval_steps", 1), ("max_steps", 0)):
+        for name, low in (("fix_interval_steps", 1), ("max_steps", 0), ("guidance_law", 0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
                 raise ScenarioError(f"ModelParams.{name} must be a whole number, got {value!r}")
             if not low <= int(value) <= MAX_STEPS_LIMIT:
                 raise ScenarioError(f"ModelParams.{name} must be in [{low}, {MAX_STEPS_LIMIT}], got {value}")
             object.__setattr__(self, name, int(value))
+        if self.guidance_law > 1:
+            raise ScenarioError(f"ModelParams.guidance_law must be a LAW_* id (0 or 1), got {self.guidance_law}")
+        if not self.roll_limit_rad < 0.5 * math.pi:
+            raise ScenarioError(f"ModelParams.roll_limit_rad must be below pi/2, got {self.roll_limit_rad!r}")
+        if math.hypot(self.wind_e_mps, self.wind_n_mps) >= self.speed_mps:
+            raise ScenarioError("ModelParams: the wind speed must be below speed_mps (the airspeed)")
+        climb = np.zeros(0) if np.size(self.climb_out) == 0 else self.climb_out
+        object.__setattr__(self, "climb_out", _frozen_array("climb_out", climb, (None,)))
+        if self.climb_out.shape[0] not in (0, 2):
+            raise ScenarioError(f"ModelParams.climb_out must have shape (2,) or (0,), got {self.climb_out.shape}")
         object.__setattr__(self, "start", _frozen_array("start", self.start, (3,)))
         object.__setattr__(self, "goal", _frozen_array("goal", self.goal, (2,)))
         raw_towers = np.zeros((0, 5)) if np.size(self.towers) == 0 else self.towers  # [] means no towers
@@ -125,6 +161,9 @@ class ModelParams:
         gives no fix in the plan at all (its range becomes 0.5 m, inside the
         1 m no-fix zone; rows stay aligned with ``scenario.towers``).
         """
+        from ..mission import climb_out_point_en  # mission imports scenario; not at module level
+        from .guidance import guidance_law_id
+
         nav = scenario.navigation
         margin_m = scenario.planner.coverage_margin_m if coverage_margin_m is None else float(coverage_margin_m)
         if not margin_m >= 0.0:
@@ -158,7 +197,20 @@ class ModelParams:
             goal_radius_m=scenario.goal_radius_m,
             max_steps=max_steps,
             sigma_bound_m=nav.max_position_sigma_m,
+            guidance_law=guidance_law_id(scenario.guidance.law),
+            navl1_period_s=scenario.guidance.navl1_period_s,
+            navl1_damping=scenario.guidance.navl1_damping,
+            navl1_xtrack_i=scenario.guidance.navl1_xtrack_i,
+            roll_limit_rad=math.radians(scenario.guidance.roll_limit_deg),
+            wind_e_mps=scenario.wind.east_mps,
+            wind_n_mps=scenario.wind.north_mps,
+            wind_psd_m2_per_s=scenario.wind.noise_m_per_sqrt_s**2,
+            climb_out=np.array(climb_out_point_en(scenario)) if scenario.mission.takeoff else np.zeros(0),
         )
+
+    @property
+    def has_wind(self) -> bool:
+        return self.wind_e_mps != 0.0 or self.wind_n_mps != 0.0
 
     @property
     def n_towers(self) -> int:

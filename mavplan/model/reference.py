@@ -1,7 +1,9 @@
 """A plain-Python rollout of the model (docs/model.md), written for clarity: the tests' oracle.
 
 It shares no code with the compiled kernels (only the `Trajectory` value
-type): guidance, Euler step, covariance predict and the joint 2-D Joseph
+type): guidance (both laws: the carrot law and ArduPlane's L1 law, written
+again from the docstring of `mavplan.model.l1_guidance`), the climb-out
+point, the wind, Euler step, covariance predict and the joint 2-D Joseph
 fix update are written out again from docs/model.md's text with the `math`
 module and small numpy matrices.  It is ~300x slower than `rollout_batch`.
 """
@@ -16,6 +18,7 @@ from .params import ModelParams
 from .rollout import Trajectory, check_waypoints
 
 MIN_FIX_DISTANCE_M = 1.0  # no fix closer than this to a tower (docs/model.md, "Estimator (EKF)")
+GRAVITY_MPS2 = 9.80665
 
 
 def wrap(angle_rad: float) -> float:
@@ -24,11 +27,13 @@ def wrap(angle_rad: float) -> float:
     return w + 2.0 * math.pi if w <= -math.pi else w
 
 
-class _CarrotGuidance:
-    """Rabbit-carrot follower of the polyline S, W1..WK, G with a memory of the active segment."""
+class _PathGuidance:
+    """Follower of the polyline S, [T], W1..WK, G with a memory of the active segment (carrot or L1)."""
 
-    def __init__(self, points: list[tuple[float, float]], params: ModelParams):
+    def __init__(self, points: list[tuple[float, float]], accept: list[float], climb_pt: int, params: ModelParams):
         self.points = points
+        self.accept = accept
+        self.climb_pt = climb_pt
         self.lengths = [math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(points, points[1:])]
         # arc length at each vertex, used to place the carrot
         self.arc = [0.0]
@@ -37,6 +42,8 @@ class _CarrotGuidance:
         self.last_segment = len(points) - 2
         self.segment = 0
         self.params = params
+        self.xtrack_i = 0.0  # the L1 law's memory
+        self.last_nu = 0.0
 
     def _projection(self, e: float, n: float) -> float:
         (ax, ay), (bx, by) = self.points[self.segment], self.points[self.segment + 1]
@@ -47,9 +54,9 @@ class _CarrotGuidance:
         return min(max(s, 0.0), length)
 
     def _point_at_arc(self, arc_m: float) -> tuple[float, float]:
-        """Point at arc length `arc_m` from S, on segments >= the active one, clamped at G."""
+        """Point at arc length `arc_m` from S, on segments >= the active one, clamped at G and at T."""
         i = self.segment
-        while i < self.last_segment and arc_m > self.arc[i + 1]:
+        while i < self.last_segment and arc_m > self.arc[i + 1] and i + 1 != self.climb_pt:
             i += 1
         length = self.lengths[i]
         into = arc_m - self.arc[i]
@@ -64,15 +71,72 @@ class _CarrotGuidance:
         s = self._projection(e, n)
         while self.segment < self.last_segment:
             bx, by = self.points[self.segment + 1]
-            if s >= self.lengths[self.segment] or math.hypot(e - bx, n - by) <= p.switch_radius_m:
+            if s >= self.lengths[self.segment] or math.hypot(e - bx, n - by) <= self.accept[self.segment + 1]:
                 self.segment += 1
                 s = self._projection(e, n)
             else:
                 break
-        ce, cn = self._point_at_arc(self.arc[self.segment] + s + p.carrot_distance_m)
-        psi_d = math.atan2(cn - n, ce - e)
-        u = p.heading_gain_per_s * wrap(psi_d - psi)
+        ve = p.speed_mps * math.cos(psi) + p.wind_e_mps
+        vn = p.speed_mps * math.sin(psi) + p.wind_n_mps
+        if p.guidance_law == 1:
+            u = self._l1(e, n, psi, ve, vn)
+        else:
+            course = psi if (p.wind_e_mps == 0.0 and p.wind_n_mps == 0.0) else math.atan2(vn, ve)
+            ce, cn = self._point_at_arc(self.arc[self.segment] + s + p.carrot_distance_m)
+            u = p.heading_gain_per_s * wrap(math.atan2(cn - n, ce - e) - course)
         return min(max(u, -p.max_turn_rate_rad_s), p.max_turn_rate_rad_s)
+
+    def _l1(self, e: float, n: float, psi: float, ve: float, vn: float) -> float:
+        """ArduPlane's L1 law (mavplan.model.l1_guidance's docstring), in vectors; returns u [rad/s]."""
+        p = self.params
+        b = np.array(self.points[self.segment + 1])
+        pos = np.array([e, n])
+        a = pos.copy() if self.segment == self.climb_pt else np.array(self.points[self.segment])
+        vel = np.array([ve, vn])
+        speed = float(np.linalg.norm(vel))
+        if speed < 0.1:
+            speed = 0.1
+            vel = speed * np.array([math.cos(psi), math.sin(psi)])
+        l1 = p.navl1_period_s * p.navl1_damping * speed / math.pi
+
+        def angle_from_velocity(direction: np.ndarray) -> float:
+            """Angle from the velocity to `direction`, positive clockwise (to the right)."""
+            if float(np.linalg.norm(direction)) <= 0.0:
+                return 0.0
+            return -math.atan2(float(np.cross(vel, direction)), float(vel @ direction))
+
+        track = b - a
+        ab = float(np.linalg.norm(track))
+        if ab < 1e-6:
+            track = b - pos
+            if float(np.linalg.norm(track)) < 1e-6:
+                track = np.array([math.cos(psi), math.sin(psi)])
+        track = track / float(np.linalg.norm(track))
+        rel = pos - a
+        xtrack = float(np.cross(track, rel))  # left of A -> B positive
+        along = float(rel @ track)
+        dist_a = float(np.linalg.norm(rel))
+        if dist_a > l1 and along / max(dist_a, 1.0) < -0.7071:
+            nu = angle_from_velocity(a - pos)
+        elif along > ab + 3.0 * speed:
+            nu = angle_from_velocity(b - pos)
+        else:
+            nu2 = angle_from_velocity(track)
+            nu1 = math.asin(min(max(xtrack / max(l1, 0.1), -0.7071), 0.7071))
+            if p.navl1_xtrack_i <= 0.0:
+                self.xtrack_i = 0.0
+            elif abs(nu1) < math.radians(5.0):
+                self.xtrack_i = min(max(self.xtrack_i + nu1 * p.navl1_xtrack_i * p.dt_s, -0.1), 0.1)
+            nu = nu1 + self.xtrack_i + nu2
+        if abs(nu) > 0.9 * math.pi and abs(self.last_nu) > 0.9 * math.pi and nu * self.last_nu < 0.0:
+            bearing_b = math.atan2(b[1] - n, b[0] - e)
+            if abs(wrap(bearing_b - psi)) > math.radians(120.0):
+                nu = self.last_nu
+        self.last_nu = nu
+        nu = min(max(nu, -0.5 * math.pi), 0.5 * math.pi)
+        lateral = 4.0 * p.navl1_damping**2 * speed**2 / l1 * math.sin(nu)
+        bank = min(max(math.atan(lateral / GRAVITY_MPS2), -p.roll_limit_rad), p.roll_limit_rad)
+        return -GRAVITY_MPS2 * math.tan(bank) / max(p.speed_mps, 1.0)
 
 
 def _predict(P: np.ndarray, psi: float, p: ModelParams) -> np.ndarray:
@@ -80,6 +144,7 @@ def _predict(P: np.ndarray, psi: float, p: ModelParams) -> np.ndarray:
     F = np.array([[1.0, 0.0, -vdt * math.sin(psi)], [0.0, 1.0, vdt * math.cos(psi)], [0.0, 0.0, 1.0]])
     G = np.array([[math.cos(psi), 0.0], [math.sin(psi), 0.0], [0.0, 1.0]])
     Q = G @ np.diag([p.speed_psd_m2_per_s, p.gyro_psd_rad2_per_s]) @ G.T * p.dt_s
+    Q[:2, :2] += p.wind_psd_m2_per_s * p.dt_s * np.eye(2)  # the wind's uncertainty moves the position
     return F @ P @ F.T + Q
 
 
@@ -100,12 +165,20 @@ def _sigma(P: np.ndarray) -> float:
 
 
 def reference_rollout(params: ModelParams, waypoints_en: np.ndarray) -> Trajectory:
-    """Fly S, W1..WK, G (waypoints_en (K, 2) [m]) step by step in plain Python."""
+    """Fly S, [T], W1..WK, G (waypoints_en (K, 2) [m]) step by step in plain Python."""
     p = params
     w = check_waypoints(waypoints_en, 2)
-    points = [(float(p.start[0]), float(p.start[1]))] + [(float(a), float(b)) for a, b in w]
+    points = [(float(p.start[0]), float(p.start[1]))]
+    climb_pt = -1
+    if p.climb_out.shape[0] == 2:  # the climb-out point T: fixed, right after S, switched at its finish line
+        points.append((float(p.climb_out[0]), float(p.climb_out[1])))
+        climb_pt = 1
+    points += [(float(a), float(b)) for a, b in w]
     points.append((float(p.goal[0]), float(p.goal[1])))
-    guidance = _CarrotGuidance(points, p)
+    accept = [0.0] + [p.switch_radius_m] * (len(points) - 2) + [p.goal_radius_m]
+    if climb_pt > 0:
+        accept[climb_pt] = 0.0
+    guidance = _PathGuidance(points, accept, climb_pt, p)
     towers = [np.asarray(row) for row in p.towers]
     last_fix_step: list[int | None] = [None] * len(towers)
 
@@ -118,9 +191,9 @@ def reference_rollout(params: ModelParams, waypoints_en: np.ndarray) -> Trajecto
         if t > 0:
             # step t-1 -> t: guidance and covariance at the state at t-1, then Euler
             P = _predict(P, psi, p)
-            e, n, psi = e + p.speed_mps * p.dt_s * math.cos(psi), n + p.speed_mps * p.dt_s * math.sin(psi), wrap(
-                psi + u * p.dt_s
-            )
+            ve = p.speed_mps * math.cos(psi) + p.wind_e_mps  # ground velocity: airspeed along psi plus the wind
+            vn = p.speed_mps * math.sin(psi) + p.wind_n_mps
+            e, n, psi = e + ve * p.dt_s, n + vn * p.dt_s, wrap(psi + u * p.dt_s)
         fixes = 0
         for j, tower in enumerate(towers):
             r = math.hypot(tower[0] - e, tower[1] - n)

@@ -17,7 +17,7 @@ from ..errors import ScenarioError
 from ..geo import heading_deg_from_psi
 from .angles import wrap_pi_scalar
 from .estimation import position_sigma_sym, predict_sym_cs, tower_fix_sym
-from .guidance import LAW_CARROT, accept_radii, path_arrays, path_turn_rate
+from .guidance import l1_config, path_turn_rate, planner_path
 from .params import ModelParams
 
 MAX_WAYPOINTS = 10_000
@@ -57,7 +57,8 @@ class Trajectory:
     t_s, east_m, north_m, psi_rad, sigma_m: (N,) float; psi in (-pi, pi]
     fixes: (N,) int, tower fixes applied at that step
     segment: (N,) int, active segment after the switch test at that row's
-        state (the segment steered along from it); segment i runs W_i -> W_i+1
+        state (the segment steered along from it); segment i runs from path point i
+        to i+1 of S, [T], W1..WK, G (with a climb-out point T, segment 0 is S -> T)
     covariance: (N, 3, 3) after that step's fixes
     """
 
@@ -92,12 +93,15 @@ def _simulate_path(
     start_e, start_n, start_psi, goal_e, goal_n, goal_r,
     v, u_max, dt, gain, carrot_m, qv, qw, sigma0, heading_sigma0,
     towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
-    fix_interval, max_steps, last_fix, record, rec_f, rec_i,
+    fix_interval, max_steps, law, climb_pt, wind_e, wind_n, q_wind, l1_cfg, last_fix, record, rec_f, rec_i,
 ):
     """One rollout (docs/model.md "One simulation step"); returns (arrival_step or -1, max_sigma, steps).
 
-    last_fix: (T,) int64 scratch.  When `record`, rows go to rec_f (N, 10) and
-    rec_i (N, 2), N >= rows simulated; otherwise they are not touched.
+    law: guidance LAW_* id; climb_pt: index of the climb-out point or -1;
+    wind_e, wind_n [m/s]: the known wind; q_wind [m^2/s]: its noise on the
+    position; l1_cfg (4,): the L1 law's parameters.  last_fix: (T,) int64
+    scratch.  When `record`, rows go to rec_f (N, 10) and rec_i (N, 2), N >=
+    rows simulated; otherwise they are not touched.
     """
     for j in range(towers.shape[0]):
         last_fix[j] = -fix_interval
@@ -112,6 +116,9 @@ def _simulate_path(
     p22 = heading_sigma0 * heading_sigma0
     goal_r2 = goal_r * goal_r
     seg = 0
+    xtrack_i = 0.0
+    last_nu = 0.0
+    q_wind_dt = q_wind * dt
     max_sigma = 0.0
     t = 0
     while True:
@@ -129,7 +136,9 @@ def _simulate_path(
         sigma = position_sigma_sym(p00, p01, p11)
         if sigma > max_sigma:
             max_sigma = sigma
-        u, seg = path_turn_rate(LAW_CARROT, e, n, psi, path_e, path_n, seg_len, accept_m, seg, carrot_m, gain, u_max)
+        u, seg, xtrack_i, last_nu = path_turn_rate(law, e, n, psi, wind_e, wind_n, path_e, path_n, seg_len, accept_m,
+                                                   seg, climb_pt, carrot_m, gain, u_max, v, dt, l1_cfg, xtrack_i,
+                                                   last_nu)
         if record:
             rec_f[t, 0] = e
             rec_f[t, 1] = n
@@ -151,8 +160,10 @@ def _simulate_path(
         c = math.cos(psi)
         s = math.sin(psi)
         p00, p01, p02, p11, p12, p22 = predict_sym_cs(p00, p01, p02, p11, p12, p22, c, s, v, dt, qv, qw)
-        e += v * dt * c
-        n += v * dt * s
+        p00 += q_wind_dt
+        p11 += q_wind_dt
+        e += v * dt * c + wind_e * dt
+        n += v * dt * s + wind_n * dt
         psi = wrap_pi_scalar(psi + u * dt)
         t += 1
 
@@ -163,7 +174,8 @@ def _rollout_batch_kernel(
     start_e, start_n, start_psi, goal_e, goal_n, goal_r,
     v, u_max, dt, gain, carrot_m, qv, qw, sigma0, heading_sigma0,
     towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
-    fix_interval, max_steps, out_arrival_step, out_max_sigma, out_steps,
+    fix_interval, max_steps, law, climb_pt, wind_e, wind_n, q_wind, l1_cfg, out_arrival_step, out_max_sigma,
+    out_steps,
 ):
     n_particles = path_e.shape[0]
     rec_f = np.empty((0, _REC_FLOAT_COLS))
@@ -175,7 +187,7 @@ def _rollout_batch_kernel(
             start_e, start_n, start_psi, goal_e, goal_n, goal_r,
             v, u_max, dt, gain, carrot_m, qv, qw, sigma0, heading_sigma0,
             towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
-            fix_interval, max_steps, last_fix, False, rec_f, rec_i,
+            fix_interval, max_steps, law, climb_pt, wind_e, wind_n, q_wind, l1_cfg, last_fix, False, rec_f, rec_i,
         )
         out_arrival_step[p] = arrival
         out_max_sigma[p] = max_sigma
@@ -188,7 +200,7 @@ def _trajectory_kernel(
     start_e, start_n, start_psi, goal_e, goal_n, goal_r,
     v, u_max, dt, gain, carrot_m, qv, qw, sigma0, heading_sigma0,
     towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
-    fix_interval, max_steps, rec_f, rec_i,
+    fix_interval, max_steps, law, climb_pt, wind_e, wind_n, q_wind, l1_cfg, rec_f, rec_i,
 ):
     last_fix = np.empty(towers.shape[0], dtype=np.int64)
     return _simulate_path(
@@ -196,14 +208,14 @@ def _trajectory_kernel(
         start_e, start_n, start_psi, goal_e, goal_n, goal_r,
         v, u_max, dt, gain, carrot_m, qv, qw, sigma0, heading_sigma0,
         towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
-        fix_interval, max_steps, last_fix, True, rec_f, rec_i,
+        fix_interval, max_steps, law, climb_pt, wind_e, wind_n, q_wind, l1_cfg, last_fix, True, rec_f, rec_i,
     )
 
 
 # ------------------------------------------------------------- public API
 
 
-def _model_args(params: ModelParams) -> tuple:
+def _model_args(params: ModelParams, climb_pt: int) -> tuple:
     """The scalar/array arguments of the kernels, in their order (after the path)."""
     grid = params.tower_grid
     return (
@@ -216,12 +228,9 @@ def _model_args(params: ModelParams) -> tuple:
         params.towers, grid.e0_m, grid.n0_m, 1.0 / grid.cell_m, np.int64(grid.nx), np.int64(grid.ny),
         grid.cell_start, grid.cell_towers,
         np.int64(params.fix_interval_steps), np.int64(params.max_steps),
+        np.int64(params.guidance_law), np.int64(climb_pt), params.wind_e_mps, params.wind_n_mps,
+        params.wind_psd_m2_per_s, l1_config(params),
     )
-
-
-def _accept(params: ModelParams, path_e: np.ndarray) -> np.ndarray:
-    """The acceptance radii of the points of `path_e` (one path or a batch of equal length)."""
-    return accept_radii(path_e.shape[-1], params.switch_radius_m, params.goal_radius_m)
 
 
 def check_waypoints(waypoints_en, ndim: int) -> np.ndarray:
@@ -245,19 +254,20 @@ def check_waypoints(waypoints_en, ndim: int) -> np.ndarray:
 
 
 def rollout_batch(params: ModelParams, waypoints_en: np.ndarray) -> BatchResult:
-    """Fly P candidate paths S, W1..WK, G through the model, in parallel.
+    """Fly P candidate paths S, [T], W1..WK, G through the model, in parallel.
 
-    waypoints_en: (P, K, 2) [m], K may be 0.  Uses numba's thread pool
-    (``numba.set_num_threads`` picks how many).
+    waypoints_en: (P, K, 2) [m], K may be 0; the climb-out point T, if the
+    params have one, is put in by `mavplan.model.guidance.planner_path`.
+    Uses numba's thread pool (``numba.set_num_threads`` picks how many).
     """
     w = check_waypoints(waypoints_en, 3)
-    path_e, path_n, seg_len = path_arrays(params.start, w, params.goal)
+    path_e, path_n, seg_len, accept, climb_pt = planner_path(params, w)
     n_particles = w.shape[0]
     arrival_step = np.empty(n_particles, dtype=np.int64)
     max_sigma = np.empty(n_particles, dtype=np.float64)
     steps = np.empty(n_particles, dtype=np.int64)
     if n_particles:
-        _rollout_batch_kernel(path_e, path_n, seg_len, _accept(params, path_e), *_model_args(params),
+        _rollout_batch_kernel(path_e, path_n, seg_len, accept, *_model_args(params, climb_pt),
                               arrival_step, max_sigma, steps)
     arrived = arrival_step >= 0
     arrival_time = np.where(arrived, arrival_step * params.dt_s, np.inf)
@@ -268,20 +278,20 @@ def rollout_batch(params: ModelParams, waypoints_en: np.ndarray) -> BatchResult:
 
 
 def rollout_trajectory(params: ModelParams, waypoints_en: np.ndarray) -> Trajectory:
-    """Fly one path S, W1..WK, G (waypoints_en (K, 2) [m]) and record every row."""
+    """Fly one path S, [T], W1..WK, G (waypoints_en (K, 2) [m]) and record every row."""
     w = check_waypoints(waypoints_en, 2)
-    path_e, path_n, seg_len = path_arrays(params.start, w, params.goal)
-    accept = _accept(params, path_e)
+    path_e, path_n, seg_len, accept, climb_pt = planner_path(params, w)
+    margs = _model_args(params, climb_pt)
     # a first, non-recording pass finds the length, so memory is rows used, not max_steps
     steps = np.empty(1, dtype=np.int64)
     _rollout_batch_kernel(
-        path_e[None], path_n[None], seg_len[None], accept, *_model_args(params),
+        path_e[None], path_n[None], seg_len[None], accept, *margs,
         np.empty(1, dtype=np.int64), np.empty(1), steps,
     )
     rows = int(steps[0]) + 1
     rec_f = np.empty((rows, _REC_FLOAT_COLS))
     rec_i = np.empty((rows, _REC_INT_COLS), dtype=np.int64)
-    arrival, max_sigma, last = _trajectory_kernel(path_e, path_n, seg_len, accept, *_model_args(params), rec_f, rec_i)
+    arrival, max_sigma, last = _trajectory_kernel(path_e, path_n, seg_len, accept, *margs, rec_f, rec_i)
     assert last + 1 == rows  # same kernel, same inputs
     return _trajectory_from_record(params, rec_f, rec_i, int(arrival), float(max_sigma))
 
