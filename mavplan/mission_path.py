@@ -8,9 +8,13 @@ mavplan's simulated vehicle, `mavplan.sim`, flies it):
   `is_home`).  ArduPilot keeps home there and answers with its own on
   read-back, whatever its parameters; a PX4 mission has no home item (its
   seq 0 is the takeoff or a waypoint in a relative frame, and is flown).
-* **takeoff**: the first NAV_TAKEOFF before any point is the climb-out: it
-  counts as reached at launch and is not a point (ArduPlane climbs out on
-  its current heading); its z is the takeoff altitude.
+* **takeoff**: the first NAV_TAKEOFF before any point is the climb-out; its
+  z is the takeoff altitude and its position (when it has one, as mavplan's
+  missions do: the climb-out point on the start heading) is where the
+  climb-out leg ends (`FlownPath.takeoff_lat_deg`; ArduPlane climbs out on
+  its current heading, which is the line from home to that point).  It is
+  not one of `points`: the simulated vehicle flies it as the fixed leg
+  S -> T before the first point.
 * **speed**: the last DO_CHANGE_SPEED before the end with a positive speed
   (param2) [m/s]; it is recorded, not flown (the model flies one speed).
 * **points**: every NAV_WAYPOINT, loiter (NAV_LOITER_UNLIM, _TURNS, _TIME,
@@ -90,6 +94,7 @@ class FlownPath:
     home             the home item (seq 0), or None (PX4, or seq 0 is a point)
     takeoff_seq      seq of the climb-out NAV_TAKEOFF, or -1
     takeoff_altitude_m  its z [m] (relative to home in the frames mavplan writes), or None
+    takeoff_lat_deg, takeoff_lon_deg  its position, or None (no takeoff item, or one at 0, 0)
     speed_mps        the last DO_CHANGE_SPEED speed before the end [m/s], or None
     points           the navigation points in flight order; the last one ends the mission
     end_kind         "waypoint", "loiter" or "land" (of the last point)
@@ -105,6 +110,8 @@ class FlownPath:
     end_kind: str
     loiter_radius_m: float | None
     n_items: int
+    takeoff_lat_deg: float | None = None
+    takeoff_lon_deg: float | None = None
 
     @property
     def end(self) -> FlownPoint | None:
@@ -161,12 +168,15 @@ def flown_path(items: Sequence[MissionItem], source: str = "mission") -> FlownPa
         raise ScenarioError(f"{source} has {len(items)} items, more than the {MAX_PATH_ITEMS} a vehicle flies")
     home = items[0] if items and is_home(items[0]) else None
     takeoff_seq, takeoff_alt, speed = -1, None, None
+    takeoff_pos: tuple[float, float] | None = None
     points: list[FlownPoint] = []
     end_kind, loiter_r = END_WAYPOINT, None
     for it in items[1:] if home is not None else items:
         if it.command == MAV_CMD_NAV_TAKEOFF:
             if takeoff_seq < 0 and not points:
                 takeoff_seq, takeoff_alt = it.seq, float(it.z)
+                if (it.x != 0 or it.y != 0) and it.frame in GLOBAL_FRAMES:
+                    takeoff_pos = (it.lat_deg, it.lon_deg)
             continue
         if it.command == MAV_CMD_DO_CHANGE_SPEED:
             if it.param2 > 0 and math.isfinite(it.param2):
@@ -187,4 +197,6 @@ def flown_path(items: Sequence[MissionItem], source: str = "mission") -> FlownPa
             end_kind = END_LAND
             break
     return FlownPath(home=home, takeoff_seq=takeoff_seq, takeoff_altitude_m=takeoff_alt, speed_mps=speed,
-                     points=tuple(points), end_kind=end_kind, loiter_radius_m=loiter_r, n_items=len(items))
+                     points=tuple(points), end_kind=end_kind, loiter_radius_m=loiter_r, n_items=len(items),
+                     takeoff_lat_deg=None if takeoff_pos is None else takeoff_pos[0],
+                     takeoff_lon_deg=None if takeoff_pos is None else takeoff_pos[1])

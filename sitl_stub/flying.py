@@ -280,7 +280,7 @@ class FlyingVehicle:
         self.landed = False
         self._step_acc_s = 0.0
         self._pending.append(("text", (M.MAV_SEVERITY_INFO, f"Launch: mission of {len(self.mission)} items")))
-        if plan.takeoff_seq >= 0:
+        if plan.takeoff_seq >= 0 and plan.climb_pt < 0:  # else reached at the end of the climb-out leg
             self._reach(plan.takeoff_seq)
         self._current_seq = int(plan.item_seq[1])
         self._on_events(self.flight.initial_events())

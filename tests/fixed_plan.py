@@ -3,7 +3,9 @@
 The waypoints are fixed so that planner changes do not move the flight tests.
 They were planned without a coverage margin, so the scenario they belong to is
 missions/two_towns.yaml with ``planner.coverage_margin_m = 0``: the planner's
-model and the flight's world are then the same (towers at full range).
+model and the flight's world are then the same (towers at full range).  They
+were also planned for an airborne start at S (before the climb-out leg S -> T
+was part of the model), so the scenario has ``mission.takeoff: false``.
 """
 
 from __future__ import annotations
@@ -20,6 +22,8 @@ SCENARIO = str(ROOT / "missions" / "two_towns.yaml")
 PLAN_WAYPOINTS = np.loadtxt(ROOT / "tests" / "data" / "vehicle" / "two_towns_waypoints.txt")
 
 
-def fixed_plan_scenario() -> Scenario:
+def fixed_plan_scenario(takeoff: bool = False) -> Scenario:
+    """The scenario of the fixed plan; `takeoff` True for tests about missions with a takeoff item."""
     sc = load_scenario(SCENARIO)
-    return dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, coverage_margin_m=0.0))
+    return dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, coverage_margin_m=0.0),
+                               mission=dataclasses.replace(sc.mission, takeoff=takeoff))

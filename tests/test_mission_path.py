@@ -41,7 +41,7 @@ HOME_OFFSET_E7 = 2700  # ~30 m north of S: the vehicle's own home, as ArduPilot 
 
 @pytest.fixture(scope="module")
 def scenario():
-    return fixed_plan_scenario()
+    return fixed_plan_scenario(takeoff=True)  # missions with a NAV_TAKEOFF
 
 
 @pytest.fixture(scope="module")

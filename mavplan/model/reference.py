@@ -99,11 +99,14 @@ class _PathGuidance:
             vel = speed * np.array([math.cos(psi), math.sin(psi)])
         l1 = p.navl1_period_s * p.navl1_damping * speed / math.pi
 
+        def cross(a2: np.ndarray, b2: np.ndarray) -> float:
+            return float(a2[0] * b2[1] - a2[1] * b2[0])
+
         def angle_from_velocity(direction: np.ndarray) -> float:
             """Angle from the velocity to `direction`, positive clockwise (to the right)."""
             if float(np.linalg.norm(direction)) <= 0.0:
                 return 0.0
-            return -math.atan2(float(np.cross(vel, direction)), float(vel @ direction))
+            return -math.atan2(cross(vel, direction), float(vel @ direction))
 
         track = b - a
         ab = float(np.linalg.norm(track))
@@ -113,7 +116,7 @@ class _PathGuidance:
                 track = np.array([math.cos(psi), math.sin(psi)])
         track = track / float(np.linalg.norm(track))
         rel = pos - a
-        xtrack = float(np.cross(track, rel))  # left of A -> B positive
+        xtrack = cross(track, rel)  # left of A -> B positive
         along = float(rel @ track)
         dist_a = float(np.linalg.norm(rel))
         if dist_a > l1 and along / max(dist_a, 1.0) < -0.7071:

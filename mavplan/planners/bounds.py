@@ -48,6 +48,29 @@ If the relaxation has no route at all, no flight of any shape meets the
 bound: `lower_bound` reports ``inf`` (certified infeasible), and
 `certified_min_bound_m` gives a bound below which every scenario flight
 is infeasible (the bottleneck gap of the disc graph through ``f``).
+
+3. The climb-out leg
+--------------------
+With ``mission.takeoff`` the model flies the fixed leg S -> T before W1
+(`mavplan.model.guidance.planner_path`).  A forced extra leg only restricts
+the flights; every bound above holds for every path from S, so it holds for
+those too (it may just be less tight).
+
+4. A known wind
+---------------
+In a steady wind ``w`` (``|w| < v``) the ground step is ``v dt a_k + w dt``
+and the heading error's lever arm is the *air* path, not the ground path: a
+vehicle drifting with the wind crosses a gap with a short lever arm, so the
+gap argument of 1 (which needs ``|p_m - p_j| <= (m - j) v dt`` along the
+ground) does not hold.  In wind `lower_bound` therefore drops the disc
+relaxation and keeps what holds for every path: the least number of steps
+after which the goal ball can be reached at all
+(`mavplan.model.wind.min_steps_to_ball`: after N steps the position is in
+the disc of radius ``N v dt`` about ``S + N w dt``), i.e. the straight line
+flown at the ground speed ``g(d) = w.d + sqrt(v^2 - (w x d)^2)``; the time
+metric ``L / g(d)`` is asymmetric but obeys the triangle inequality (the
+argument is in `mavplan.model.wind`).  It certifies no infeasibility, and
+`certified_min_bound_m` is 0 in wind.
 """
 
 from __future__ import annotations
@@ -59,6 +82,7 @@ import numpy as np
 from numba import njit
 
 from ..model import ModelParams
+from ..model.wind import min_steps_to_ball
 from .roadmap import coverage_gaps
 
 MAX_SAMPLES = 8_000
@@ -134,7 +158,9 @@ def bottleneck_gap(params: ModelParams) -> tuple[float, tuple[int, int]]:
 
 
 def certified_min_bound_m(params: ModelParams) -> float:
-    """Every flight with a bound below this is infeasible (bottleneck gap through f)."""
+    """Every flight with a bound below this is infeasible (bottleneck gap through f); 0 in wind (module doc, 4)."""
+    if params.has_wind:
+        return 0.0
     g, _ = bottleneck_gap(params)
     return drift_sigma_m(params, g - 2.0 * params.speed_mps * params.dt_s)
 
@@ -209,6 +235,8 @@ def lower_bound(params: ModelParams, bound_m: float | None = None, *, max_sample
     bound = params.sigma_bound_m if bound_m is None else float(bound_m)
     if not bound > 0.0:
         raise ValueError("bound_m must be > 0")
+    if params.has_wind:
+        return _lower_bound_in_wind(params, bound)
     step_m = params.speed_mps * params.dt_s
     thr = admissible_gap_m(params, bound)
     gaps = coverage_gaps(params)
@@ -253,6 +281,17 @@ def lower_bound(params: ModelParams, bound_m: float | None = None, *, max_sample
     length = max(length, straight)
     steps = math.ceil(length / step_m - 1e-9)
     return LowerBound(steps * params.dt_s, length, straight, bound, thr, samples)
+
+
+def _lower_bound_in_wind(params: ModelParams, bound: float) -> LowerBound:
+    """The bound in a known wind (module doc, 4): the fewest steps that can reach the goal ball at all."""
+    d = params.goal - params.start[:2]
+    straight = max(0.0, float(np.hypot(d[0], d[1])) - params.goal_radius_m)
+    if params.initial_sigma_m > bound:
+        return LowerBound(math.inf, math.inf, straight, bound, math.inf, 0)
+    steps = min_steps_to_ball(params.speed_mps, params.wind_e_mps, params.wind_n_mps, params.dt_s,
+                              float(d[0]), float(d[1]), params.goal_radius_m)
+    return LowerBound(steps * params.dt_s, straight, straight, bound, math.inf, 0)
 
 
 def _reach(adm: np.ndarray, src: int) -> np.ndarray:

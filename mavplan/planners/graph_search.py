@@ -133,7 +133,7 @@ def search_route(
     params = roadmap.params
     if not bound_m > 0.0:
         raise ValueError("bound_m must be > 0")
-    v = params.speed_mps
+    v = params.speed_mps + math.hypot(params.wind_e_mps, params.wind_n_mps)  # fastest ground speed: h stays admissible
     goal = params.goal
     nodes = roadmap.nodes_en
     h = np.maximum(0.0, np.hypot(nodes[:, 0] - goal[0], nodes[:, 1] - goal[1]) - params.goal_radius_m) / v
@@ -307,6 +307,7 @@ def best_by_rollout(params: ModelParams, paths: list[np.ndarray]) -> tuple[int, 
     s_all = np.empty(len(paths))
     f_all = np.zeros(len(paths), dtype=bool)
     for k, idx in by_k.items():
+        # the roadmap starts its routes at S; the rollout flies the fixed climb-out leg S -> T first, if any
         batch = rollout_batch(params, np.stack([paths[i] for i in idx]).reshape(len(idx), k, 2))
         evals += len(idx)
         t_all[idx] = batch.arrival_time_s

@@ -6,7 +6,8 @@ about it (inside coverage, where fixes are taken).  `node_tower` names the
 tower a node belongs to (-1 for S and G).
 
 Edges (flight legs).  A leg is the straight segment between two nodes,
-flown at cruise speed: ``n = ceil(L / (v dt))`` steps of ``ds = L / n``
+flown at cruise speed: ``n = ceil(L / (g dt))`` steps of ``ds = L / n`` (g = v in
+calm air; in a known wind the ground speed along the leg, `mavplan.model.wind`)
 (so ``ds <= v dt`` and the leg's time ``n dt`` is never shorter than
 ``L / v``).  Legs into G stop at the goal ball (``L - goal_radius_m``),
 as arrival does in the model.  Candidate legs join nodes of the same tower,
@@ -64,6 +65,7 @@ from numba import njit
 
 from ..model import ModelParams
 from ..model.estimation import MIN_FIX_DISTANCE_M
+from ..model.wind import ground_speed_mps
 
 S_NODE = 0
 G_NODE = 1
@@ -169,25 +171,28 @@ def _inv3_into(m, out):
 
 
 @njit(**_JIT)
-def _leg_kernel(e0, n0, e1, n1, n_steps, dt, qv, qw, towers, cand, info_scale):
+def _leg_kernel(e0, n0, e1, n1, n_steps, dt, qv, qw, towers, cand, info_scale, wind_e=0.0, wind_n=0.0, q_wind=0.0):
     """Elements from a leg's start to its checkpoint rows.
 
     Returns (rows (K,) int, A (K,3,3), C (K,3,3), J (K,3,3)); row k means
     "after k steps" (1..n_steps), the last checkpoint is row n_steps.
     Each step is the predict element (F, Q, 0) then, if any tower is in
     range, the fix element (I, 0, S), composed into the running element
-    without allocating (`compose` is the same algebra on arrays).
+    without allocating (`compose` is the same algebra on arrays).  In a
+    known wind (wind_e, wind_n [m/s], noise q_wind [m^2/s]) F and Q are taken
+    at the air heading: the step's air displacement is the ground step minus
+    ``w dt``, and ``q_wind dt`` adds to the position's Q.
     """
-    de = (e1 - e0) / n_steps
-    dn = (n1 - n0) / n_steps
+    de = (e1 - e0) / n_steps - wind_e * dt  # air displacement of one step (the ground step in calm air)
+    dn = (n1 - n0) / n_steps - wind_n * dt
     ds = math.sqrt(de * de + dn * dn)
     c = de / ds if ds > 0.0 else 1.0
     s = dn / ds if ds > 0.0 else 0.0
     f02 = -ds * s
     f12 = ds * c
-    q00 = qv * dt * c * c
+    q00 = qv * dt * c * c + q_wind * dt
     q01 = qv * dt * c * s
-    q11 = qv * dt * s * s
+    q11 = qv * dt * s * s + q_wind * dt
     q22 = qw * dt
     a = np.eye(3)
     cc = np.zeros((3, 3))
@@ -394,9 +399,17 @@ def initial_covariance(params: ModelParams) -> np.ndarray:
     return p0
 
 
-def leg_steps(params: ModelParams, length_m):
-    """Steps of a leg of `length_m` (already cut at the goal ball for legs into G): ceil(L / (v dt)), >= 1."""
-    step_m = params.speed_mps * params.dt_s
+def leg_steps(params: ModelParams, length_m, direction_en=None):
+    """Steps of a leg of `length_m` (already cut at the goal ball for legs into G): ceil(L / (g dt)), >= 1.
+
+    g: the ground speed along the leg, `mavplan.model.wind.ground_speed_mps` of
+    `direction_en` (..., 2) in the params' wind (v in calm air or without a direction).
+    """
+    speed = params.speed_mps
+    if params.has_wind and direction_en is not None:
+        d = np.asarray(direction_en, dtype=float)
+        speed = ground_speed_mps(params.speed_mps, params.wind_e_mps, params.wind_n_mps, d[..., 0], d[..., 1])
+    step_m = speed * params.dt_s
     return np.maximum(1, np.ceil(np.asarray(length_m) / step_m - 1e-9)).astype(np.int64)[()]
 
 
@@ -412,7 +425,7 @@ def leg_transfer(params: ModelParams, start_en, end_en, *, to_goal: bool = False
         cut = max(0.0, length - params.goal_radius_m)
         p1 = p0 + (d / length) * cut if length > 0.0 else p0
         length = cut
-    n_steps = leg_steps(params, length)
+    n_steps = leg_steps(params, length, d)
     if n_steps > MAX_LEG_STEPS:
         raise ValueError(f"leg of {length:.0f} m needs {n_steps} steps, more than {MAX_LEG_STEPS}")
     cand = _towers_near_segment(params.towers, p0, p1)
@@ -420,6 +433,7 @@ def leg_transfer(params: ModelParams, start_en, end_en, *, to_goal: bool = False
     rows, a, c, j = _leg_kernel(
         float(p0[0]), float(p0[1]), float(p1[0]), float(p1[1]), np.int64(n_steps), params.dt_s,
         params.speed_psd_m2_per_s, params.gyro_psd_rad2_per_s, params.towers, cand, info_scale,
+        params.wind_e_mps, params.wind_n_mps, params.wind_psd_m2_per_s,
     )
     return Leg(n_steps, n_steps * params.dt_s, p1, rows, a, c, j)
 
@@ -508,6 +522,6 @@ def build_roadmap(
     neighbours = [np.flatnonzero(allowed[i]).astype(np.int64) for i in range(nodes.shape[0])]
     lengths = dist.copy()
     lengths[:, G_NODE] = np.maximum(0.0, dist[:, G_NODE] - params.goal_radius_m)
-    times = [leg_steps(params, lengths[i, nb]) * params.dt_s for i, nb in enumerate(neighbours)]
+    times = [leg_steps(params, lengths[i, nb], nodes[nb] - nodes[i]) * params.dt_s for i, nb in enumerate(neighbours)]
     return Roadmap(params, nodes, node_tower, neighbours, min_leg, float(max_gap_m), times,
                    {} if leg_cache is None else leg_cache)

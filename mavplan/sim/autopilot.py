@@ -13,17 +13,26 @@ ends the mission and the vehicle keeps circling ``G``.
 
 from __future__ import annotations
 
+import math
+
 from numba import njit
 
 from ..model.guidance import circle_turn_rate, path_turn_rate
 from .layout import (
     C_CARROT,
+    C_DT,
     C_GAIN,
+    C_KWIND_E,
+    C_KWIND_N,
+    C_L1_PERIOD,
     C_LOITER_R,
     C_UMAX,
+    C_V,
     END_LAND,
+    I_CLIMB_PT,
     I_END,
     I_LAW,
+    N_L1,
     PHASE_CIRCLING,
     PHASE_ENROUTE,
     PHASE_LANDED,
@@ -33,10 +42,12 @@ _JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
 
 @njit(**_JIT)
-def guidance_command(e, n, psi, phase, seg, path_e, path_n, seg_len, accept_m, cfg, icfg):
-    """Turn-rate command [rad/s] and new (phase, seg, arrived_now) at the estimate (e, n, psi).
+def guidance_command(e, n, psi, phase, seg, xtrack_i, last_nu, path_e, path_n, seg_len, accept_m, cfg, icfg):
+    """Turn-rate command [rad/s] and new (phase, seg, arrived_now, xtrack_i, last_nu) at the estimate.
 
-    Arrival (the vehicle *believes* it is at G): the estimate is within
+    (e, n, psi): the estimate; xtrack_i, last_nu: the L1 law's state (0, 0
+    at launch), passed back in next step.  The known wind (cfg[C_KWIND_*])
+    turns the heading into the ground course the laws steer.  Arrival (the vehicle *believes* it is at G): the estimate is within
     accept_m[-1] of G while en route.  Then the phase becomes CIRCLING
     (waypoint and loiter ends) or LANDED (land end).
     """
@@ -49,12 +60,17 @@ def guidance_command(e, n, psi, phase, seg, path_e, path_n, seg_len, accept_m, c
             phase = PHASE_LANDED if icfg[I_END] == END_LAND else PHASE_CIRCLING
             seg = path_e.shape[0] - 2
     if phase == PHASE_ENROUTE:
-        u, seg = path_turn_rate(icfg[I_LAW], e, n, psi, path_e, path_n, seg_len, accept_m, seg, cfg[C_CARROT],
-                                cfg[C_GAIN], cfg[C_UMAX])
-        return u, phase, seg, arrived_now
+        u, seg, xtrack_i, last_nu = path_turn_rate(
+            icfg[I_LAW], e, n, psi, cfg[C_KWIND_E], cfg[C_KWIND_N], path_e, path_n, seg_len, accept_m, seg,
+            icfg[I_CLIMB_PT], cfg[C_CARROT], cfg[C_GAIN], cfg[C_UMAX], cfg[C_V], cfg[C_DT],
+            cfg[C_L1_PERIOD:C_L1_PERIOD + N_L1], xtrack_i, last_nu)
+        return u, phase, seg, arrived_now, xtrack_i, last_nu
     if phase == PHASE_CIRCLING:
         g = path_e.shape[0] - 1
         radius = cfg[C_LOITER_R]
-        u = circle_turn_rate(e, n, psi, path_e[g], path_n[g], abs(radius), radius > 0.0, cfg[C_GAIN], cfg[C_UMAX])
-        return u, phase, seg, arrived_now
-    return 0.0, phase, seg, arrived_now
+        chi = psi
+        if cfg[C_KWIND_E] != 0.0 or cfg[C_KWIND_N] != 0.0:  # circle on the ground course
+            chi = math.atan2(cfg[C_V] * math.sin(psi) + cfg[C_KWIND_N], cfg[C_V] * math.cos(psi) + cfg[C_KWIND_E])
+        u = circle_turn_rate(e, n, chi, path_e[g], path_n[g], abs(radius), radius > 0.0, cfg[C_GAIN], cfg[C_UMAX])
+        return u, phase, seg, arrived_now, xtrack_i, last_nu
+    return 0.0, phase, seg, arrived_now, xtrack_i, last_nu

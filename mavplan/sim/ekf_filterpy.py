@@ -30,18 +30,22 @@ from .truth import initial_truth, truth_move
 
 
 class DubinsEKF(ExtendedKalmanFilter):
-    """filterpy's EKF with the Dubins dead-reckoning motion as its state prediction."""
+    """filterpy's EKF with the Dubins dead-reckoning motion (airspeed along psi plus the known wind
+    (wind_e_mps, wind_n_mps) [m/s]) as its state prediction."""
 
-    def __init__(self, speed_mps: float, dt_s: float) -> None:
+    def __init__(self, speed_mps: float, dt_s: float, wind_e_mps: float = 0.0, wind_n_mps: float = 0.0) -> None:
         super().__init__(dim_x=3, dim_z=2)
         self.speed_mps = speed_mps
         self.dt_s = dt_s
+        self.wind_e_mps = wind_e_mps
+        self.wind_n_mps = wind_n_mps
         self.x = np.zeros(3)
 
     def predict_x(self, u=0):
         e, n, psi = self.x
         step = self.speed_mps * self.dt_s
-        self.x = np.array([e + step * math.cos(psi), n + step * math.sin(psi),
+        self.x = np.array([e + step * math.cos(psi) + self.wind_e_mps * self.dt_s,
+                           n + step * math.sin(psi) + self.wind_n_mps * self.dt_s,
                            wrap_pi_scalar(psi + float(u) * self.dt_s)])
 
 
@@ -96,13 +100,15 @@ class SimulatedFlight:
         self._fix_z = np.empty((n_t, 2))
         p = model.params
         self.truth = np.array(initial_truth(self.key, self._cfg))
-        ekf = DubinsEKF(p.speed_mps, p.dt_s)
+        ekf = DubinsEKF(p.speed_mps, p.dt_s, p.wind_e_mps, p.wind_n_mps)
         ekf.x = np.array(p.start, dtype=float)
         ekf.P = np.diag([p.initial_sigma_m**2, p.initial_sigma_m**2, p.initial_heading_sigma_rad**2])
         self.ekf = ekf
         self.t = 0
         self.phase = PHASE_ENROUTE
         self.seg = 0
+        self.xtrack_i = 0.0  # the L1 law's state
+        self.last_nu = 0.0
         self.u = 0.0
         self.fixes_last_step = 0
         self.arrival_step = -1
@@ -134,8 +140,9 @@ class SimulatedFlight:
         e, n, psi = (float(v) for v in self.ekf.x)
         seg_before = self.seg
         pl = self.model.plan
-        self.u, self.phase, self.seg, arrived = guidance_command(
-            e, n, psi, self.phase, self.seg, pl.path_e, pl.path_n, pl.seg_len_m, pl.accept_m, self._cfg, self._icfg)
+        self.u, self.phase, self.seg, arrived, self.xtrack_i, self.last_nu = guidance_command(
+            e, n, psi, self.phase, self.seg, self.xtrack_i, self.last_nu, pl.path_e, pl.path_n, pl.seg_len_m,
+            pl.accept_m, self._cfg, self._icfg)
         reached = tuple(range(seg_before + 1, self.seg + 1)) if not arrived else \
             tuple(range(seg_before + 1, pl.n_points - 1))
         if arrived:
@@ -161,6 +168,8 @@ class SimulatedFlight:
         psi = float(self.ekf.x[2])
         self.ekf.F = process_jacobian(psi, p.speed_mps, p.dt_s)
         self.ekf.Q = process_noise(psi, p.dt_s, p.speed_psd_m2_per_s, p.gyro_psd_rad2_per_s)
+        self.ekf.Q[0, 0] += p.wind_psd_m2_per_s * p.dt_s  # the known wind's uncertainty, on the position
+        self.ekf.Q[1, 1] += p.wind_psd_m2_per_s * p.dt_s
         self.ekf.predict(u=u)
         self.t += 1
         e, n, tp = (float(v) for v in self.truth)

@@ -34,9 +34,12 @@ from .fixes import measure_fixes
 from .layout import (
     C_DT,
     C_HSIG0,
+    C_KWIND_E,
+    C_KWIND_N,
     C_NOISE,
     C_QV,
     C_QW,
+    C_QWIND,
     C_SIG0,
     C_START_E,
     C_START_N,
@@ -94,6 +97,11 @@ def _fly(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arri
     dt = cfg[C_DT]
     qv = cfg[C_QV]
     qw = cfg[C_QW]
+    kwe = cfg[C_KWIND_E]
+    kwn = cfg[C_KWIND_N]
+    q_wind_dt = cfg[C_QWIND] * dt
+    xtrack_i = 0.0
+    last_nu = 0.0
     last_fix = np.empty(n_towers, dtype=np.int64)
     for j in range(n_towers):
         last_fix[j] = -fix_interval
@@ -154,8 +162,8 @@ def _fly(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arri
         if err > 3.0 * sigma:
             exceed += 1
         # guidance on the estimate (also decides arrival)
-        u, phase, seg, arrived_now = guidance_command(xe, xn, xp, phase, seg, path_e, path_n, seg_len, accept_m,
-                                                      cfg, icfg)
+        u, phase, seg, arrived_now, xtrack_i, last_nu = guidance_command(
+            xe, xn, xp, phase, seg, xtrack_i, last_nu, path_e, path_n, seg_len, accept_m, cfg, icfg)
         if record:
             rec_f[t, R_TRUE_E] = te
             rec_f[t, R_TRUE_N] = tn
@@ -187,8 +195,10 @@ def _fly(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arri
         c = math.cos(xp)
         s = math.sin(xp)
         p00, p01, p02, p11, p12, p22 = predict_sym_cs(p00, p01, p02, p11, p12, p22, c, s, v, dt, qv, qw)
-        xe += v * dt * c
-        xn += v * dt * s
+        p00 += q_wind_dt
+        p11 += q_wind_dt
+        xe += v * dt * c + kwe * dt
+        xn += v * dt * s + kwn * dt
         xp = wrap_pi_scalar(xp + u * dt)
         t += 1
         te, tn, tp = truth_move(te, tn, tp, u, t, key, n_towers, cfg)

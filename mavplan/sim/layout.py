@@ -20,13 +20,17 @@ PHASE_ENROUTE = 0
 PHASE_CIRCLING = 1  # arrived: circling G (loiter end, or a waypoint end)
 PHASE_LANDED = 2
 
-# cfg vector of the compiled kernels
+# cfg vector of the compiled kernels.  C_WIND_E/N: the drift's wind the vehicle does NOT know (truth only);
+# C_KWIND_E/N: the scenario's known wind (truth, the EKF's predict and the guidance); C_QWIND: its noise
+# [m^2/s]; C_L1_PERIOD .. C_ROLL_LIMIT: the L1 law's l1_cfg, in mavplan.model.guidance's L1_* order.
 (C_V, C_UMAX, C_DT, C_GAIN, C_CARROT, C_QV, C_QW, C_SIG0, C_HSIG0, C_GOAL_E, C_GOAL_N, C_GOAL_R,
- C_BIAS, C_WIND_E, C_WIND_N, C_NOISE, C_LOITER_R, C_START_E, C_START_N, C_START_PSI) = range(20)
-N_CFG = 20
-# int config vector
-I_END, I_MAX_STEPS, I_FIX_INTERVAL, I_LAW = range(4)
-N_ICFG = 4
+ C_BIAS, C_WIND_E, C_WIND_N, C_NOISE, C_LOITER_R, C_START_E, C_START_N, C_START_PSI,
+ C_KWIND_E, C_KWIND_N, C_QWIND, C_L1_PERIOD, C_L1_DAMPING, C_L1_XTRACK_I, C_ROLL_LIMIT) = range(27)
+N_CFG = 27
+N_L1 = 4  # cfg[C_L1_PERIOD:C_L1_PERIOD + N_L1] is the guidance's l1_cfg
+# int config vector; I_CLIMB_PT: index of the climb-out point in the plan's path, or -1
+I_END, I_MAX_STEPS, I_FIX_INTERVAL, I_LAW, I_CLIMB_PT = range(5)
+N_ICFG = 5
 
 # record columns of `fly_record`
 (R_TRUE_E, R_TRUE_N, R_TRUE_PSI, R_EST_E, R_EST_N, R_EST_PSI,

@@ -7,7 +7,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ScenarioError
-from ..model.guidance import LAW_CARROT
 from ..model.params import ModelParams
 from .layout import (
     C_BIAS,
@@ -18,10 +17,17 @@ from .layout import (
     C_GOAL_N,
     C_GOAL_R,
     C_HSIG0,
+    C_KWIND_E,
+    C_KWIND_N,
+    C_L1_DAMPING,
+    C_L1_PERIOD,
+    C_L1_XTRACK_I,
     C_LOITER_R,
     C_NOISE,
     C_QV,
     C_QW,
+    C_QWIND,
+    C_ROLL_LIMIT,
     C_SIG0,
     C_START_E,
     C_START_N,
@@ -30,6 +36,7 @@ from .layout import (
     C_V,
     C_WIND_E,
     C_WIND_N,
+    I_CLIMB_PT,
     I_END,
     I_FIX_INTERVAL,
     I_LAW,
@@ -45,12 +52,17 @@ MAX_TOWERS = 10_000
 
 @dataclass(frozen=True, eq=False)
 class FlightModel:
-    """Everything a flight needs: the model numbers, the drift, the plan, the guidance law id."""
+    """Everything a flight needs: the model numbers, the drift, the plan, the guidance law id.
+
+    The guidance law, its L1 parameters and the known wind are the params'
+    (``guidance_law`` None); `guidance_law` overrides the law.  The drift's
+    wind is on top of the known wind, for the truth only.
+    """
 
     params: ModelParams
     plan: FlightPlan
     drift: Drift = Drift()
-    guidance_law: int = LAW_CARROT  # a mavplan.model.guidance LAW_* id
+    guidance_law: int | None = None  # a mavplan.model.guidance LAW_* id; None: params.guidance_law
 
     def __post_init__(self) -> None:
         if self.params.n_towers > MAX_TOWERS:
@@ -76,6 +88,13 @@ class FlightModel:
         cfg[C_NOISE] = d.noise_scale
         cfg[C_LOITER_R] = self.plan.loiter_radius_m
         cfg[C_START_E], cfg[C_START_N], cfg[C_START_PSI] = (float(x) for x in p.start)
+        cfg[C_KWIND_E] = p.wind_e_mps
+        cfg[C_KWIND_N] = p.wind_n_mps
+        cfg[C_QWIND] = p.wind_psd_m2_per_s
+        cfg[C_L1_PERIOD] = p.navl1_period_s
+        cfg[C_L1_DAMPING] = p.navl1_damping
+        cfg[C_L1_XTRACK_I] = p.navl1_xtrack_i
+        cfg[C_ROLL_LIMIT] = p.roll_limit_rad
         return cfg
 
     def icfg(self, max_steps: int | None = None) -> np.ndarray:
@@ -83,7 +102,8 @@ class FlightModel:
         icfg[I_END] = self.plan.end_kind
         icfg[I_MAX_STEPS] = self.params.max_steps if max_steps is None else max_steps
         icfg[I_FIX_INTERVAL] = self.params.fix_interval_steps
-        icfg[I_LAW] = self.guidance_law
+        icfg[I_LAW] = self.params.guidance_law if self.guidance_law is None else self.guidance_law
+        icfg[I_CLIMB_PT] = self.plan.climb_pt
         return icfg
 
     def kernel_args(self) -> tuple:

@@ -3,7 +3,10 @@
 Per step the distance flown is ``v dt + sqrt(q_v dt) N(0,1)`` and the
 heading turns by ``(u + bias) dt + sqrt(q_w dt) N(0,1)`` (speed error and
 gyro error, white, with the spectral densities ``q_v`` and ``q_w`` of the
-scenario); a steady wind moves the truth by ``wind dt``.  The true start is
+scenario); the wind moves the truth by ``wind dt``: the scenario's known
+wind (``wind:``, which the vehicle's EKF and guidance also use) plus the
+drift's unknown wind (``mavplan verify --wind-mps/--wind-deg``, which they
+do not).  The true start is
 ``S`` plus a draw from ``P0``; the vehicle believes it starts exactly at
 ``S``.  `Drift` holds what the planner does not know (gyro bias, wind) and a
 switch that scales all noise (0: noise off).
@@ -22,6 +25,8 @@ from .layout import (
     C_BIAS,
     C_DT,
     C_HSIG0,
+    C_KWIND_E,
+    C_KWIND_N,
     C_NOISE,
     C_QV,
     C_QW,
@@ -41,6 +46,8 @@ _JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
 @dataclass(frozen=True)
 class Drift:
     """Drift the planner does not know about (zero by default), and a noise switch.
+
+    Its wind is an UNKNOWN wind, on top of the scenario's known ``wind:``.
 
     gyro_bias_rad_s  added to the true turn rate [rad/s]
     wind_e_mps, wind_n_mps  steady wind velocity (where the air goes) [m/s]
@@ -98,6 +105,6 @@ def truth_move(e, n, psi, u, t_next, key, n_towers, cfg):
     dist = cfg[C_V] * dt + scale * math.sqrt(cfg[C_QV] * dt) * normal_draw(key, draw_counter(t_next, n_towers, 0))
     dpsi = (u + cfg[C_BIAS]) * dt + scale * math.sqrt(cfg[C_QW] * dt) * normal_draw(
         key, draw_counter(t_next, n_towers, 1))
-    e2 = e + dist * math.cos(psi) + cfg[C_WIND_E] * dt
-    n2 = n + dist * math.sin(psi) + cfg[C_WIND_N] * dt
+    e2 = e + dist * math.cos(psi) + (cfg[C_KWIND_E] + cfg[C_WIND_E]) * dt
+    n2 = n + dist * math.sin(psi) + (cfg[C_KWIND_N] + cfg[C_WIND_N]) * dt
     return e2, n2, wrap_pi_scalar(psi + dpsi)
