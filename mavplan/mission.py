@@ -42,9 +42,10 @@ waypoint), and param4 (yaw) is NaN, MAVLink's "keep the current yaw
 behaviour", as QGroundControl writes PX4 missions; ArduPilot gets 0.
 
 The takeoff item carries a position on both autopilots: the climb-out
-point, on the start heading at the distance a climb at the takeoff pitch
-needs to reach takeoff altitude (``alt / tan(pitch)``, pitch at least 5
-degrees, at least ``min_turn_radius_m``).  PX4 fixed-wing climbs out on the
+point, on the start heading at the distance a climb at the airframe's
+climb angle (``vehicle.climb_angle_deg``, else the takeoff pitch) needs to
+reach takeoff altitude (``alt / tan(angle)``, angle at least 5 degrees, at
+least ``min_turn_radius_m``).  PX4 fixed-wing climbs out on the
 course from the launch point towards that position; ArduPlane ignores the
 position (it climbs out on its current heading), and ground stations draw
 the item in the right place instead of at 0, 0.
@@ -199,11 +200,32 @@ def flown_speed_mps(scenario: Scenario, commanded_mps: float | None) -> float:
     return planned if abs(tas - planned) <= 1e-6 * planned else tas
 
 
+def params_for_mission(params, scenario: Scenario, items):
+    """`params` (a `mavplan.model.params.ModelParams`) with the true airspeed the vehicle flies on
+    `items`: `flown_speed_mps` of its speed item, and the turn rate limit of ``min_turn_radius_m``
+    at that speed.  The same `params` when the mission flies the planned speed (mavplan's own)."""
+    import dataclasses
+
+    from .mission_path import flown_path
+
+    speed = flown_speed_mps(scenario, flown_path(items).speed_mps)
+    if speed == params.speed_mps:
+        return params
+    return dataclasses.replace(params, speed_mps=speed, max_turn_rate_rad_s=speed / scenario.vehicle.min_turn_radius_m)
+
+
 def climb_out_point_en(scenario: Scenario) -> tuple[float, float]:
-    """Where the takeoff item sits: on the start heading, where the climb ends."""
+    """Where the takeoff item sits: on the start heading, where the climb ends.
+
+    The climb's flight-path angle is ``vehicle.climb_angle_deg`` (what the
+    airframe climbs at; ArduPlane climbs out at full throttle, steeper than
+    the takeoff item's minimum pitch), else ``mission.takeoff_pitch_deg``;
+    at least `MIN_CLIMB_PITCH_DEG`.
+    """
     opts = scenario.mission
     alt = opts.takeoff_altitude_m if opts.takeoff_altitude_m is not None else scenario.vehicle.altitude_m
-    pitch_rad = math.radians(max(opts.takeoff_pitch_deg, MIN_CLIMB_PITCH_DEG))
+    angle = scenario.vehicle.climb_angle_deg
+    pitch_rad = math.radians(max(opts.takeoff_pitch_deg if angle is None else angle, MIN_CLIMB_PITCH_DEG))
     distance_m = max(alt / math.tan(pitch_rad), scenario.vehicle.min_turn_radius_m)
     heading_rad = math.radians(scenario.start_heading_deg)  # compass: 0 = north, clockwise
     return (

@@ -39,6 +39,7 @@ class Vehicle:
     min_turn_radius_m: float
     altitude_m: float = 120.0
     eas2tas: float | None = None  # TAS / EAS of the airspeed command; None: standard atmosphere (mavplan.atmosphere)
+    climb_angle_deg: float | None = None  # climb-out flight-path angle; None: mission.takeoff_pitch_deg
 
     @property
     def max_turn_rate_rad_s(self) -> float:
@@ -243,6 +244,7 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
         min_turn_radius_m=v.number("min_turn_radius_m", gt=0.0, le=100_000.0),
         altitude_m=v.number("altitude_m", default=120.0, gt=0.0, le=20_000.0),
         eas2tas=v.number("eas2tas", default=None, ge=0.5, le=3.0),
+        climb_angle_deg=v.number("climb_angle_deg", default=None, ge=1.0, le=60.0),
     )
     v.finish()
 

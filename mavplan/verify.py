@@ -44,6 +44,7 @@ import numpy as np
 
 from . import sim as V
 from .errors import UsageError, VerificationError
+from .mission import params_for_mission
 from .mission_item import MissionItem
 from .model.params import ModelParams
 from .model.rollout import rollout_trajectory
@@ -74,6 +75,7 @@ class VerifySpec:
 def spec_from_mission(scenario, items: Sequence[MissionItem], drift=None) -> VerifySpec:
     """The spec for flying `items` (a mission) in `scenario`'s world, with optional `drift`."""
     params = ModelParams.from_scenario(scenario, coverage_margin_m=0.0)  # the world: towers reach their full range
+    params = params_for_mission(params, scenario, items)  # the true airspeed of the mission's speed item
     plan = flight_plan_from_items(items, scenario)
     ge, gn = plan.goal_en
     miss = math.hypot(ge - scenario.goal_east_m, gn - scenario.goal_north_m)

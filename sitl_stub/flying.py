@@ -43,6 +43,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from mavplan.errors import ScenarioError
+from mavplan.mission import params_for_mission
 from mavplan.mission_item import MissionItem, deg_to_e7
 from mavplan.model.params import ModelParams
 from mavplan.sim import (
@@ -282,7 +283,8 @@ class FlyingVehicle:
         except (ScenarioError, ValueError) as exc:
             self._pending.append(("text", (M.MAV_SEVERITY_WARNING, f"No mission to fly: {exc}"[:50])))
             return
-        model = FlightModel(self.params, plan, self.options.drift)
+        # the true airspeed of the mission's speed item (the planned speed for mavplan's own missions)
+        model = FlightModel(params_for_mission(self.params, self.scenario, self.mission), plan, self.options.drift)
         self.flight = SimulatedFlight(model, flight_key(self.options.seed, self.launches))
         self.launches += 1
         self.reached = []

@@ -60,12 +60,14 @@ from .messages import (
     MISSION_STATE_COMPLETE,
     CommandAck,
     CommandLong,
+    EkfStatusReport,
     GlobalPositionInt,
     Heartbeat,
     LinkMessage,
     MissionCurrent,
     MissionItemReached,
     NamedValueFloat,
+    SimState,
     StatusText,
     command_name,
     command_result_name,
@@ -74,6 +76,8 @@ from .messages import (
 PLANE_MODE_AUTO = 10  # ArduPlane's custom mode number of AUTO
 MAX_STATUS_TEXTS = 100
 MAX_REACHED = 100_000
+MAX_TRACK = 1_000_000  # rows of each recorded track (a 10 h flight at 25 Hz)
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAV_CMD_NAV_WAYPOINT = 16
 MAV_CMD_NAV_LOITER_UNLIM = 17
 MAV_CMD_NAV_LOITER_TURNS = 18
@@ -98,13 +102,18 @@ class FlightPolicy:
 
     command_timeout_s: float = 1.0  # wait this long for a COMMAND_ACK before sending again
     command_retries: int = 3  # sends of one command without an answer
-    arm_ready_timeout_s: float = 60.0  # keep asking to ARM while the vehicle is not ready, this long
+    # keep asking to ARM while the vehicle is not ready, this long (wall clock: ArduPlane's pre-arm checks
+    # pass after ~50 s of its own time, which is 50 s on a real vehicle and at SITL speedup 1)
+    arm_ready_timeout_s: float = 120.0
     arm_retry_interval_s: float = 1.0
     mode_confirm_timeout_s: float = 5.0  # a HEARTBEAT must say AUTO within this after the ACK
     flight_timeout_s: float = 600.0  # from MISSION_START accepted to the end of the flight
     telemetry_grace_s: float = 1.0  # after the end, wait this long for the arrival values
     auto_mode: int = PLANE_MODE_AUTO
     default_acceptance_radius_m: float = 90.0  # ArduPlane's WP_RADIUS default, when the item has none
+    arrival_radius_m: float | None = None  # at the last item: this close counts as arrived (None: its own radius)
+    # (MAVLink message id, interval [us]) asked for with MAV_CMD_SET_MESSAGE_INTERVAL at the start, unacknowledged
+    message_intervals: tuple[tuple[int, float], ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("command_timeout_s", "arm_retry_interval_s", "mode_confirm_timeout_s", "flight_timeout_s",
@@ -116,6 +125,9 @@ class FlightPolicy:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be >= 0, got {value}")
+        if self.arrival_radius_m is not None and not (math.isfinite(self.arrival_radius_m)
+                                                      and self.arrival_radius_m > 0):
+            raise ValueError(f"arrival_radius_m must be > 0, got {self.arrival_radius_m}")
         if not 1 <= self.command_retries <= 100:
             raise ValueError(f"command_retries must be in 1..100, got {self.command_retries}")
 
@@ -142,6 +154,16 @@ class FlightStatus:
     lon_e7: int | None = None
     reached: list[int] = field(default_factory=list)
     texts: list[str] = field(default_factory=list)
+    true_lat_e7: int | None = None  # SIMSTATE (a simulator's truth), if sent
+    true_lon_e7: int | None = None
+    auto_time_s: float = math.nan  # time_boot_s when the vehicle first said armed and in AUTO (its launch)
+    end_time_s: float = math.nan  # time_boot_s when the flight was over
+    ekf_flags: int = 0  # EKF_STATUS_REPORT (ArduPilot), the last one
+    ekf_pos_horiz_variance: float = math.nan
+    max_ekf_pos_horiz_variance: float = 0.0
+    # from the launch on: (time_boot_s, lat_e7, lon_e7) of each GLOBAL_POSITION_INT (estimate) and SIMSTATE (truth)
+    est_track: list[tuple[float, int, int]] = field(default_factory=list)
+    true_track: list[tuple[float, int, int]] = field(default_factory=list)
     complete: bool = False  # the vehicle said the mission is complete
     reached_last: bool = False  # the vehicle reached the last item
     arm_attempts: int = 0
@@ -222,7 +244,10 @@ class Flight:
     # -- the driver's three calls -----------------------------------------------------------------
     def start(self, now_s: float) -> list[LinkMessage]:
         self._arm_ready_deadline_s = now_s + self.policy.arm_ready_timeout_s
-        return self._command(MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), now_s)
+        streams: list[LinkMessage] = [CommandLong(MAV_CMD_SET_MESSAGE_INTERVAL, (float(mid), float(us), 0.0, 0.0, 0.0,
+                                                                                 0.0, 0.0), 0)
+                                      for mid, us in self.policy.message_intervals]
+        return streams + self._command(MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), now_s)
 
     def on_message(self, msg: LinkMessage, now_s: float) -> list[LinkMessage]:
         if self.done:
@@ -328,6 +353,8 @@ class Flight:
                 s.armed = msg.armed
                 s.mode = int(msg.custom_mode)
                 self._was_armed = self._was_armed or (s.armed and self.phase in (PHASE_FOLLOW, PHASE_ENDING))
+                if s.armed and s.mode == self.policy.auto_mode and not math.isfinite(s.auto_time_s):
+                    s.auto_time_s = s.time_boot_s
         elif isinstance(msg, MissionCurrent):
             s.current_seq = msg.seq
             s.total_items = msg.total or s.total_items
@@ -345,6 +372,16 @@ class Flight:
         elif isinstance(msg, GlobalPositionInt):
             s.time_boot_s = msg.time_boot_ms / 1000.0
             s.lat_e7, s.lon_e7 = msg.lat_e7, msg.lon_e7
+            if self._recording() and len(s.est_track) < MAX_TRACK:
+                s.est_track.append((s.time_boot_s, msg.lat_e7, msg.lon_e7))
+        elif isinstance(msg, SimState):
+            s.true_lat_e7, s.true_lon_e7 = msg.lat_e7, msg.lon_e7
+            if self._recording() and len(s.true_track) < MAX_TRACK:
+                s.true_track.append((s.time_boot_s, msg.lat_e7, msg.lon_e7))
+        elif isinstance(msg, EkfStatusReport):
+            s.ekf_flags = msg.flags
+            s.ekf_pos_horiz_variance = msg.pos_horiz_variance
+            s.max_ekf_pos_horiz_variance = max(s.max_ekf_pos_horiz_variance, msg.pos_horiz_variance)
         elif isinstance(msg, NamedValueFloat):
             attr = _NAMED_VALUES.get(msg.name)
             if attr is not None:
@@ -354,6 +391,9 @@ class Flight:
                 elif attr == "true_error_m":
                     s.max_true_error_m = max(s.max_true_error_m, msg.value)
             s.time_boot_s = msg.time_boot_ms / 1000.0
+
+    def _recording(self) -> bool:
+        return math.isfinite(self.status.auto_time_s) and self.phase not in (PHASE_ENDING, PHASE_DONE)
 
     def _at_last_item(self) -> bool:
         s = self.status
@@ -365,8 +405,10 @@ class Flight:
             return False
         if s.current_seq != item.seq or (s.total_items and item.seq != last):
             return False
-        return distance_m(s.lat_e7, s.lon_e7, item.x, item.y) <= acceptance_radius_m(
-            item, self.policy.default_acceptance_radius_m)
+        radius = self.policy.arrival_radius_m
+        if radius is None:
+            radius = acceptance_radius_m(item, self.policy.default_acceptance_radius_m)
+        return distance_m(s.lat_e7, s.lon_e7, item.x, item.y) <= radius
 
     def _check_end(self, now_s: float) -> None:
         s = self.status
@@ -380,6 +422,7 @@ class Flight:
             self.ended_by = "disarmed"
         else:
             return
+        s.end_time_s = s.time_boot_s
         self.phase = PHASE_ENDING
         if s.arrival_known:
             self._finish()

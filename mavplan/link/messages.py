@@ -186,6 +186,29 @@ class GlobalPositionInt:
     lon_e7: int = 0
 
 
+@dataclass(frozen=True)
+class SimState:
+    """ArduPilot SITL's SIMSTATE: the simulated aircraft's TRUE position (degE7), not the estimate."""
+
+    lat_e7: int
+    lon_e7: int
+
+
+@dataclass(frozen=True)
+class EkfStatusReport:
+    """ArduPilot's EKF_STATUS_REPORT: its health flags and normalised variances (1 = its own limit)."""
+
+    flags: int
+    velocity_variance: float
+    pos_horiz_variance: float
+    pos_vert_variance: float
+
+
 LinkMessage = (Heartbeat | MissionCount | MissionRequest | MissionItemInt | MissionAck | MissionRequestList
                | MissionClearAll | CommandLong | CommandAck | MissionCurrent | MissionItemReached | StatusText
-               | NamedValueFloat | GlobalPositionInt)
+               | NamedValueFloat | GlobalPositionInt | SimState | EkfStatusReport)
+
+MAVLINK_MSG_ID_GLOBAL_POSITION_INT = 33
+MAVLINK_MSG_ID_SIMSTATE = 164
+MAVLINK_MSG_ID_EKF_STATUS_REPORT = 193
+MAV_CMD_SET_MESSAGE_INTERVAL = 511

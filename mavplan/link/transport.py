@@ -36,6 +36,7 @@ from ..mission_item import MissionItem
 from .messages import (
     CommandAck,
     CommandLong,
+    EkfStatusReport,
     GlobalPositionInt,
     Heartbeat,
     LinkMessage,
@@ -48,6 +49,7 @@ from .messages import (
     MissionRequest,
     MissionRequestList,
     NamedValueFloat,
+    SimState,
     StatusText,
 )
 
@@ -128,6 +130,11 @@ def decode(m) -> LinkMessage | None:
         return NamedValueFloat(_text(m.name), float(m.value), int(m.time_boot_ms))
     if kind == "GLOBAL_POSITION_INT":
         return GlobalPositionInt(int(m.time_boot_ms), int(m.lat), int(m.lon))
+    if kind == "SIMSTATE":
+        return SimState(int(m.lat), int(m.lng))
+    if kind == "EKF_STATUS_REPORT":
+        return EkfStatusReport(int(m.flags), float(m.velocity_variance), float(m.pos_horiz_variance),
+                               float(m.pos_vert_variance))
     if kind == "MISSION_CURRENT":
         return MissionCurrent(int(m.seq), int(getattr(m, "total", 0) or 0), int(getattr(m, "mission_state", 0) or 0))
     if kind == "MISSION_ITEM_REACHED":
