@@ -11,6 +11,7 @@ compile time (cold numba cache, in a fresh process) and the warm start.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import subprocess
@@ -84,6 +85,16 @@ def bench_params(n_towers: int, seed: int = 0) -> ModelParams:
     )
 
 
+def with_law_and_wind(params: ModelParams, law: str, wind_mps: float) -> ModelParams:
+    """`params` with the guidance law `law` and a known wind of `wind_mps` from 250 deg (noise 0.2 m/sqrt(s))."""
+    from mavplan.model.guidance import guidance_law_id
+    from mavplan.model.wind import wind_vector_en
+
+    we, wn = wind_vector_en(wind_mps, 250.0)
+    return dataclasses.replace(params, guidance_law=guidance_law_id(law), wind_e_mps=we, wind_n_mps=wn,
+                               wind_psd_m2_per_s=0.04 if wind_mps > 0 else 0.0)
+
+
 def bench_waypoints(params: ModelParams, particles: int, k: int = 6, seed: int = 1) -> np.ndarray:
     """PSO-like candidates: waypoints scattered around the straight line S -> G."""
     rng = np.random.default_rng(seed)
@@ -121,6 +132,8 @@ def main(argv=None) -> int:
     ap.add_argument("--particles", type=int, default=256)
     ap.add_argument("--towers", default="2,40,400", help="comma-separated tower counts")
     ap.add_argument("--no-compile", action="store_true", help="skip the cold-compile measurement")
+    ap.add_argument("--law", choices=("carrot", "l1"), default="carrot", help="guidance law (default carrot)")
+    ap.add_argument("--wind-mps", type=float, default=0.0, help="known wind from 250 deg [m/s] (default calm)")
     args = ap.parse_args(argv)
 
     if not args.no_compile:
@@ -135,7 +148,7 @@ def main(argv=None) -> int:
     print(f"{'towers':>6} {'mean steps':>10} {'reference':>12} {'1 thread':>12} {'1t per CPU-s':>13} "
           f"{'2 threads':>12} {'x ref':>8} {'2t/1t':>6}")
     for n_towers in (int(x) for x in args.towers.split(",")):
-        params = bench_params(n_towers)
+        params = with_law_and_wind(bench_params(n_towers), args.law, args.wind_mps)
         w = bench_waypoints(params, args.particles)
         rollout_batch(params, w[:2])  # compiled already; warm the thread pool
         steps = rollout_batch(params, w).steps.sum()

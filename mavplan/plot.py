@@ -607,6 +607,7 @@ def draw_map(ax, scenario, waypoints_en: np.ndarray, trajectory) -> dict:
     ax.set_title("Route (local east/north about the origin)", fontsize=10, pad=14)
     ax.grid(True, linewidth=0.4, alpha=0.5)
     _scale_bar(ax, span_m * km)
+    _wind_arrow(ax, scenario)
     return {"ellipse_scale": scale, "ellipse_interval_s": interval_s, "ellipses": len(rows)}
 
 
@@ -619,6 +620,20 @@ def _rgba(colour: str, alpha: float) -> tuple[float, float, float, float]:
 def _minutes(seconds: float) -> str:
     minutes = seconds / 60.0
     return f"{minutes:g} min"
+
+
+def _wind_arrow(ax, scenario) -> None:
+    """The known wind (scenario ``wind:``) as an arrow where the air goes, labelled speed and from-direction."""
+    wind = scenario.wind
+    if wind.speed_mps <= 0.0:
+        return
+    we, wn = wind.east_mps / wind.speed_mps, wind.north_mps / wind.speed_mps
+    x, y = 0.92, 0.12  # axes fraction, lower right
+    ax.annotate("", xy=(x + 0.04 * we, y + 0.04 * wn), xytext=(x - 0.04 * we, y - 0.04 * wn),
+                xycoords="axes fraction", arrowprops={"arrowstyle": "-|>", "color": "tab:blue", "lw": 1.8},
+                zorder=9, gid="wind-arrow")
+    ax.annotate(f"wind {wind.speed_mps:g} m/s from {wind.from_deg:03.0f}\N{DEGREE SIGN}", (x, y - 0.07),
+                xycoords="axes fraction", ha="center", va="top", fontsize=8, color="tab:blue", zorder=9)
 
 
 def _scale_bar(ax, span_km: float) -> None:

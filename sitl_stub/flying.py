@@ -190,16 +190,18 @@ class FlyingVehicle:
             e, n, psi = (float(v) for v in flight.estimate)
             u = flight.u if flight.phase != PHASE_LANDED else 0.0
             speed = self.params.speed_mps if flight.phase != PHASE_LANDED else 0.0
+            wind_e, wind_n = (self.params.wind_e_mps, self.params.wind_n_mps) if speed else (0.0, 0.0)
             alt_rel = self.cruise_alt_m if flight.phase != PHASE_LANDED else 0.0
         else:
             e, n = self.scenario.start_east_m, self.scenario.start_north_m
             psi = float(self.params.start[2])
-            u = speed = alt_rel = 0.0
+            u = speed = alt_rel = wind_e = wind_n = 0.0
         lat, lon = self.scenario.origin.latlon_from_en(e, n)
         heading_deg = (90.0 - math.degrees(psi)) % 360.0
         out.append(mav.global_position_int_encode(
             t_ms, deg_to_e7(float(lat)), deg_to_e7(float(lon)), int(round((self.home_alt_m + alt_rel) * 1000)),
-            int(round(alt_rel * 1000)), int(round(speed * math.sin(psi) * 100)), int(round(speed * math.cos(psi) * 100)),
+            int(round(alt_rel * 1000)), int(round((speed * math.sin(psi) + wind_n) * 100)),
+            int(round((speed * math.cos(psi) + wind_e) * 100)),
             0, int(round(heading_deg * 100)) % 36000))
         yaw = math.radians(heading_deg)
         yaw = yaw - 2 * math.pi if yaw > math.pi else yaw

@@ -69,6 +69,14 @@ def test_switch_cascades_and_stops_at_the_last_segment():
     assert seg == 0
 
 
+def _carrot(e, n, psi, path_e, path_n, seg_len, radii, seg):
+    """`path_turn_rate` with the carrot law, calm air, no climb-out: ``(u, seg)``."""
+    u, seg, xi, nu = path_turn_rate(LAW_CARROT, e, n, psi, 0.0, 0.0, path_e, path_n, seg_len, radii, seg, -1,
+                                    CARROT, GAIN, UMAX, 20.0, 1.0, np.zeros(4), 0.0, 0.0)
+    assert xi == nu == 0.0  # the carrot law passes the L1 state through
+    return u, seg
+
+
 def test_each_point_switches_at_its_own_acceptance_radius():
     """The vehicle's mission items carry one radius each (param2); the planner's are all switch_radius_m."""
     pts = np.array([(0, 0), (500, 0), (500, 800), (2000, 800)], dtype=float)
@@ -76,7 +84,7 @@ def test_each_point_switches_at_its_own_acceptance_radius():
     radii = np.array([0.0, 30.0, 300.0, 150.0])
 
     def steer_at(e, n, seg=0):
-        return path_turn_rate(LAW_CARROT, e, n, 0.0, path_e, path_n, seg_len, radii, seg, CARROT, GAIN, UMAX)
+        return _carrot(e, n, 0.0, path_e, path_n, seg_len, radii, seg)
 
     assert steer_at(460.0, 0.0)[1] == 0  # 40 m from W1: outside its 30 m radius
     assert steer_at(475.0, 0.0)[1] == 1  # inside it
@@ -85,7 +93,7 @@ def test_each_point_switches_at_its_own_acceptance_radius():
     uniform = accept_radii(4, SWITCH, 150.0)
     assert uniform.tolist() == [0.0, SWITCH, SWITCH, 150.0]
     for e, n, psi, seg in [(440.0, 0.0, 0.1, 0), (460.0, 3.0, -0.2, 0), (520.0, 700.0, 1.5, 1)]:
-        assert path_turn_rate(LAW_CARROT, e, n, psi, path_e, path_n, seg_len, uniform, seg, CARROT, GAIN, UMAX) == \
+        assert _carrot(e, n, psi, path_e, path_n, seg_len, uniform, seg) == \
             carrot_turn_rate(e, n, psi, path_e, path_n, seg_len, seg, CARROT, SWITCH, GAIN, UMAX)
 
 

@@ -201,8 +201,8 @@ def test_batch_rows_are_independent_of_batch_composition():
 
 
 def test_zero_length_segments_are_skipped():
-    """Repeating a waypoint (or putting one on S or G) does not change the flight."""
-    params = case_params("two-towers")
+    """Repeating a waypoint (or putting one on S or G) does not change the flight (airborne start: no climb-out)."""
+    params = dataclasses.replace(case_params("two-towers"), climb_out=np.zeros(0))
     w = np.array([[3000.0, 2500.0], [6000.0, 500.0]])
     base = rollout_trajectory(params, w)
     for repeated in (

@@ -344,3 +344,21 @@ def test_model_params_refuse_a_wind_at_the_airspeed():
         dataclasses.replace(p, wind_e_mps=20.0)
     with pytest.raises(ScenarioError, match="guidance_law"):
         dataclasses.replace(p, guidance_law=7)
+
+
+def test_plot_draws_the_known_wind():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from mavplan import plot
+
+    for wind, arrows in (({"speed_mps": 5, "from_deg": 250}, 1), ({}, 0)):
+        sc = scenario_from_dict(_base(wind=wind))
+        fig, ax = plt.subplots()
+        plot.draw_map(ax, sc, np.zeros((0, 2)), plot.straight_line_trajectory(sc))
+        found = [a for a in ax.texts if a.get_gid() == "wind-arrow"]
+        assert len(found) == arrows
+        assert any("wind 5 m/s from 250" in a.get_text() for a in ax.texts) == bool(arrows)
+        plt.close(fig)

@@ -125,13 +125,16 @@ def test_compiled_fix_update_equals_filterpy_joint_update():
         np.testing.assert_allclose(V.cov_from_sym(np.array(out[3:])), ekf.P, rtol=1e-9, atol=1e-9 * np.abs(P).max())
 
 
-def test_flight_plan_from_items_points_and_ends(scenario):
+def test_flight_plan_from_items_points_and_ends():
+    scenario = fixed_plan_scenario(takeoff=True)
     items = mission_items(scenario, PLAN_WAYPOINTS)
     plan = V.flight_plan_from_items(items, scenario)
     assert plan.takeoff_seq == 1  # the default mission has a takeoff at seq 1
-    assert list(plan.item_seq) == [-1, 2, 3, 4, 5, 6, 7, 8]
+    assert list(plan.item_seq) == [-1, 1, 2, 3, 4, 5, 6, 7, 8]  # its position is the climb-out point
+    assert plan.climb_pt == 1 and plan.accept_m[1] == 0.0  # switched past at its finish line
+    np.testing.assert_allclose(plan.waypoints_en, PLAN_WAYPOINTS, atol=0.02)
     assert plan.end_kind == V.END_LOITER and plan.loiter_radius_m == 120.0
-    assert plan.accept_m[1] == scenario.guidance.switch_radius_m
+    assert plan.accept_m[2] == scenario.guidance.switch_radius_m
     assert plan.accept_m[-1] == 120.0  # on the loiter circle (inside the 150 m goal ball)
     np.testing.assert_allclose(plan.goal_en, (scenario.goal_east_m, scenario.goal_north_m), atol=0.02)
     for end, kind, radius in (("waypoint", V.END_WAYPOINT, scenario.goal_radius_m),
@@ -141,8 +144,11 @@ def test_flight_plan_from_items_points_and_ends(scenario):
         assert p.end_kind == kind and p.accept_m[-1] == pytest.approx(radius)
     px4 = dataclasses.replace(scenario, mission=dataclasses.replace(scenario.mission, autopilot="px4"))
     p = V.flight_plan_from_items(mission_items(px4, PLAN_WAYPOINTS), px4)
-    assert p.takeoff_seq == 0 and list(p.item_seq) == [-1, *range(1, 8)]  # no home item: seq 0 is the takeoff
+    assert p.takeoff_seq == 0 and list(p.item_seq) == [-1, *range(0, 8)]  # no home item: seq 0 is the takeoff
     np.testing.assert_allclose(p.path_e, plan.path_e) and np.testing.assert_allclose(p.path_n, plan.path_n)
+    airborne = fixed_plan_scenario(takeoff=False)
+    p = V.flight_plan_from_items(mission_items(airborne, PLAN_WAYPOINTS), airborne)
+    assert p.takeoff_seq == -1 and p.climb_pt == -1 and list(p.item_seq) == [-1, *range(1, 8)]
     with pytest.raises(ScenarioError, match="no navigation item"):
         V.flight_plan_from_items([items[0], MissionItem(seq=1, frame=3, command=22)], scenario)
 

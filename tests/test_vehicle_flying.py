@@ -8,7 +8,7 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 from mavplan.mission import mission_items
 from sitl_stub.flying import FORCE_DISARM_MAGIC, PLANE_MODE_AUTO, FlightOptions, FlyingVehicle
 
-from fixed_plan import PLAN_WAYPOINTS  # tests/fixed_plan.py
+from fixed_plan import PLAN_WAYPOINTS, fixed_plan_scenario  # tests/fixed_plan.py
 
 
 class _Buf:
@@ -36,7 +36,8 @@ def _telemetry(vehicle, now_s=1e6):
             for m in vehicle.telemetry(MAV, now_s)}
 
 
-def test_commands_and_modes(scenario):
+def test_commands_and_modes():
+    scenario = fixed_plan_scenario(takeoff=True)
     v = FlyingVehicle(scenario, FlightOptions(speedup=100.0))
     hb = v.heartbeat_fields()
     assert hb[0] == M.MAV_TYPE_FIXED_WING and not hb[2] & M.MAV_MODE_FLAG_SAFETY_ARMED and hb[3] == 0
@@ -48,13 +49,14 @@ def test_commands_and_modes(scenario):
     assert _cmd(v, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == M.MAV_RESULT_ACCEPTED
     assert v.flight is None  # armed in MANUAL: still on the ground
     assert _cmd(v, M.MAV_CMD_DO_SET_MODE, 1.0, float(PLANE_MODE_AUTO)) == M.MAV_RESULT_ACCEPTED
-    assert v.flight is not None and v.reached == [1]  # launched; the takeoff item counts at launch
+    assert v.flight is not None and v.reached == []  # launched; the takeoff item counts at the climb-out point
     hb = v.heartbeat_fields()
     assert hb[2] & M.MAV_MODE_FLAG_SAFETY_ARMED and hb[3] == PLANE_MODE_AUTO and hb[4] == M.MAV_STATE_ACTIVE
     assert _cmd(v, M.MAV_CMD_COMPONENT_ARM_DISARM, 0.0) == M.MAV_RESULT_DENIED  # not in flight
     for _ in range(50):
         v.tick(0.1)  # 10 s of flight per tick
     assert v.flight.t == 500
+    assert v.reached[0] == 1  # the climb-out leg is behind it
     t = _telemetry(v)
     assert {"GLOBAL_POSITION_INT", "ATTITUDE", "MISSION_CURRENT", "NAMED_VALUE_FLOAT:EST_SIG",
             "NAMED_VALUE_FLOAT:TRUE_ERR", "MISSION_ITEM_REACHED", "STATUSTEXT"} <= set(t)

@@ -10,15 +10,21 @@ every row ``t``:
    ``fix_interval_steps`` rows old gives a range-bearing EKF update
    (Joseph form), in tower order.  ``fixes[t]`` counts them.
 2. ``sigma(t) = sqrt(lambda_max(P[0:2, 0:2]))`` is read.
-3. *Guidance* (rabbit-carrot) at the state at ``t``: switch segments, place
-   the carrot, ``u = clip(gain * wrap(psi_d - psi), +-u_max)``.
+3. *Guidance* (`guidance.path_turn_rate`, rabbit-carrot or ArduPlane's L1
+   by ``params.guidance_law``) at the state at ``t`` and the known wind:
+   switch segments, steer the ground track, ``|u| <= u_max``.
    ``segment[t]`` is the active segment after the switch test.
 4. *Arrival*: if ``|p - G| <= goal_radius_m`` the rollout ends here, this
    row included (``t_f = t``).  Otherwise it ends without arrival after row
    ``max_steps``.
-5. *Step* ``t -> t+1``: ``P <- F P F^T + Q`` with F, Q at the state at t;
-   forward Euler ``e += v dt cos psi``, ``n += v dt sin psi``,
+5. *Step* ``t -> t+1``: ``P <- F P F^T + Q`` with F, Q at the state at t
+   (plus ``q_wind dt`` on the position); forward Euler
+   ``e += (v cos psi + w_e) dt``, ``n += (v sin psi + w_n) dt``,
    ``psi <- wrap(psi + u dt)`` (psi is kept in (-pi, pi]).
+
+The path is S, [T], W1..WK, G: with a climb-out point T (``params.climb_out``,
+``mission.takeoff``) the rollout flies the fixed leg S -> T first
+(`guidance.planner_path`).
 
 A path is feasible when it arrives and ``max sigma(0..t_f) <= sigma_bound_m``.
 Per-tower fix thinning: a tower that gave a fix at row ``t`` gives the next
@@ -31,8 +37,12 @@ Kernel layout
                    ``params.tower_grid`` is built once per params on first use.
 ``angles.py``      `wrap_pi_scalar` for compiled code.
 ``guidance.py``    `path_turn_rate` (scalar, numba): segment switching and the
-                   steering law picked by its id (rabbit-carrot today); the
+                   steering law picked by its id (LAW_CARROT, LAW_L1); the
                    simulated vehicle (`mavplan.sim`) calls it on its estimate.
+                   `planner_path` (S, [T], W1..WK, G arrays for the rollout).
+``l1_guidance.py`` ArduPlane's L1 law (`l1_law`, inlined by guidance.py) and
+                   its waypoint switching, as kernels.
+``wind.py``        ground speed in a known wind, least straight-leg times.
                    `circle_turn_rate` (loiter), `path_arrays` (S, W1..WK, G
                    polyline), `accept_radii` (acceptance radius per point).
 ``estimation.py``  scalar kernels on the 6 unique entries of the symmetric
@@ -56,8 +66,8 @@ All kernels are compiled with ``cache=True`` (first call in a fresh checkout
 compiles for a few seconds, later processes load the cache in well under a
 second) and ``fastmath=False`` so the compiled and the reference rollout agree
 to ~1e-12.  Numba keys each cache entry on the source file of the compiled
-function only: after editing ``guidance.py``, ``estimation.py``, ``angles.py``
-or ``towergrid.py``, delete ``mavplan/model/__pycache__/*.nbi`` so the
+function only: after editing ``guidance.py``, ``l1_guidance.py``,
+``estimation.py``, ``angles.py`` or ``towergrid.py``, delete ``mavplan/model/__pycache__/*.nbi`` so the
 kernels of ``rollout.py`` and ``covariance.py`` that inline them recompile.
 """
 

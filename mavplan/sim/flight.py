@@ -9,8 +9,10 @@ not see), at every step ``t``:
 2. statistics: true error, on-board sigma, 2-D position NEES;
 3. the autopilot at the *estimate* (`mavplan.sim.autopilot.guidance_command`:
    the model's guidance law, arrival, loiter, land);
-4. ``t -> t + 1``: predict at the estimate, the truth moves
-   (`mavplan.sim.truth.truth_move`).
+4. ``t -> t + 1``: predict at the estimate (airspeed along the heading plus
+   the scenario's known wind, ``q_wind dt`` on the position), the truth
+   moves (`mavplan.sim.truth.truth_move`: the known wind plus the drift's
+   unknown one).
 
 `fly_batch` (what ``mavplan verify`` runs) flies many flights over a
 ``prange``; `fly_record` flies one and records every step.  Both run the
