@@ -268,7 +268,7 @@ def test_min_steps_to_ball_is_the_exact_reachability_step():
         r = rng.uniform(10, 500)
         n = min_steps_to_ball(v, we, wn, dt, float(d[0]), float(d[1]), r)
 
-        def gap(k):
+        def gap(k, d=d, we=we, wn=wn, dt=dt, v=v, r=r):
             return math.hypot(d[0] - k * we * dt, d[1] - k * wn * dt) - k * v * dt - r
 
         assert gap(n) <= 1e-6 and (n == 0 or gap(n - 1) > -1e-6)
