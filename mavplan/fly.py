@@ -8,15 +8,33 @@ heartbeat by ``heartbeat_timeout_s``, each command by ``COMMAND_RETRIES``
 x ``COMMAND_TIMEOUT_S``, getting ready to arm by ``arm_ready_timeout_s``,
 the flight by ``timeout_s`` (wall clock).
 
+The mission is known before the flight: the items given (the file that
+was uploaded), or else the mission read back from the vehicle.  Its last
+item ends the flight on arrival (ArduPlane circles a final
+NAV_LOITER_UNLIM for ever and never says "complete"): MISSION_CURRENT at
+it and the vehicle's position within the scenario's goal radius (without a
+scenario: the item's own radius).  The items reached are checked against
+its navigation items (a DO_ item is never "reached").
+
 The vehicle's telemetry that is read (what the SITL stub and ArduPlane send):
 HEARTBEAT (armed, custom mode), MISSION_CURRENT (seq, total, mission state),
-MISSION_ITEM_REACHED, STATUSTEXT, and NAMED_VALUE_FLOAT ``EST_SIG``
+MISSION_ITEM_REACHED, STATUSTEXT, GLOBAL_POSITION_INT (the vehicle's own
+position estimate), EKF_STATUS_REPORT (ArduPilot's estimator variances),
+SIMSTATE (ArduPilot SITL's true position), and NAMED_VALUE_FLOAT ``EST_SIG``
 (on-board 1-sigma, m), ``TRUE_ERR`` (true position error, m) and
 ``GOAL_MISS`` (true distance to the goal on arrival, m), ``ARR_ERR`` (true
 error on arrival, m) and ``FLT_TIME`` (s since launch), where the vehicle is
 a simulator that knows its truth.  The flight is over when the mission is
 complete (MISSION_CURRENT COMPLETE or a STATUSTEXT "Mission complete"), the
 vehicle reached the last item, or it disarmed after it started.
+
+With a scenario, the flight is compared with the plan
+(`mavplan.flight_report.compare_with_plan`): flight time against the
+plan's, distance from the planned path, and the model's sigma recomputed
+along the flown track (the true one when the vehicle sends it, else its
+estimate) with the scenario's towers.  GLOBAL_POSITION_INT and SIMSTATE
+are asked for at 5 Hz and EKF_STATUS_REPORT at 1 Hz (SET_MESSAGE_INTERVAL;
+a vehicle that does not support it keeps its own rates).
 """
 
 from __future__ import annotations
@@ -29,6 +47,7 @@ from dataclasses import dataclass
 from .errors import UsageError, VerificationError
 from .link.client import LinkOptions, MissionClient
 from .link.flight import Flight, FlightPolicy, FlightStatus
+from .link.messages import MAVLINK_MSG_ID_EKF_STATUS_REPORT, MAVLINK_MSG_ID_GLOBAL_POSITION_INT, MAVLINK_MSG_ID_SIMSTATE
 from .link.transport import MavlinkTransport, check_connect_string
 from .mission_item import MissionItem
 
@@ -38,6 +57,8 @@ COMMAND_TIMEOUT_S = 1.0
 COMMAND_RETRIES = 3
 GCS_SYSTEM = 255
 GCS_COMPONENT = 190
+MESSAGE_INTERVALS = ((MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 200_000.0), (MAVLINK_MSG_ID_SIMSTATE, 200_000.0),
+                     (MAVLINK_MSG_ID_EKF_STATUS_REPORT, 1_000_000.0))
 
 
 @dataclass(frozen=True)
@@ -55,6 +76,10 @@ class FlightOutcome:
     flight_time_s: float
     wall_s: float
     texts: tuple[str, ...]
+    expected_reached: tuple[int, ...] = ()  # the navigation items after home, in order
+    ended_by: str = ""
+    max_ekf_pos_horiz_variance: float = math.nan  # ArduPilot's EKF_STATUS_REPORT (normalised, 1 = its limit)
+    plan: object | None = None  # a mavplan.flight_report.PlanComparison, with a scenario
 
     def as_dict(self) -> dict:
         def num(x):
@@ -64,32 +89,63 @@ class FlightOutcome:
                 "all_reached_in_order": self.all_reached_in_order, "final_true_error_m": num(self.final_true_error_m),
                 "goal_miss_m": num(self.goal_miss_m), "max_true_error_m": num(self.max_true_error_m),
                 "max_sigma_m": num(self.max_sigma_m), "flight_time_s": num(self.flight_time_s),
-                "wall_s": round(self.wall_s, 3), "texts": list(self.texts)}
+                "wall_s": round(self.wall_s, 3), "texts": list(self.texts), "ended_by": self.ended_by,
+                "expected_reached": list(self.expected_reached),
+                "max_ekf_pos_horiz_variance": num(self.max_ekf_pos_horiz_variance),
+                "plan": None if self.plan is None else self.plan.as_dict()}
 
 
-def reached_in_order(reached: list[int] | tuple[int, ...], total_items: int) -> bool:
-    """True when MISSION_ITEM_REACHED came for every item 1..total-1, each once, in order
-    (seq 0 is home; a mission flown by the stub has only navigation items after it)."""
-    return total_items > 1 and list(reached) == list(range(1, total_items))
+def navigation_seqs(items: list[MissionItem] | tuple[MissionItem, ...]) -> tuple[int, ...]:
+    """The seqs a vehicle must report reached, in order: the points of the flown path
+    (`mavplan.mission_path.flown_path`: the waypoints and the end; not home, the takeoff or DO_ items)."""
+    from .mission_path import flown_path
+
+    return tuple(int(q) for q in flown_path(items).seqs)
+
+
+def reached_in_order(reached: list[int] | tuple[int, ...], total_items: int,
+                     expected: tuple[int, ...] | None = None, arrived_at_last: bool = False) -> bool:
+    """True when MISSION_ITEM_REACHED came for every item of `expected`, each once, in order.
+
+    ``expected`` None: exactly every item 1..total-1 (seq 0 is home).  Otherwise the seqs reached
+    must rise strictly, stay inside the mission, and include every one of `expected`; others may
+    come between (ArduPlane 4.7 reports the DO_ item after its takeoff, not the takeoff; the SITL
+    stub reports the takeoff).  ``arrived_at_last``: the flight ended on arrival at the last item,
+    which a vehicle may not report (a final loiter is never "reached").
+    """
+    got = list(reached)
+    if expected is None:
+        return total_items > 1 and got == list(range(1, total_items))
+    want = list(expected)
+    if arrived_at_last and want and (not got or got[-1] != want[-1]):
+        want = want[:-1]
+    rising = all(b > a for a, b in zip(got, got[1:]))
+    inside = all(1 <= q <= max(expected, default=0) for q in got)
+    return bool(expected) and rising and inside and set(want) <= set(got)
 
 
 def fly_mission(connect: str, timeout_s: float = 600.0, heartbeat_timeout_s: float = 10.0,
                 target_system: int | None = None,
                 progress: Callable[[FlightStatus], None] | None = None,
-                arm_ready_timeout_s: float = 60.0, last_item: MissionItem | None = None) -> FlightOutcome:
+                arm_ready_timeout_s: float = 120.0, last_item: MissionItem | None = None,
+                items: list[MissionItem] | None = None, scenario=None) -> FlightOutcome:
     """Arm, AUTO, start, and follow the flight to the end of the mission.
 
-    ``arm_ready_timeout_s``: how long to keep asking to ARM while the vehicle
-    answers TEMPORARILY_REJECTED / FAILED (not ready yet).  ``last_item``: the
-    mission's last item, if known; then being at it (within its acceptance
-    radius) ends the flight too.
+    ``arm_ready_timeout_s``: how long (wall clock) to keep asking to ARM while
+    the vehicle answers TEMPORARILY_REJECTED / FAILED (not ready yet).
+    ``items``: the mission on the vehicle (None: read it back first).
+    ``last_item``: the item whose arrival ends the flight (None: the
+    mission's last).  ``scenario``: the plan's scenario: arrival within its
+    goal radius, and the flight compared with the plan (module docstring).
     """
     check_connect_string(connect)
     if not heartbeat_timeout_s > 0:
         raise UsageError(f"--heartbeat-timeout-s must be > 0, got {heartbeat_timeout_s}")
     try:
         policy = FlightPolicy(command_timeout_s=COMMAND_TIMEOUT_S, command_retries=COMMAND_RETRIES,
-                              arm_ready_timeout_s=arm_ready_timeout_s, flight_timeout_s=timeout_s)
+                              arm_ready_timeout_s=arm_ready_timeout_s, flight_timeout_s=timeout_s,
+                              arrival_radius_m=None if scenario is None else scenario.goal_radius_m,
+                              message_intervals=MESSAGE_INTERVALS)
     except ValueError as exc:
         raise UsageError(f"fly: {exc}") from None
     start = time.monotonic()
@@ -97,11 +153,28 @@ def fly_mission(connect: str, timeout_s: float = 600.0, heartbeat_timeout_s: flo
         client = MissionClient(transport, LinkOptions(heartbeat_timeout_s=heartbeat_timeout_s,
                                                       target_system=target_system))
         client.wait_heartbeat()
-        s = client.fly(Flight(policy, last_item), progress)
+        if items is None:
+            items = client.download()
+        if last_item is None and len(items) > 1:
+            last_item = items[-1]
+        flight = Flight(policy, last_item)
+        s = client.fly(flight, progress)
     total = s.total_items
+    expected = navigation_seqs(items) if len(items) > 1 else None
+    comparison = None
+    if scenario is not None and len(items) > 1:
+        from .flight_report import compare_with_plan
+
+        arrival = s.end_time_s
+        track, kind = (s.true_track, "true") if s.true_track else (s.est_track, "estimate")
+        if track:
+            comparison = compare_with_plan(scenario, items, track, s.auto_time_s, arrival, kind)
     return FlightOutcome(
         completed=s.complete or s.reached_last, reached=tuple(s.reached), total_items=total,
-        all_reached_in_order=reached_in_order(s.reached, total),
+        all_reached_in_order=reached_in_order(s.reached, total, expected, s.reached_last),
+        expected_reached=expected or (), ended_by=flight.ended_by,
+        max_ekf_pos_horiz_variance=s.max_ekf_pos_horiz_variance if s.ekf_pos_horiz_variance == s.ekf_pos_horiz_variance
+        else math.nan, plan=comparison,
         final_true_error_m=s.arrival_error_m if math.isfinite(s.arrival_error_m) else s.true_error_m,
         goal_miss_m=s.goal_miss_m, max_true_error_m=s.max_true_error_m, max_sigma_m=s.max_sigma_m,
         flight_time_s=s.arrival_time_s if math.isfinite(s.arrival_time_s) else s.flight_time_s,
@@ -113,8 +186,8 @@ def check_outcome(outcome: FlightOutcome, goal_radius_m: float | None = None) ->
     if not outcome.completed:
         raise VerificationError("the vehicle stopped before the mission ended (disarmed or landed early)")
     if not outcome.all_reached_in_order:
-        raise VerificationError(f"items reached {list(outcome.reached)} are not every item 1..{outcome.total_items - 1} "
-                                "in order")
+        want = list(outcome.expected_reached) or f"every item 1..{outcome.total_items - 1}"
+        raise VerificationError(f"items reached {list(outcome.reached)} are not {want} in order")
     if goal_radius_m is not None and math.isfinite(outcome.goal_miss_m) and outcome.goal_miss_m > goal_radius_m:
         raise VerificationError(f"the vehicle believed it arrived {outcome.goal_miss_m:.1f} m from the goal, outside "
                                 f"its {goal_radius_m:g} m radius")

@@ -44,6 +44,15 @@ vehicle:
   speed_mps: 18
   min_turn_radius_m: 120
   altitude_m: 120
+  # The climb-out: ArduPlane climbs at full throttle, not at the takeoff
+  # item's 15 deg minimum pitch; on ArduPlane SITL's plane model it reached
+  # 120 m 357 m along the start heading (an 18.6 deg path angle, measured),
+  # where the plan puts the climb-out point T.
+  climb_angle_deg: 18.6
+# An ArduPilot mission: the planner flies ArduPlane's L1 law (NAVL1_PERIOD
+# 15 s, NAVL1_DAMPING 0.75: its defaults) so the plan is the path it flies.
+guidance:
+  law: l1
 navigation:
   dt_s: 1.0
   initial_sigma_m: 5

@@ -6,6 +6,8 @@ The drivers (``_...`` functions) run inside the namespace next to ArduPlane
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import arduplane  # tests/arduplane.py
 import pytest
 
@@ -83,3 +85,129 @@ def test_do_item_in_mission_frame_verifies():
     assert "error" not in r, r.get("error")
     assert r["report"]["verified"] and r["differences"] == []
     assert r["frames_sent"] == [2, 3, 6] and r["frames_back"] == [0, 3]
+
+
+# -- flying the bundled plan ------------------------------------------------------------------------
+#
+# ArduPlane SITL's plane model flies faster through the air than the standard atmosphere says for
+# the airspeed its autopilot holds: with DO_CHANGE_SPEED 18 (EAS) its ground speed in still air at
+# 1040 m AMSL is 19.92 m/s, a TAS / EAS of 1.107, where the standard atmosphere (what a real
+# aircraft's pitot sees, mavplan's default) gives 1.052 (1.107 is 1.052 squared).  The flights here
+# therefore set vehicle.eas2tas to the measured 1.107: the test is about flying the plan's
+# true airspeed, and the SITL's conversion is not a real aircraft's.
+SITL_EAS2TAS = 1.107
+WIND = {"speed_mps": 5.0, "from_deg": 65.0}
+WIND_BOUND_M = 100.0  # 5 m/s of wind costs ~26% ground speed upwind: more time out of coverage
+MAX_TIME_ERROR = 0.03
+MAX_P95_PATH_M = 40.0
+FLIGHT_WALL_S = 600.0
+
+
+def _scenario_copy(tmp_path, name: str, wind: dict | None, bound_m: float | None) -> Path:
+    import yaml
+
+    src = arduplane.REPO / "missions" / "two_towns.yaml"
+    data = yaml.safe_load(src.read_text())
+    data["vehicle"]["eas2tas"] = SITL_EAS2TAS
+    if wind is not None:
+        data["wind"] = dict(wind)
+    if bound_m is not None:
+        data["navigation"]["max_position_sigma_m"] = bound_m
+    out = tmp_path / f"{name}.yaml"
+    out.write_text(yaml.safe_dump(data, sort_keys=False))
+    return out
+
+
+def _plan(scenario_path: Path) -> Path:
+    import subprocess
+    import sys
+
+    out = scenario_path.with_suffix(".waypoints")
+    r = subprocess.run([sys.executable, "-m", "mavplan", "plan", str(scenario_path), "-o", str(out), "-q"],
+                       cwd=arduplane.REPO, capture_output=True, text=True, timeout=300,
+                       env=dict(__import__("os").environ, PYTHONPATH=str(arduplane.REPO)))
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def _set_params(connect: str, values: dict[str, float]) -> dict:
+    """PARAM_SET each value (3 tries) and return what the vehicle echoed."""
+    import time
+
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(connect, source_system=255, source_component=190, dialect="ardupilotmega")
+    try:
+        conn.wait_heartbeat(timeout=30)
+        got = {}
+        for name, value in values.items():
+            for _ in range(3):
+                conn.mav.param_set_send(conn.target_system, conn.target_component, name.encode(), float(value),
+                                        mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+                deadline = time.monotonic() + 1.0
+                while time.monotonic() < deadline and name not in got:
+                    m = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
+                    if m is not None and m.param_id == name:
+                        got[name] = float(m.param_value)
+                if name in got:
+                    break
+        return got
+    finally:
+        conn.close()
+
+
+def _fly_plan(sitl, scenario_path: str, waypoints_path: str, wind: dict | None) -> dict:
+    from mavplan.fly import fly_mission
+    from mavplan.formats import read_mission
+    from mavplan.link.client import LinkOptions, MissionClient
+    from mavplan.link.transport import MavlinkTransport
+    from mavplan.scenario import load_scenario
+
+    scenario = load_scenario(scenario_path)
+    items = list(read_mission(waypoints_path))
+    out: dict = {}
+    with MavlinkTransport(sitl.connect) as tr:
+        client = MissionClient(tr, LinkOptions(heartbeat_timeout_s=30.0))
+        client.wait_heartbeat()
+        out["upload"] = client.upload(items).as_dict()
+    if wind is not None:
+        out["wind_set"] = _set_params(sitl.connect, {"SIM_WIND_SPD": wind["speed_mps"],
+                                                      "SIM_WIND_DIR": wind["from_deg"]})
+    outcome = fly_mission(sitl.connect, timeout_s=FLIGHT_WALL_S, heartbeat_timeout_s=30.0, items=items,
+                          scenario=scenario)
+    out["outcome"] = outcome.as_dict()
+    out["goal_radius_m"] = scenario.goal_radius_m
+    return out
+
+
+@pytest.fixture(scope="module")
+def flights(tmp_path_factory):
+    """The calm and the windy flight of two_towns, side by side (two namespaces, two ArduPlanes)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    tmp = tmp_path_factory.mktemp("ardu_fly")
+    cases = {"calm": (None, None), "wind": (WIND, WIND_BOUND_M)}
+    paths = {k: _scenario_copy(tmp, k, w, b) for k, (w, b) in cases.items()}
+    plans = {k: _plan(p) for k, p in paths.items()}
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        futures = {k: pool.submit(arduplane.run_driver, __file__, "_fly_plan",
+                                  {"scenario_path": str(paths[k]), "waypoints_path": str(plans[k]),
+                                   "wind": cases[k][0]}, FLIGHT_WALL_S + 120.0)
+                   for k in cases}
+        return {k: f.result() for k, f in futures.items()}
+
+
+@pytest.mark.parametrize("case", ["calm", "wind"])
+def test_arduplane_flies_the_plan(flights, case):
+    r = flights[case]
+    o = r["outcome"]
+    if case == "wind":
+        assert r["wind_set"] == {"SIM_WIND_SPD": WIND["speed_mps"], "SIM_WIND_DIR": WIND["from_deg"]}
+    assert o["completed"] and o["ended_by"] == "reached last item", o
+    assert o["all_reached_in_order"], o["reached"]
+    plan = o["plan"]
+    assert plan["track"] == "true" and plan["rows"] > 1000  # SIMSTATE at 5 Hz
+    # the sigma the scenario's navigation would have had along ArduPlane's TRUE track stays under the bound
+    assert plan["max_sigma_m"] < plan["bound_m"], plan
+    assert abs(plan["time_error"]) <= MAX_TIME_ERROR, plan
+    assert plan["path_p95_m"] < MAX_P95_PATH_M, plan

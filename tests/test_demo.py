@@ -38,7 +38,10 @@ def test_demo_end_to_end(tmp_path):
     assert d["passed"] is True and d["plan"]["feasible"] is True
     assert d["upload"]["verified"] is True and d["upload"]["items"] == d["plan"]["items"]
     f = d["flight"]
-    assert f["completed"] and f["all_reached_in_order"] and f["reached"] == list(range(1, d["plan"]["items"]))
+    # every item after home but the speed item (seq 2, right after the takeoff): the stub reports the takeoff
+    every = [seq for seq in range(1, d["plan"]["items"]) if seq != 2]
+    assert f["completed"] and f["all_reached_in_order"] and f["reached"] == every
+    assert f["expected_reached"] == every[1:]  # the waypoints and the loiter must be reached
     assert f["goal_miss_m"] <= 150.0
     assert d["verify"]["runs"] == 100 and d["verify"]["success_rate"] >= 0.95
     assert not _running(d["stub_pid"])

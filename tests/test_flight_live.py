@@ -46,7 +46,8 @@ def test_live_flight_over_udp(capsys):
     outcome = FlightOutcome(**{k: tuple(v) if isinstance(v, list) else v for k, v in json.loads(out).items()})
     assert stub.stats.internal_errors == 0
     assert armed_in_auto
-    every_item = tuple(range(1, len(items)))  # takeoff, W1..W6, the loiter at G
+    every_item = tuple(it.seq for it in items[1:] if it.command != 178)  # W1..W6, the loiter at G (not the speed item)
+    assert len(every_item) == len(items) - 2 and outcome.expected_reached == every_item
     assert outcome.completed and outcome.reached == every_item and outcome.all_reached_in_order
     assert vehicle.reached == list(every_item)
     assert outcome.goal_miss_m <= scenario.goal_radius_m

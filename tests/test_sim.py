@@ -130,7 +130,8 @@ def test_flight_plan_from_items_points_and_ends():
     items = mission_items(scenario, PLAN_WAYPOINTS)
     plan = V.flight_plan_from_items(items, scenario)
     assert plan.takeoff_seq == 1  # the default mission has a takeoff at seq 1
-    assert list(plan.item_seq) == [-1, 1, 2, 3, 4, 5, 6, 7, 8]  # its position is the climb-out point
+    # its position is the climb-out point; seq 2 is the speed item (no position, not a point)
+    assert list(plan.item_seq) == [-1, 1, 3, 4, 5, 6, 7, 8, 9]
     assert plan.climb_pt == 1 and plan.accept_m[1] == 0.0  # switched past at its finish line
     np.testing.assert_allclose(plan.waypoints_en, PLAN_WAYPOINTS, atol=0.02)
     assert plan.end_kind == V.END_LOITER and plan.loiter_radius_m == 120.0
@@ -144,11 +145,12 @@ def test_flight_plan_from_items_points_and_ends():
         assert p.end_kind == kind and p.accept_m[-1] == pytest.approx(radius)
     px4 = dataclasses.replace(scenario, mission=dataclasses.replace(scenario.mission, autopilot="px4"))
     p = V.flight_plan_from_items(mission_items(px4, PLAN_WAYPOINTS), px4)
-    assert p.takeoff_seq == 0 and list(p.item_seq) == [-1, *range(0, 8)]  # no home item: seq 0 is the takeoff
+    # no home item: seq 0 is the takeoff, 1 the speed item
+    assert p.takeoff_seq == 0 and list(p.item_seq) == [-1, 0, *range(2, 9)]
     np.testing.assert_allclose(p.path_e, plan.path_e) and np.testing.assert_allclose(p.path_n, plan.path_n)
     airborne = fixed_plan_scenario(takeoff=False)
     p = V.flight_plan_from_items(mission_items(airborne, PLAN_WAYPOINTS), airborne)
-    assert p.takeoff_seq == -1 and p.climb_pt == -1 and list(p.item_seq) == [-1, *range(1, 8)]
+    assert p.takeoff_seq == -1 and p.climb_pt == -1 and list(p.item_seq) == [-1, *range(2, 9)]  # 1: the speed item
     with pytest.raises(ScenarioError, match="no navigation item"):
         V.flight_plan_from_items([items[0], MissionItem(seq=1, frame=3, command=22)], scenario)
 

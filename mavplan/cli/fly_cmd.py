@@ -17,13 +17,20 @@ examples:
   python -m sitl_stub --connect udpout:127.0.0.1:14550 --scenario missions/two_towns.yaml --speedup 100 &
   mavplan upload two_towns.waypoints --connect udpin:127.0.0.1:14550
   mavplan fly --connect udpin:127.0.0.1:14550 --goal-radius-m 150
+  mavplan fly --connect udpin:127.0.0.1:14550 --mission two_towns.waypoints --scenario missions/two_towns.yaml
 
-Waits for the vehicle's heartbeat, arms it (again every second for up to
-60 s while it is not ready), sets AUTO (ArduPlane custom mode 10, confirmed
-by its HEARTBEAT), sends MAV_CMD_MISSION_START, then follows MISSION_CURRENT,
-MISSION_ITEM_REACHED and the simulator's EST_SIG / TRUE_ERR values on a
-progress line (stderr, terminals only) until the mission is complete or the
-last item is reached.
+Waits for the vehicle's heartbeat, reads the mission back (or takes
+--mission, the file that was uploaded), arms it (again every second for up
+to --arm-timeout-s while it is not ready: ArduPlane's pre-arm checks take
+about 50 s after boot), sets AUTO (ArduPlane custom mode 10, confirmed by
+its HEARTBEAT), sends MAV_CMD_MISSION_START, then follows MISSION_CURRENT,
+MISSION_ITEM_REACHED, the position and the simulator's EST_SIG / TRUE_ERR
+values on a progress line (stderr, terminals only) until the mission is
+complete or the vehicle is at the last item (within the scenario's goal
+radius with --scenario; ArduPlane circles a final loiter for ever).  With
+--scenario the flight is compared with the plan: time, distance from the
+planned path (p50/p95/max) and the model's sigma along the flown track
+(ArduPilot SITL's true track, SIMSTATE, when it sends it).
 
 exit codes: 0 every item reached in order (and the true position inside
 --goal-radius-m, if given), 14 otherwise, 10 no heartbeat (or the link
@@ -44,6 +51,12 @@ def register(subparsers) -> None:
                    "after this many wall-clock seconds (default 900)")
     p.add_argument("--heartbeat-timeout-s", type=SECONDS, default=10.0, help="wait this long for a heartbeat")
     p.add_argument("--target-system", type=int, default=None, metavar="ID", help="the vehicle's system id")
+    p.add_argument("--arm-timeout-s", type=SECONDS, default=120.0, help="keep asking to arm this many wall-clock "
+                   "seconds while the vehicle is not ready (default 120)")
+    p.add_argument("--mission", default=None, metavar="FILE", help="the mission uploaded (.waypoints, .plan); "
+                   "default: read it back from the vehicle")
+    p.add_argument("--scenario", default=None, metavar="FILE", help="the plan's scenario: arrive within its goal "
+                   "radius and compare the flight with the plan")
     p.add_argument("--goal-radius-m", type=number(0.0, lo_open=True, unit="m"), default=None,
                    help="also require the true position within this of the goal on arrival (simulators only)")
     add_common_options(p)
@@ -86,16 +99,37 @@ def format_outcome(o) -> str:
     ]
     if math.isfinite(o.goal_miss_m):
         lines.append(f"  goal miss           {o.goal_miss_m:.1f} m (true distance to G on believed arrival)")
+    if o.max_ekf_pos_horiz_variance is not None and math.isfinite(o.max_ekf_pos_horiz_variance):
+        lines.append(f"  EKF pos. variance   max {o.max_ekf_pos_horiz_variance:.3f} (EKF_STATUS_REPORT, 1 = its limit)")
+    c = o.plan
+    if c is not None:
+        lines += [
+            f"  vs plan ({c.track} track, {c.rows} rows)",
+            f"    flight time       {c.flight_time_s:.0f} s, plan {c.planned_time_s:.0f} s ({100 * c.time_error:+.1f}%)",
+            f"    off planned path  p50 {c.path_p50_m:.1f} / p95 {c.path_p95_m:.1f} / max {c.path_max_m:.1f} m",
+            f"    sigma on track    max {c.max_sigma_m:.1f} m (plan {c.planned_max_sigma_m:.1f} m, bound "
+            f"{c.bound_m:g} m)",
+        ]
     return "\n".join(lines)
 
 
 def run(args) -> int:
     from ..fly import check_outcome, fly_mission
 
+    items = scenario = None
+    if args.mission is not None:
+        from ..formats import read_mission
+
+        items = list(read_mission(args.mission))
+    if args.scenario is not None:
+        from ..scenario import load_scenario
+
+        scenario = load_scenario(args.scenario)
     line = LiveLine(enabled=not (args.quiet or args.json))
     try:
         outcome = fly_mission(args.connect, timeout_s=args.timeout_s, heartbeat_timeout_s=args.heartbeat_timeout_s,
-                              target_system=args.target_system, progress=line)
+                              target_system=args.target_system, progress=line, arm_ready_timeout_s=args.arm_timeout_s,
+                              items=items, scenario=scenario)
     finally:
         line.close()
     if args.json:

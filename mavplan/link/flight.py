@@ -396,14 +396,22 @@ class Flight:
         return math.isfinite(self.status.auto_time_s) and self.phase not in (PHASE_ENDING, PHASE_DONE)
 
     def _at_last_item(self) -> bool:
+        """Reached the last item: its MISSION_ITEM_REACHED, or MISSION_CURRENT at it and within its radius.
+
+        The last seq is ``last_item.seq`` when known.  Without it, MISSION_CURRENT's total says it,
+        and vehicles count it differently: the SITL stub counts every item (last seq = total - 1),
+        ArduPilot leaves its home out (last seq = total, as MAVLink's "on last item, sequence ==
+        total" says): only the stub's reading is safe to assume there (ArduPilot's total - 1 is a
+        real waypoint), so ``fly_mission`` always passes the last item.
+        """
         s = self.status
-        last = s.total_items - 1
+        item = self.last_item
+        last = item.seq if item is not None else s.total_items - 1
         if last >= 1 and s.reached and s.reached[-1] == last:
             return True
-        item = self.last_item
         if item is None or item.frame not in GLOBAL_FRAMES or s.lat_e7 is None or s.lon_e7 is None:
             return False
-        if s.current_seq != item.seq or (s.total_items and item.seq != last):
+        if s.current_seq != item.seq:
             return False
         radius = self.policy.arrival_radius_m
         if radius is None:
