@@ -12,9 +12,11 @@ becomes, for ``mission.autopilot: ardupilot`` (the default):
     next      DO_CHANGE_SPEED: param1 = 0 (airspeed), param2 = the airspeed
               to hold, param3 = -1 (throttle unchanged), param4 = 0; frame
               MAV_FRAME_MISSION (2), no position, as QGroundControl writes
-              it.  Both autopilots run the DO items that follow a NAV item
-              while that item runs, so the speed holds from launch (the
-              climb-out) on, where the plan starts counting.
+              it; in the same place for PX4.  ArduPlane 4.7 (SITL,
+              measured) starts it when the takeoff completes: it climbs
+              out at full throttle whatever the speed (the plan's climb-out
+              leg at cruise speed is the approximation), and holds the
+              speed from there to the end.
     ...       NAV_WAYPOINT for W1..WK, z = ``vehicle.altitude_m``,
               param2 = acceptance radius = ``guidance.switch_radius_m``
               (so the autopilot switches where the planner did)

@@ -215,3 +215,45 @@ def test_geometry_helpers():
 def test_policy_rejects_bad_values(field, value):
     with pytest.raises(ValueError, match=field):
         FlightPolicy(**{field: value})
+
+
+def test_arduplane_counts_total_without_home_and_reports_the_do_item():
+    """ArduPlane 4.7, mission home, takeoff, speed item, W1, loiter (seq 0..4): MISSION_CURRENT total 4
+    (home left out), MISSION_ITEM_REACHED 2 (the DO_ item) and 3 (W1), nothing for the loiter.  Reaching
+    W1 (seq total - 1) is not the end; being at the loiter within the arrival radius is."""
+    from mavplan.fly import reached_in_order
+
+    last = MissionItem(seq=4, frame=3, command=17, param3=120.0, x=130000000, y=777000000, z=120.0)
+    f = Flight(FlightPolicy(arrival_radius_m=150.0, **{k: getattr(POLICY, k) for k in (
+        "command_timeout_s", "arm_ready_timeout_s", "flight_timeout_s")}), last_item=last)
+    t = to_follow(f)
+    f.on_message(MissionCurrent(3, 4, 0), t)
+    f.on_message(MissionItemReached(2), t)
+    f.on_message(MissionItemReached(3), t + 1)
+    f.on_message(MissionCurrent(4, 4, 0), t + 1)
+    f.on_message(GlobalPositionInt(1000, last.x + int(0.0015e7), last.y), t + 2)  # ~167 m: outside 150 m
+    assert not f.status.reached_last and not f.done
+    f.on_message(GlobalPositionInt(2000, last.x + int(0.0012e7), last.y), t + 3)  # ~133 m
+    assert f.status.reached_last and f.ended_by == "reached last item"
+    assert reached_in_order([2, 3], 4, expected=(3, 4), arrived_at_last=True)
+    assert not reached_in_order([2, 3], 4, expected=(3, 4), arrived_at_last=False)  # the loiter never came
+    assert not reached_in_order([3, 2], 4, expected=(2, 3))  # out of order
+    assert not reached_in_order([2], 4, expected=(3, 4), arrived_at_last=True)  # W1 skipped
+    assert reached_in_order([1, 2, 3, 4], 5)  # without expected: every item 1..total-1, as before
+
+
+def test_message_intervals_are_asked_for_before_arming_and_tracks_recorded_from_auto():
+    from mavplan.link.messages import MAV_CMD_SET_MESSAGE_INTERVAL, SimState
+
+    f = Flight(FlightPolicy(message_intervals=((164, 200_000.0),)))
+    out = f.start(0.0)
+    assert commands(out) == [MAV_CMD_SET_MESSAGE_INTERVAL, MAV_CMD_COMPONENT_ARM_DISARM]
+    assert out[0].params[:2] == (164.0, 200_000.0)
+    f.on_message(GlobalPositionInt(500, 1, 2), 0.0)
+    f.on_message(SimState(3, 4), 0.0)
+    assert f.status.est_track == [] and f.status.true_track == []  # not launched yet
+    f.on_message(hb(True, AUTO), 0.1)
+    f.on_message(GlobalPositionInt(1500, 5, 6), 0.2)
+    f.on_message(SimState(7, 8), 0.2)
+    assert f.status.auto_time_s == 0.5
+    assert f.status.est_track == [(1.5, 5, 6)] and f.status.true_track == [(1.5, 7, 8)]

@@ -1,0 +1,170 @@
+"""The plan against the real autopilot: every bundled scenario flown by ArduPlane SITL, calm and windy.
+
+    PYTHONPATH=. python benchmarks/bench_autopilot.py [--only two_towns] [--cases calm,wind] [--jobs 2]
+
+For each feasible scenario in missions/ (infeasible.yaml has no plan: mavplan
+refuses it, exit 4, and there is nothing to fly) and each case:
+
+* calm: the scenario as it is;
+* wind: ``wind: {speed_mps: 5, from_deg: 65}`` in the scenario (the planner
+  plans in it) and the same wind in SITL (SIM_WIND_SPD / SIM_WIND_DIR set
+  before arming), with the sigma bound raised to ``WIND_BOUND_M`` where the
+  scenario's own bound cannot be met in that wind (the planner says
+  infeasible: the upwind legs take longer outside coverage);
+
+it plans the scenario (``mavplan plan``), uploads the mission to a fresh
+ArduPlane in a private network namespace (tests/arduplane.py), flies it with
+``mavplan.fly.fly_mission`` and prints, per flight, the planned and flown
+time, the distance of ArduPlane's TRUE track (SIMSTATE) from the planned
+path (p50/p95/max) and the max sigma recomputed along that track with the
+scenario's towers, against the plan's and the bound.  Targets: time within
+3%, p95 < 40 m, sigma under the bound.
+
+Every scenario gets ``vehicle.eas2tas: 1.107`` (ArduPlane SITL's measured
+TAS/EAS at two_towns' altitude, see tests/test_arduplane.py; the other
+scenarios' altitudes are set to the square of the standard factor, which is
+what the SITL flies: checked per flight as ground speed / airspeed) and
+ArduPlane's home at the scenario's start, heading its start heading.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import yaml
+
+HERE = Path(__file__).resolve()
+REPO = HERE.parents[1]
+sys.path.insert(0, str(REPO / "tests"))
+sys.path.insert(0, str(REPO))
+
+WIND = {"speed_mps": 5.0, "from_deg": 65.0}
+WIND_BOUND_M = 100.0
+FLIGHT_WALL_S = 900.0
+
+
+def sitl_eas2tas(scenario) -> float:
+    """ArduPlane SITL's TAS/EAS: the standard atmosphere's factor squared (1.107 at 1040 m, measured)."""
+    from mavplan.mission import eas2tas
+
+    return round(eas2tas(scenario) ** 2, 4)  # scenario without vehicle.eas2tas: the standard factor
+
+
+def scenario_copy(src: Path, out_dir: Path, case: str, bound_m: float | None) -> Path:
+    import dataclasses
+
+    from mavplan.scenario import load_scenario
+
+    data = yaml.safe_load(src.read_text())
+    sc = load_scenario(src)
+    sc = dataclasses.replace(sc, vehicle=dataclasses.replace(sc.vehicle, eas2tas=None))
+    data["vehicle"]["eas2tas"] = sitl_eas2tas(sc)
+    if case == "wind":
+        data["wind"] = dict(WIND)
+    if bound_m is not None:
+        data["navigation"]["max_position_sigma_m"] = bound_m
+    out = out_dir / f"{src.stem}_{case}.yaml"
+    out.write_text(yaml.safe_dump(data, sort_keys=False))
+    return out
+
+
+def plan(scenario_path: Path) -> tuple[int, Path, dict]:
+    out = scenario_path.with_suffix(".waypoints")
+    r = subprocess.run([sys.executable, "-m", "mavplan", "plan", str(scenario_path), "-o", str(out), "--json"],
+                       cwd=REPO, capture_output=True, text=True, timeout=1800,
+                       env=dict(os.environ, PYTHONPATH=str(REPO)))
+    try:
+        summary = json.loads(r.stdout)
+    except json.JSONDecodeError:
+        summary = {"stderr": r.stderr[-500:]}
+    return r.returncode, out, summary
+
+
+def fly(sitl, scenario_path: str, waypoints_path: str, wind: dict | None) -> dict:
+    """Driver (runs in the namespace next to ArduPlane): the flight of tests/test_arduplane.py."""
+    import test_arduplane as T
+
+    return T._fly_plan(sitl, scenario_path, waypoints_path, wind)
+
+
+def run_case(src: Path, case: str, tmp: Path) -> dict:
+    import arduplane
+
+    from mavplan.scenario import load_scenario
+
+    row: dict = {"scenario": src.stem, "case": case}
+    path = scenario_copy(src, tmp, case, None)
+    rc, wps, summary = plan(path)
+    if rc == 4 and case == "wind":  # the scenario's bound cannot be met in this wind: a looser one
+        path = scenario_copy(src, tmp, case, WIND_BOUND_M)
+        rc, wps, summary = plan(path)
+        row["bound_raised_to_m"] = WIND_BOUND_M
+    row["plan_rc"] = rc
+    if rc != 0:
+        row["skipped"] = f"mavplan plan exit {rc}"
+        return row
+    sc = load_scenario(path)
+    row["eas2tas"] = sc.vehicle.eas2tas
+    lat, lon = sc.origin.latlon_from_en(sc.start_east_m, sc.start_north_m)
+    home = (float(lat), float(lon), sc.origin.alt_m, sc.start_heading_deg)
+    t0 = time.monotonic()
+    r = arduplane.run_driver(HERE, "fly", {"scenario_path": str(path), "waypoints_path": str(wps),
+                                           "wind": WIND if case == "wind" else None},
+                             timeout_s=FLIGHT_WALL_S + 120, home=home)
+    row["wall_s"] = round(time.monotonic() - t0, 1)
+    o = r["outcome"]
+    row.update(completed=o["completed"], ended_by=o["ended_by"], reached_in_order=o["all_reached_in_order"],
+               plan=o["plan"], planned_max_sigma_m=summary.get("max_sigma_m"))
+    return row
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", default=None, help="comma-separated scenario stems (default: all in missions/)")
+    ap.add_argument("--cases", default="calm,wind")
+    ap.add_argument("--jobs", type=int, default=2, help="flights at once (one ArduPlane each)")
+    ap.add_argument("--json", default=None, help="write the rows here too")
+    a = ap.parse_args(argv)
+    import arduplane
+
+    why = arduplane.skip_reason()
+    if why:
+        print(f"bench_autopilot: cannot run ArduPlane SITL: {why}", file=sys.stderr)
+        return 1
+    names = a.only.split(",") if a.only else sorted(p.stem for p in (REPO / "missions").glob("*.yaml"))
+    cases = a.cases.split(",")
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="bench-autopilot-") as tmp, ThreadPoolExecutor(a.jobs) as pool:
+        futures = [pool.submit(run_case, REPO / "missions" / f"{n}.yaml", c, Path(tmp)) for n in names for c in cases]
+        for f in futures:
+            row = f.result()
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    print()
+    print(f"{'scenario':12} {'case':5} {'plan s':>7} {'flown s':>7} {'dt %':>6} {'p50 m':>6} {'p95 m':>6} "
+          f"{'max m':>6} {'sig plan':>8} {'sig flown':>9} {'bound':>5}")
+    for r in rows:
+        p = r.get("plan")
+        if not p:
+            print(f"{r['scenario']:12} {r['case']:5} {r.get('skipped', 'no comparison')}")
+            continue
+        print(f"{r['scenario']:12} {r['case']:5} {p['planned_time_s']:7.0f} {p['flight_time_s']:7.0f} "
+              f"{100 * p['time_error']:+6.1f} {p['path_p50_m']:6.1f} {p['path_p95_m']:6.1f} {p['path_max_m']:6.1f} "
+              f"{p['planned_max_sigma_m']:8.1f} {p['max_sigma_m']:9.1f} {p['bound_m']:5.0f}")
+    if a.json:
+        Path(a.json).write_text(json.dumps(rows, indent=1))
+    ok = all(r.get("plan") and abs(r["plan"]["time_error"]) <= 0.03 and r["plan"]["path_p95_m"] < 40
+             and r["plan"]["max_sigma_m"] < r["plan"]["bound_m"] for r in rows if "skipped" not in r)
+    return 0 if ok else 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
