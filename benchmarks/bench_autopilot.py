@@ -48,7 +48,7 @@ sys.path.insert(0, str(REPO))
 
 WIND = {"speed_mps": 5.0, "from_deg": 65.0}
 WIND_BOUND_M = 100.0
-FLIGHT_WALL_S = 900.0
+FLIGHT_WALL_S = 1500.0  # tower_chain in wind: ~5000 s simulated
 
 
 def sitl_eas2tas(scenario) -> float:
@@ -92,7 +92,7 @@ def fly(sitl, scenario_path: str, waypoints_path: str, wind: dict | None) -> dic
     """Driver (runs in the namespace next to ArduPlane): the flight of tests/test_arduplane.py."""
     import test_arduplane as T
 
-    return T._fly_plan(sitl, scenario_path, waypoints_path, wind)
+    return T._fly_plan(sitl, scenario_path, waypoints_path, wind, FLIGHT_WALL_S)
 
 
 def run_case(src: Path, case: str, tmp: Path) -> dict:

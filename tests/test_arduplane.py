@@ -156,7 +156,8 @@ def _set_params(connect: str, values: dict[str, float]) -> dict:
         conn.close()
 
 
-def _fly_plan(sitl, scenario_path: str, waypoints_path: str, wind: dict | None) -> dict:
+def _fly_plan(sitl, scenario_path: str, waypoints_path: str, wind: dict | None,
+              flight_wall_s: float = FLIGHT_WALL_S) -> dict:
     from mavplan.fly import fly_mission
     from mavplan.formats import read_mission
     from mavplan.link.client import LinkOptions, MissionClient
@@ -173,7 +174,7 @@ def _fly_plan(sitl, scenario_path: str, waypoints_path: str, wind: dict | None) 
     if wind is not None:
         out["wind_set"] = _set_params(sitl.connect, {"SIM_WIND_SPD": wind["speed_mps"],
                                                       "SIM_WIND_DIR": wind["from_deg"]})
-    outcome = fly_mission(sitl.connect, timeout_s=FLIGHT_WALL_S, heartbeat_timeout_s=30.0, items=items,
+    outcome = fly_mission(sitl.connect, timeout_s=flight_wall_s, heartbeat_timeout_s=30.0, items=items,
                           scenario=scenario)
     out["outcome"] = outcome.as_dict()
     out["goal_radius_m"] = scenario.goal_radius_m
