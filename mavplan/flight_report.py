@@ -18,8 +18,10 @@ SITL's SIMSTATE), the scenario and the mission, and reports:
   its maximum against the plan's and the bound.
 
 The track is resampled at the scenario's ``navigation.dt_s`` (linear in
-time); the heading of each row is the direction of travel (the ground
-track), the speed in the estimator's process model the mission's true
+time); the heading of each row is the direction of travel through the air
+(the ground velocity minus the scenario's known wind: the model's heading
+state, which in a crosswind differs from the ground track by the crab
+angle), the speed in the estimator's process model the mission's true
 airspeed (`mavplan.mission.params_for_mission`).
 """
 
@@ -94,13 +96,20 @@ def distance_to_polyline_m(points_en: np.ndarray, line_en: np.ndarray) -> np.nda
     return out
 
 
-def states_along(time_s: np.ndarray, en: np.ndarray, dt_s: float) -> np.ndarray:
-    """(N, 3) east_m, north_m, psi_rad every ``dt_s`` from the first row; psi = direction of travel
-    (math convention, CCW from east), held over rows that do not move."""
+def states_along(time_s: np.ndarray, en: np.ndarray, dt_s: float, wind_en_mps: tuple[float, float] = (0.0, 0.0)
+                 ) -> np.ndarray:
+    """(N, 3) east_m, north_m, psi_rad every ``dt_s`` from the first row.
+
+    psi is the heading through the air (math convention, CCW from east), as the model's state:
+    the direction of the ground velocity minus the known wind ``wind_en_mps`` (east, north, where
+    the air goes) [m/s]; held over rows that do not move.
+    """
     t = np.arange(time_s[0], time_s[-1] + 1e-9, dt_s)
     e = np.interp(t, time_s, en[:, 0])
     n = np.interp(t, time_s, en[:, 1])
     de, dn = np.diff(e, append=e[-1]), np.diff(n, append=n[-1])
+    de, dn = de - wind_en_mps[0] * dt_s, dn - wind_en_mps[1] * dt_s
+    de[-1], dn[-1] = 0.0, 0.0  # the last row has no next one: keeps the heading before it
     psi = np.arctan2(dn, de)
     moving = np.hypot(de, dn) > 1e-3
     if not moving.any():
@@ -134,7 +143,9 @@ def compare_with_plan(scenario, items: Sequence[MissionItem], track: Sequence[tu
     line = np.stack([planned.east_m, planned.north_m], axis=1)
     dist = distance_to_polyline_m(en, line)
     world = params_for_mission(ModelParams.from_scenario(scenario, coverage_margin_m=0.0), scenario, items)
-    states = states_along(t, en, world.dt_s)
+    wind = getattr(scenario, "wind", None)
+    wind_en = (wind.east_mps, wind.north_mps) if wind is not None else (0.0, 0.0)
+    states = states_along(t, en, world.dt_s, wind_en)
     sigma = covariance_along_states(world, states).sigma_m
     return PlanComparison(
         track=kind, rows=int(t.shape[0]), flight_time_s=float(arrival_time_s - launch_time_s),

@@ -30,6 +30,9 @@ def test_states_along_resample_and_head_the_way_of_travel():
     np.testing.assert_allclose(s[5, :2], [50.0, 0.0])
     assert s[3, 2] == pytest.approx(0.0) and s[15, 2] == pytest.approx(math.pi / 2)  # east, then north
     assert s[-1, 2] == pytest.approx(math.pi / 2)  # the last row keeps the last heading
+    # flying east over the ground at 10 m/s in a 5 m/s wind towards the north: heading south of east
+    crab = states_along(np.array([0.0, 10.0]), np.array([[0.0, 0.0], [100.0, 0.0]]), 1.0, (0.0, 5.0))
+    assert crab[0, 2] == pytest.approx(math.atan2(-5.0, 10.0))
 
 
 def test_the_planned_trajectory_itself_is_on_plan():
