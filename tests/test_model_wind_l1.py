@@ -362,3 +362,12 @@ def test_plot_draws_the_known_wind():
         assert len(found) == arrows
         assert any("wind 5 m/s from 250" in a.get_text() for a in ax.texts) == bool(arrows)
         plt.close(fig)
+
+
+def test_covariance_along_the_rollout_states_in_wind_is_the_rollouts():
+    from mavplan.model.covariance import covariance_along_states
+
+    p = _params(wind={"speed_mps": 6, "from_deg": 30, "noise_m_per_sqrt_s": 0.5}, mission={"takeoff": True})
+    traj = rollout_trajectory(p, np.array([[2000.0, 1500.0]]))
+    track = covariance_along_states(p, np.stack([traj.east_m, traj.north_m, traj.psi_rad], axis=1))
+    np.testing.assert_allclose(track.covariance, traj.covariance, rtol=0, atol=1e-9 * np.abs(traj.covariance).max())

@@ -71,7 +71,7 @@ def covariance_along_states(
     _track(
         s, p0[0, 0], p0[0, 1], p0[0, 2], p0[1, 1], p0[1, 2], p0[2, 2], fix_row0, int(first_step),
         params.speed_mps, params.dt_s, params.speed_psd_m2_per_s, params.gyro_psd_rad2_per_s,
-        params.towers, np.int64(params.fix_interval_steps), last, cov6, sigma, fixes,
+        params.towers, np.int64(params.fix_interval_steps), last, cov6, sigma, fixes, params.wind_psd_m2_per_s,
     )
     cov = cov6[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(-1, 3, 3)
     return CovarianceTrack(covariance=cov, sigma_m=sigma, fixes=fixes, last_fix_step=last)
@@ -79,12 +79,14 @@ def covariance_along_states(
 
 @njit(**_JIT)
 def _track(states, p00, p01, p02, p11, p12, p22, fix_row0, first_step, v, dt, qv, qw,
-           towers, fix_interval, last_fix, cov6, sigma, fixes):
+           towers, fix_interval, last_fix, cov6, sigma, fixes, q_wind):
     for t in range(states.shape[0]):
         e = states[t, 0]
         n = states[t, 1]
         if t > 0:
             p00, p01, p02, p11, p12, p22 = predict_sym(p00, p01, p02, p11, p12, p22, states[t - 1, 2], v, dt, qv, qw)
+            p00 += q_wind * dt  # the known wind's noise on the position (docs/model.md "Estimator (EKF)")
+            p11 += q_wind * dt
         if t > 0 or fix_row0:
             step = first_step + t
             for j in range(towers.shape[0]):

@@ -85,10 +85,10 @@ def l1_turn_rate(e, n, psi, ve, vn, airspeed_mps, ae, an, be, bn, xtrack_i, last
                   period_s, damping, xtrack_i_gain, roll_limit_rad, g_mps2)
 
 
-@njit(inline="always", **_JIT)
+@njit(**_JIT)
 def l1_law(e, n, psi, ve, vn, airspeed_mps, ae, an, be, bn, xtrack_i, last_nu, dt_s, dt_reset_s,
            period_s, damping, xtrack_i_gain, roll_limit_rad, g_mps2):
-    """One L1 step towards the line A -> B (inlined; `l1_turn_rate` is the compiled entry).
+    """One L1 step towards the line A -> B (compiled, not inlined: the carrot law's step loops stay small).
 
     e, n [m]: position; psi [rad]: heading (CCW from east; used when the ground
     speed is below 0.1 m/s and by the indecision guard); ve, vn [m/s]: ground
