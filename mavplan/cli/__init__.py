@@ -25,6 +25,7 @@ COMMAND_MODULES = (
     "fly_cmd",
     "verify_cmd",
     "batch_cmd",
+    "scenario_cmd",
 )
 
 

@@ -1,0 +1,810 @@
+"""Public cell-site exports in, the towers near a route out.
+
+OpenCelliD and the Mozilla Location Service publish the same CSV export,
+one row per cell::
+
+    radio,mcc,net,area,cell,unit,lon,lat,range,samples,changeable,created,updated,averageSignal
+    LTE,404,45,1234,56789012,301,77.1176,13.3365,2780,41,1,1459692000,1712000000,0
+
+`radio` is GSM, UMTS, LTE, NR or CDMA; (mcc, net, area, cell) name the
+cell; lon/lat is the estimated position of the cell (WGS84 degrees);
+`range` is the estimated radius of its coverage in metres (the distance to
+the farthest measurement); `samples` how many measurements the estimate
+rests on.  Countries come as `.csv.gz` files of millions of rows
+(OpenCelliD's per-country files have no header row; both forms are read).
+
+Three steps, each a pure function (docs/cells.md has the reasoning):
+
+1. `scan_cells` streams the file (plain or gzip, detected by its first
+   bytes) in bounded memory and keeps the cells whose coverage disc comes
+   within `half_width_m` of the start-goal segment (`Corridor`).  Every
+   row's shape (14 fields) and position (lon/lat numbers) is checked; the
+   other fields only for rows inside the corridor's bounding box, the only
+   ones used.  A cheap bounding-box test on the raw lon/lat comes first,
+   then the exact corridor test on each chunk's survivors (numpy).
+   Malformed rows are counted, the first few reported with line numbers,
+   and skipped (`strict`: the first one is an error).
+2. `merge_sites` joins the cells of one mast: cells within `merge_m` of
+   each other become one site (greedy, most-sampled cell first, so a chain
+   of cells never grows into one huge site).
+3. `prune_dominated` drops a site whose coverage disc lies inside another
+   site's disc whose fixes are at least as good.  Removing a tower only
+   removes fixes, and fewer fixes never lower the predicted covariance, so
+   a plan that meets the bound without the pruned towers meets it with
+   them: the pruning is conservative.
+
+The range the plan counts on is the export's `range`, capped per radio
+type (`RadioDefaults.max_range_m`); where it is missing, zero, negative or
+not finite, the radio type's `default_range_m`.  Fix accuracies are per
+radio type too (`RADIO_DEFAULTS`, justified in docs/cells.md).
+"""
+
+from __future__ import annotations
+
+import gzip
+import math
+import os
+import zlib
+from collections.abc import Iterator
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .errors import FileError, MissionFormatError, UsageError
+from .geo import LocalFrame
+
+HEADER = (
+    "radio", "mcc", "net", "area", "cell", "unit", "lon", "lat",
+    "range", "samples", "changeable", "created", "updated", "averageSignal",
+)
+N_FIELDS = len(HEADER)
+RADIOS = ("GSM", "UMTS", "LTE", "NR", "CDMA")
+
+MAX_LINE_BYTES = 1024  # a real row is 60-110 bytes
+DEFAULT_MAX_ROWS = 200_000_000  # the whole world is ~50 million rows
+MAX_CORRIDOR_CELLS = 1_000_000  # cells kept in memory after the corridor test
+MAX_REPORTED = 5  # malformed rows quoted by line number
+CHUNK_BYTES = 1 << 22  # read and split 4 MiB at a time
+_TEXT_CUT = 40  # untrusted text quoted in a message is cut to this many characters
+_MAX_LAT_DEG = 85.0  # the bounding box in degrees degenerates near the poles
+
+
+class CellFileError(MissionFormatError):
+    """A cell export is not one, or (with `strict`) has a malformed row; exit 3."""
+
+
+@dataclass(frozen=True)
+class RadioDefaults:
+    """What the plan assumes for one radio type (docs/cells.md: sources)."""
+
+    default_range_m: float  # when the export's range is missing, zero, negative or not finite
+    max_range_m: float  # the export's range is capped here
+    range_sigma_m: float  # 1-sigma of a range fix
+    bearing_sigma_deg: float  # 1-sigma of a bearing fix
+
+
+RADIO_DEFAULTS: dict[str, RadioDefaults] = {
+    "GSM": RadioDefaults(default_range_m=4000.0, max_range_m=35000.0, range_sigma_m=160.0, bearing_sigma_deg=6.0),
+    "UMTS": RadioDefaults(default_range_m=2500.0, max_range_m=20000.0, range_sigma_m=40.0, bearing_sigma_deg=4.0),
+    "LTE": RadioDefaults(default_range_m=3000.0, max_range_m=20000.0, range_sigma_m=25.0, bearing_sigma_deg=3.0),
+    "NR": RadioDefaults(default_range_m=1000.0, max_range_m=10000.0, range_sigma_m=15.0, bearing_sigma_deg=2.0),
+    "CDMA": RadioDefaults(default_range_m=4000.0, max_range_m=35000.0, range_sigma_m=40.0, bearing_sigma_deg=6.0),
+}
+
+# rows with these ranges of identifiers are malformed (larger than any air interface allows)
+_ID_LIMITS = {"mcc": 999, "net": 99_999, "area": 2**32 - 1, "cell": 2**40 - 1}
+_RADIO_BYTES = {r.encode(): i for i, r in enumerate(RADIOS)} | {r.lower().encode(): i for i, r in enumerate(RADIOS)}
+
+
+# ------------------------------------------------------------------ corridor
+
+
+@dataclass(frozen=True)
+class Corridor:
+    """The region a route from S to G may use: within `half_width_m` of the segment S-G.
+
+    A cell belongs to it when its coverage disc does: distance to the
+    segment minus its range <= `half_width_m`.  Distances are measured in
+    the ENU plane about `frame` (the scenario's origin), the planner's frame.
+    """
+
+    start_lat_deg: float
+    start_lon_deg: float
+    goal_lat_deg: float
+    goal_lon_deg: float
+    half_width_m: float
+    frame: LocalFrame
+
+    def __post_init__(self):
+        if not (math.isfinite(self.half_width_m) and self.half_width_m >= 0.0):
+            raise ValueError(f"half_width_m must be a finite number >= 0, got {self.half_width_m}")
+
+    @property
+    def endpoints_en(self) -> np.ndarray:
+        """(2, 2) east/north of S and G [m]."""
+        e, n = self.frame.en_from_latlon(
+            np.array([self.start_lat_deg, self.goal_lat_deg]), np.array([self.start_lon_deg, self.goal_lon_deg])
+        )
+        return np.stack([e, n], axis=1)
+
+    def distance_m(self, lat_deg, lon_deg) -> np.ndarray:
+        """Distance [m] of each point (arrays of degrees) from the segment S-G, in the ENU plane."""
+        e, n = self.frame.en_from_latlon(np.asarray(lat_deg, dtype=float), np.asarray(lon_deg, dtype=float))
+        return segment_distance_m(np.stack([np.atleast_1d(e), np.atleast_1d(n)], axis=1), self.endpoints_en)
+
+    def bounding_box(self, reach_m: float) -> tuple[float, float, float, float]:
+        """(lat_lo, lat_hi, lon_lo, lon_hi) in degrees holding every point within `reach_m` of S-G.
+
+        A superset (1% and 1 km to spare): the exact test is `distance_m`.
+        Raises UsageError where a box in degrees stops working: a pole
+        within reach, or the antimeridian.
+        """
+        pad_m = reach_m * 1.01 + 1000.0
+        lats = (self.start_lat_deg, self.goal_lat_deg)
+        lons = (self.start_lon_deg, self.goal_lon_deg)
+        lat_lo = min(lats) - pad_m / 110_000.0
+        lat_hi = max(lats) + pad_m / 110_000.0
+        if lat_lo < -_MAX_LAT_DEG or lat_hi > _MAX_LAT_DEG:
+            raise UsageError(f"the corridor reaches beyond latitude {_MAX_LAT_DEG:g} deg; routes that near a pole are not supported")
+        # one degree of longitude is shortest at the latitude farthest from the equator
+        deg_lon_m = 111_000.0 * math.cos(math.radians(max(abs(lat_lo), abs(lat_hi))))
+        lon_lo = min(lons) - pad_m / deg_lon_m
+        lon_hi = max(lons) + pad_m / deg_lon_m
+        if max(lons) - min(lons) > 180.0 or lon_lo < -180.0 or lon_hi > 180.0:
+            raise UsageError("the corridor crosses the antimeridian (longitude 180); such routes are not supported")
+        return lat_lo, lat_hi, lon_lo, lon_hi
+
+
+def segment_distance_m(points_en: np.ndarray, ends_en: np.ndarray) -> np.ndarray:
+    """Distance [m] of points (N, 2) from the segment between the rows of ends_en (2, 2)."""
+    a, b = ends_en[0], ends_en[1]
+    ab = b - a
+    length2 = float(ab @ ab)
+    ap = points_en - a
+    t = np.zeros(len(points_en)) if length2 == 0.0 else np.clip(ap @ ab / length2, 0.0, 1.0)
+    return np.hypot(*(ap - t[:, None] * ab).T)
+
+
+def default_half_width_m(route_m: float) -> float:
+    """The default corridor: a quarter of the route, at least 5 km and at most half of it.
+
+    Reaching a point h off the segment costs a path at least
+    2 sqrt((L/2)^2 + h^2) - L more than the straight line: with h = L/4
+    that is +11.8% in time, four times the largest detour of the bundled
+    plans.  The 5 km floor is a macro cell's reach (short routes still see
+    the towers a detour would use); the L/2 ceiling is the planner's own
+    search corridor (waypoint_pso.search_box drops towers beyond it).
+    """
+    return min(max(5000.0, 0.25 * route_m), max(0.5 * route_m, 5000.0))
+
+
+# ------------------------------------------------------------------ cells
+
+
+@dataclass(frozen=True)
+class Cells:
+    """Cells as columns (length N each); `radio` indexes RADIOS, `range_m` is the effective range."""
+
+    radio: np.ndarray  # int8
+    mcc: np.ndarray  # int64
+    net: np.ndarray
+    area: np.ndarray
+    cell: np.ndarray
+    lat_deg: np.ndarray  # float64
+    lon_deg: np.ndarray
+    export_range_m: np.ndarray  # float64, NaN where the export had none
+    range_m: np.ndarray  # after defaults and caps
+    range_source: np.ndarray  # int8: RANGE_FROM_EXPORT, RANGE_CAPPED or RANGE_DEFAULT
+    samples: np.ndarray  # int64
+    line: np.ndarray  # int64, line number in the file
+
+    def __len__(self) -> int:
+        return int(self.radio.shape[0])
+
+    def cell_id(self, i: int) -> str:
+        """radio-mcc-net-area-cell of cell i: every part a validated name or whole number."""
+        return f"{RADIOS[int(self.radio[i])]}-{int(self.mcc[i])}-{int(self.net[i])}-{int(self.area[i])}-{int(self.cell[i])}"
+
+    def take(self, index) -> Cells:
+        return Cells(**{f: getattr(self, f)[index] for f in _CELL_FIELDS})
+
+    @staticmethod
+    def empty() -> Cells:
+        return Cells.from_columns({f: [] for f in _CELL_FIELDS})
+
+    @staticmethod
+    def from_columns(columns: dict) -> Cells:
+        return Cells(**{f: np.asarray(columns[f], dtype=_CELL_DTYPES[f]) for f in _CELL_FIELDS})
+
+    @staticmethod
+    def concat(parts: list[Cells]) -> Cells:
+        if not parts:
+            return Cells.empty()
+        return Cells(**{f: np.concatenate([getattr(p, f) for p in parts]) for f in _CELL_FIELDS})
+
+
+_CELL_DTYPES = {
+    "radio": np.int8, "mcc": np.int64, "net": np.int64, "area": np.int64, "cell": np.int64,
+    "lat_deg": np.float64, "lon_deg": np.float64, "export_range_m": np.float64, "range_m": np.float64,
+    "range_source": np.int8, "samples": np.int64, "line": np.int64,
+}
+_CELL_FIELDS = tuple(_CELL_DTYPES)
+
+RANGE_FROM_EXPORT, RANGE_CAPPED, RANGE_DEFAULT = 0, 1, 2
+
+
+def effective_range_m(export_range_m: np.ndarray, radio: np.ndarray,
+                      defaults: dict[str, RadioDefaults]) -> tuple[np.ndarray, np.ndarray]:
+    """(range_m, source): the export's range capped per radio, its default where missing, <= 0 or not finite."""
+    export_range_m = np.asarray(export_range_m, dtype=float)
+    radio = np.asarray(radio)
+    default = np.array([defaults[r].default_range_m for r in RADIOS])[radio]
+    cap = np.array([defaults[r].max_range_m for r in RADIOS])[radio]
+    with np.errstate(invalid="ignore"):
+        missing = ~(np.isfinite(export_range_m) & (export_range_m > 0.0))
+        capped = ~missing & (export_range_m > cap)
+    range_m = np.where(missing, default, np.minimum(np.where(missing, 0.0, export_range_m), cap))
+    source = np.where(missing, RANGE_DEFAULT, np.where(capped, RANGE_CAPPED, RANGE_FROM_EXPORT)).astype(np.int8)
+    return range_m, source
+
+
+# ------------------------------------------------------------------ reading
+
+
+@dataclass
+class ScanReport:
+    """What `scan_cells` saw; `malformed_examples` are (line, reason) of the first few."""
+
+    path: str
+    gzip: bool = False
+    header: bool = True
+    rows: int = 0
+    malformed: int = 0
+    malformed_examples: list[tuple[int, str]] = field(default_factory=list)
+    in_box: int = 0  # rows inside the corridor's bounding box
+    dropped_radio: int = 0
+    dropped_samples: int = 0
+    in_corridor: int = 0
+
+    def malformed_summary(self) -> str:
+        """``12 malformed rows skipped (line 5: has 13 fields, expected 14; line 9: ...)``, or ''."""
+        if not self.malformed:
+            return ""
+        shown = "; ".join(f"line {n}: {why}" for n, why in self.malformed_examples)
+        more = "; ..." if self.malformed > len(self.malformed_examples) else ""
+        return f"{self.malformed} malformed row{'s' if self.malformed != 1 else ''} skipped ({shown}{more})"
+
+    def as_dict(self) -> dict:
+        return {
+            "path": self.path, "gzip": self.gzip, "header": self.header, "rows": self.rows,
+            "malformed": self.malformed,
+            "malformed_examples": [{"line": n, "reason": why} for n, why in self.malformed_examples],
+            "in_box": self.in_box, "dropped_radio": self.dropped_radio,
+            "dropped_samples": self.dropped_samples, "in_corridor": self.in_corridor,
+        }
+
+
+def quote(raw: bytes | str, limit: int = _TEXT_CUT) -> str:
+    """Untrusted text for a one-line message: quoted, non-ASCII and control characters escaped, cut to `limit`."""
+    if isinstance(raw, bytes):
+        raw = raw.decode("utf-8", errors="replace")
+    return ascii(raw[:limit]) + ("..." if len(raw) > limit else "")
+
+
+def scan_cells(
+    path: str | os.PathLike,
+    corridor: Corridor,
+    *,
+    radios: tuple[str, ...] = RADIOS,
+    min_samples: int = 1,
+    defaults: dict[str, RadioDefaults] = RADIO_DEFAULTS,
+    strict: bool = False,
+    max_rows: int = DEFAULT_MAX_ROWS,
+) -> tuple[Cells, ScanReport]:
+    """The cells of the export at `path` whose coverage reaches the corridor, and a report.
+
+    `radios`: keep only these radio types; `min_samples`: only cells whose
+    position rests on at least this many measurements.  Raises
+    CellFileError (exit 3) for a file that is not a cell export (wrong
+    header, binary, a broken gzip), more than `max_rows` rows, or, with
+    `strict`, the first malformed row; FileError (exit 5) when it cannot be
+    read.
+    """
+    path = os.fspath(path)
+    report = ScanReport(path=path)
+    for r in radios:
+        if r not in RADIOS:
+            raise UsageError(f"unknown radio type {quote(r)} (known: {', '.join(RADIOS)})")
+    keep_radio = np.array([r in radios for r in RADIOS])
+    reach_m = corridor.half_width_m + max(defaults[r].max_range_m for r in radios) if radios else 0.0
+    box = corridor.bounding_box(reach_m)
+    ends_en = corridor.endpoints_en
+    parts: list[Cells] = []
+    with _open_export(path, report) as fh:
+        for lineno, lines in _line_chunks(fh, path, report):
+            cols = _parse_chunk(lines, lineno, box, report, strict, path)
+            report.rows += len(lines)
+            if report.rows > max_rows:
+                raise CellFileError(f"{path}: more than {max_rows} rows (the limit; --max-rows raises it)")
+            if cols is None:
+                continue
+            chunk = _select(cols, corridor, ends_en, keep_radio, min_samples, defaults, report)
+            if len(chunk):
+                parts.append(chunk)
+                report.in_corridor += len(chunk)
+                if report.in_corridor > MAX_CORRIDOR_CELLS:
+                    raise UsageError(
+                        f"{path}: more than {MAX_CORRIDOR_CELLS} cells in the corridor; "
+                        "narrow it (--corridor-m) or filter (--radio, --min-samples)"
+                    )
+    return Cells.concat(parts), report
+
+
+def _select(cols: dict, corridor: Corridor, ends_en, keep_radio, min_samples, defaults, report) -> Cells:
+    radio = np.asarray(cols["radio"], dtype=np.int8)
+    samples = np.asarray(cols["samples"], dtype=np.int64)
+    ok_radio = keep_radio[radio]
+    report.dropped_radio += int(np.count_nonzero(~ok_radio))
+    ok_samples = samples >= min_samples
+    report.dropped_samples += int(np.count_nonzero(ok_radio & ~ok_samples))
+    keep = ok_radio & ok_samples
+    lat = np.asarray(cols["lat_deg"], dtype=float)[keep]
+    lon = np.asarray(cols["lon_deg"], dtype=float)[keep]
+    export_range = np.asarray(cols["export_range_m"], dtype=float)[keep]
+    range_m, source = effective_range_m(export_range, radio[keep], defaults)
+    if lat.shape[0]:
+        e, n = corridor.frame.en_from_latlon(lat, lon)
+        dist = segment_distance_m(np.stack([np.atleast_1d(e), np.atleast_1d(n)], axis=1), ends_en)
+        inside = dist - range_m <= corridor.half_width_m
+    else:
+        inside = np.zeros(0, dtype=bool)
+    index = np.flatnonzero(keep)[inside]
+    return Cells(
+        radio=radio[index],
+        mcc=np.asarray(cols["mcc"], dtype=np.int64)[index],
+        net=np.asarray(cols["net"], dtype=np.int64)[index],
+        area=np.asarray(cols["area"], dtype=np.int64)[index],
+        cell=np.asarray(cols["cell"], dtype=np.int64)[index],
+        lat_deg=lat[inside],
+        lon_deg=lon[inside],
+        export_range_m=export_range[inside],
+        range_m=range_m[inside],
+        range_source=source[inside],
+        samples=samples[index],
+        line=np.asarray(cols["line"], dtype=np.int64)[index],
+    )
+
+
+class _Export:
+    """Context manager: the export opened for binary reading (gzip undone), positioned after the header."""
+
+    def __init__(self, path: str, report: ScanReport):
+        self.path = path
+        self.report = report
+        self.raw = None
+        self.fh = None
+
+    def __enter__(self):
+        try:
+            self.raw = open(self.path, "rb")
+            magic = self.raw.read(2)
+            self.raw.seek(0)
+        except OSError as exc:
+            if self.raw is not None:
+                self.raw.close()
+            raise FileError(f"{self.path}: cannot read cell export: {exc.strerror or exc}") from None
+        if magic == b"\x1f\x8b":
+            self.report.gzip = True
+            self.fh = gzip.GzipFile(fileobj=self.raw, mode="rb")
+        elif self.path.lower().endswith(".gz"):
+            self.raw.close()
+            raise CellFileError(f"{self.path}: named .gz but not gzip data (first bytes {quote(magic)})")
+        else:
+            self.fh = self.raw
+        return self.fh
+
+    def __exit__(self, *exc):
+        if self.fh is not None and self.fh is not self.raw:
+            self.fh.close()
+        if self.raw is not None:
+            self.raw.close()
+        return False
+
+
+def _open_export(path: str, report: ScanReport) -> _Export:
+    return _Export(path, report)
+
+
+_OVERLONG = b"\x00" * (MAX_LINE_BYTES + 1)  # stands for a line too long to keep
+
+
+def _read(fh, path: str, lineno: int) -> bytes:
+    try:
+        return fh.read(CHUNK_BYTES)
+    except (gzip.BadGzipFile, zlib.error) as exc:
+        raise CellFileError(f"{path}: not a valid gzip file near line {lineno}: {exc}") from None
+    except EOFError:
+        raise CellFileError(f"{path}: the gzip data ends early (a truncated download?) near line {lineno}") from None
+    except OSError as exc:
+        raise FileError(f"{path}: cannot read cell export: {exc.strerror or exc}") from None
+
+
+def _line_chunks(fh, path: str, report: ScanReport) -> Iterator[tuple[int, list[bytes]]]:
+    """(line number of the first, lines) in bounded memory, after checking line 1 is the header or a row.
+
+    Lines longer than MAX_LINE_BYTES come out as `_OVERLONG` (their bytes
+    are skipped, never held).
+    """
+    tail = b""
+    lineno = 1  # of the next line to yield
+    skipping = False  # inside an overlong line
+    checked = False
+    while True:
+        block = _read(fh, path, lineno)
+        eof = not block
+        if eof:
+            lines = [tail] if tail else []
+        else:
+            if skipping:
+                cut = block.find(b"\n")
+                if cut < 0:
+                    continue
+                block = block[cut + 1:]
+                skipping = False
+            lines = (tail + block).split(b"\n")
+            tail = lines.pop()
+            if len(tail) > MAX_LINE_BYTES:
+                lines.append(_OVERLONG)
+                tail = b""
+                skipping = True
+        if not checked and (lines or eof):
+            checked = True
+            _check_first(lines, path, report)
+            if report.header:
+                lines = lines[1:]
+                lineno += 1
+        if lines:
+            yield lineno, lines
+            lineno += len(lines)
+        if eof:
+            return
+
+
+def _check_first(lines: list[bytes], path: str, report: ScanReport) -> None:
+    if not lines:
+        raise CellFileError(f"{path}: empty file, not a cell export (expected the header {','.join(HEADER)})")
+    head = lines[0]
+    if head.startswith(b"\xef\xbb\xbf"):
+        head = head[3:]
+        lines[0] = head  # the caller's list: a headerless file's first row is read without its BOM
+    names = [f.strip().lower() for f in head.rstrip(b"\r").split(b",")]
+    if names == [h.lower().encode() for h in HEADER]:
+        report.header = True
+        return
+    row = _parse_row(head.rstrip(b"\r"))
+    if isinstance(row, tuple):  # OpenCelliD's per-country files have no header
+        report.header = False
+        return
+    if b"\x00" in head or not _mostly_text(head):
+        what = "binary data"
+    else:
+        what = f"line 1 is {quote(head)}"
+    raise CellFileError(f"{path}: not a cell export: {what}; expected the header {','.join(HEADER)} or a data row")
+
+
+def _mostly_text(raw: bytes) -> bool:
+    sample = raw[:256]
+    printable = sum(1 for b in sample if 32 <= b < 127 or b in (9, 13))
+    return printable >= 0.9 * max(1, len(sample))
+
+
+def _parse_chunk(lines: list[bytes], lineno: int, box, report: ScanReport, strict: bool, path: str) -> dict | None:
+    """Columns of the rows inside the bounding box (validated), counting malformed rows; the hot loop."""
+    lat_lo, lat_hi, lon_lo, lon_hi = box
+    hits: list[tuple[int, bytes]] = []
+    bad: list[tuple[int, str]] = []
+    max_line = MAX_LINE_BYTES
+    for i, line in enumerate(lines):
+        parts = line.split(b",", 8)
+        if len(parts) == 9 and len(line) <= max_line and parts[8].count(b",") == 5:
+            try:
+                lon = float(parts[6])
+                lat = float(parts[7])
+            except ValueError:
+                bad.append((lineno + i, line))
+                continue
+            if lat_lo <= lat <= lat_hi and lon_lo <= lon <= lon_hi:
+                hits.append((lineno + i, line))
+        elif line.strip(b" \r\t"):
+            bad.append((lineno + i, line))
+    problems = [(n, _why(line)) for n, line in bad]
+    if not hits:
+        _report_malformed(report, problems, strict, path)
+        return None
+    report.in_box += len(hits)
+    cols: dict[str, list] = {k: [] for k in ("radio", "mcc", "net", "area", "cell", "lat_deg", "lon_deg",
+                                             "export_range_m", "samples", "line")}
+    for n, line in hits:
+        row = _parse_row(line.rstrip(b"\r"))
+        if isinstance(row, str):
+            problems.append((n, row))
+            continue
+        radio, mcc, net, area, cell, lon, lat, rng, samples = row
+        cols["radio"].append(radio)
+        cols["mcc"].append(mcc)
+        cols["net"].append(net)
+        cols["area"].append(area)
+        cols["cell"].append(cell)
+        cols["lat_deg"].append(lat)
+        cols["lon_deg"].append(lon)
+        cols["export_range_m"].append(rng)
+        cols["samples"].append(samples)
+        cols["line"].append(n)
+    _report_malformed(report, problems, strict, path)
+    return cols if cols["line"] else None
+
+
+def _report_malformed(report: ScanReport, problems: list[tuple[int, str]], strict: bool, path: str) -> None:
+    if not problems:
+        return
+    problems.sort()
+    if strict:
+        lineno, why = problems[0]
+        raise CellFileError(f"{path}:{lineno}: malformed row: {why} (without --strict such rows are skipped)")
+    report.malformed += len(problems)
+    room = MAX_REPORTED - len(report.malformed_examples)
+    report.malformed_examples.extend(problems[:max(0, room)])
+
+
+def _why(line: bytes) -> str:
+    if line is _OVERLONG or len(line) > MAX_LINE_BYTES:
+        return f"longer than {MAX_LINE_BYTES} bytes"
+    row = _parse_row(line.rstrip(b"\r"))
+    return row if isinstance(row, str) else "unreadable lon/lat"
+
+
+def _whole(raw: bytes, name: str, limit: int) -> int | str:
+    text = raw.strip()
+    if not text.isdigit() or len(text) > 13:  # isdigit on bytes: ASCII 0-9 only
+        return f"{name} must be a whole number >= 0, got {quote(raw)}"
+    value = int(text)
+    if value > limit:
+        return f"{name} must be <= {limit}, got {value}"
+    return value
+
+
+def _parse_row(line: bytes) -> tuple | str:
+    """(radio index, mcc, net, area, cell, lon, lat, range or NaN, samples), or why the row is malformed."""
+    fields = line.split(b",")
+    if len(fields) != N_FIELDS:
+        return f"has {len(fields)} field{'s' if len(fields) != 1 else ''}, expected {N_FIELDS}"
+    radio = _RADIO_BYTES.get(fields[0].strip())
+    if radio is None:
+        return f"radio must be one of {', '.join(RADIOS)}, got {quote(fields[0])}"
+    ids = []
+    for name, raw in zip(("mcc", "net", "area", "cell"), fields[1:5]):
+        value = _whole(raw, name, _ID_LIMITS[name])
+        if isinstance(value, str):
+            return value
+        ids.append(value)
+    numbers = []
+    for name, raw, lo, hi in (("lon", fields[6], -180.0, 180.0), ("lat", fields[7], -90.0, 90.0)):
+        try:
+            value = float(raw)
+        except ValueError:
+            return f"{name} must be a number, got {quote(raw)}"
+        if not lo <= value <= hi:  # also refuses NaN
+            return f"{name} must be in [{lo:g}, {hi:g}], got {quote(raw)}"
+        numbers.append(value)
+    raw = fields[8].strip()
+    if raw:
+        try:
+            rng = float(raw)
+        except ValueError:
+            return f"range must be a number of metres, got {quote(fields[8])}"
+    else:
+        rng = math.nan
+    raw = fields[9].strip()
+    samples = _whole(raw, "samples", 10**12) if raw else 0
+    if isinstance(samples, str):
+        return samples
+    return (radio, *ids, numbers[0], numbers[1], rng, samples)
+
+
+# ------------------------------------------------------------------ sites
+
+
+@dataclass(frozen=True)
+class Sites:
+    """Masts: merged cells.  Columns of length S; `members[s]` indexes the cells of site s.
+
+    `rep[s]` is the cell whose range the site has (the best range; ties:
+    most samples); the site is at the samples-weighted mean position of
+    its cells, and its fixes are as good as the representative's radio.
+    """
+
+    cells: Cells
+    lat_deg: np.ndarray
+    lon_deg: np.ndarray
+    range_m: np.ndarray
+    rep: np.ndarray  # int64 index into cells
+    members: tuple[np.ndarray, ...]
+
+    def __len__(self) -> int:
+        return int(self.lat_deg.shape[0])
+
+    def take(self, index) -> Sites:
+        index = np.asarray(index, dtype=np.int64)
+        return replace(self, lat_deg=self.lat_deg[index], lon_deg=self.lon_deg[index], range_m=self.range_m[index],
+                       rep=self.rep[index], members=tuple(self.members[i] for i in index))
+
+
+def merge_sites(cells: Cells, merge_m: float, frame: LocalFrame) -> Sites:
+    """One site per mast: cells within `merge_m` [m] of a site's first cell join it.
+
+    Greedy, most-sampled cell first (its position rests on the most
+    measurements): it opens a site that takes every cell not yet taken
+    within `merge_m` of it; a site is at most 2 merge_m across, so a chain
+    of cells never grows into one huge site.  `merge_m` = 0 keeps every
+    cell apart.  Distances in the ENU plane about `frame`.
+    """
+    if not (math.isfinite(merge_m) and merge_m >= 0.0):
+        raise ValueError(f"merge_m must be a finite number >= 0, got {merge_m}")
+    n = len(cells)
+    if n == 0:
+        return Sites(cells, np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.int64), ())
+    e, n_m = frame.en_from_latlon(cells.lat_deg, cells.lon_deg)
+    en = np.stack([np.atleast_1d(e), np.atleast_1d(n_m)], axis=1)
+    # most samples first; ties by line (the file's order) so the result does not depend on sort stability
+    order = np.lexsort((cells.line, -cells.samples))
+    taken = np.zeros(n, dtype=bool)
+    groups: list[np.ndarray] = []
+    if merge_m > 0.0:
+        from scipy.spatial import cKDTree
+
+        tree = cKDTree(en)
+        for i in order:
+            if taken[i]:
+                continue
+            near = np.asarray(tree.query_ball_point(en[i], merge_m), dtype=np.int64)
+            near = near[~taken[near]]
+            taken[near] = True
+            groups.append(np.sort(near))
+    else:
+        groups = [np.array([i], dtype=np.int64) for i in order]
+    lat = np.empty(len(groups))
+    lon = np.empty(len(groups))
+    rng = np.empty(len(groups))
+    rep = np.empty(len(groups), dtype=np.int64)
+    w_all = np.maximum(cells.samples, 1).astype(float)
+    for s, g in enumerate(groups):
+        w = w_all[g]
+        lat[s] = float(np.sum(w * cells.lat_deg[g]) / np.sum(w))
+        lon[s] = float(np.sum(w * cells.lon_deg[g]) / np.sum(w))
+        best = g[np.lexsort((cells.line[g], -cells.samples[g], -cells.range_m[g]))[0]]
+        rep[s] = best
+        rng[s] = cells.range_m[best]
+    return Sites(cells, lat, lon, rng, rep, tuple(groups))
+
+
+def site_sigmas(sites: Sites, defaults: dict[str, RadioDefaults]) -> tuple[np.ndarray, np.ndarray]:
+    """(range_sigma_m, bearing_sigma_deg) of each site: those of its representative's radio."""
+    radio = sites.cells.radio[sites.rep] if len(sites) else np.zeros(0, dtype=np.int8)
+    rs = np.array([defaults[r].range_sigma_m for r in RADIOS])[radio]
+    bs = np.array([defaults[r].bearing_sigma_deg for r in RADIOS])[radio]
+    return rs, bs
+
+
+def prune_dominated(sites: Sites, defaults: dict[str, RadioDefaults], frame: LocalFrame,
+                    neighbours: int = 64) -> tuple[Sites, int]:
+    """(the sites no other site dominates, how many were dropped).
+
+    Site B is dominated by site A when B's disc lies inside A's
+    (|A - B| + r_B <= r_A) and A's range and bearing sigmas are no larger
+    than B's; identical sites keep the first.  Each dropped site is
+    dominated by a site that is kept (domination is transitive, and a
+    site is tested against larger discs only).  Only the `neighbours`
+    nearest sites are tested, so a few dominated sites may remain; no
+    site is dropped that is not dominated.
+    """
+    n = len(sites)
+    if n < 2:
+        return sites, 0
+    from scipy.spatial import cKDTree
+
+    e, nn = frame.en_from_latlon(sites.lat_deg, sites.lon_deg)
+    en = np.stack([np.atleast_1d(e), np.atleast_1d(nn)], axis=1)
+    rs, bs = site_sigmas(sites, defaults)
+    r = sites.range_m
+    k = min(n, neighbours + 1)
+    dist, idx = cKDTree(en).query(en, k=k)
+    dist = dist.reshape(n, k)
+    idx = idx.reshape(n, k)
+    me = np.arange(n)[:, None]
+    contains = (dist + r[:, None] <= r[idx]) & (rs[idx] <= rs[:, None]) & (bs[idx] <= bs[:, None]) & (idx != me)
+    # identical discs and sigmas dominate each other: only the lower index survives
+    same = (dist == 0.0) & (r[idx] == r[:, None]) & (rs[idx] == rs[:, None]) & (bs[idx] == bs[:, None])
+    contains &= ~same | (idx < me)
+    dropped = contains.any(axis=1)
+    keep = np.flatnonzero(~dropped)
+    return sites.take(keep), int(np.count_nonzero(dropped))
+
+
+def thin_coverage(sites: Sites, defaults: dict[str, RadioDefaults], corridor: Corridor, *, depth: int = 3,
+                  margin_m: float = 0.0, max_points: int = 250_000) -> tuple[Sites, int]:
+    """(the sites that bring some corridor point to `depth` towers in range, how many were dropped).
+
+    The corridor (points within `half_width_m` of S-G) is sampled on a
+    square grid of at most `max_points` points (spacing >= 50 m).  Sites
+    are taken best fixes first (smallest range sigma, then bearing sigma,
+    then largest range, then file order); a site is kept when some grid
+    point inside its usable coverage (range minus `margin_m`, the
+    planner's coverage margin) has fewer than `depth` kept sites in range.
+    Like `prune_dominated` this only removes fixes, so it is conservative;
+    `depth` <= 0 keeps every site.
+    """
+    n = len(sites)
+    if depth <= 0 or n == 0:
+        return sites, 0
+    ends = corridor.endpoints_en
+    w = corridor.half_width_m
+    lo = ends.min(axis=0) - w
+    hi = ends.max(axis=0) + w
+    area = float(np.prod(np.maximum(hi - lo, 1.0)))
+    h = max(50.0, math.sqrt(area / max_points))
+    xs = lo[0] + h * np.arange(int((hi[0] - lo[0]) // h) + 1)
+    ys = lo[1] + h * np.arange(int((hi[1] - lo[1]) // h) + 1)
+    gx, gy = np.meshgrid(xs, ys)
+    inside = segment_distance_m(np.stack([gx.ravel(), gy.ravel()], axis=1), ends).reshape(gx.shape) <= w
+    count = np.where(inside, 0, depth).astype(np.int32)  # points outside never ask for coverage
+    e, nn = corridor.frame.en_from_latlon(sites.lat_deg, sites.lon_deg)
+    e, nn = np.atleast_1d(e), np.atleast_1d(nn)
+    rs, bs = site_sigmas(sites, defaults)
+    usable = sites.range_m - margin_m
+    order = np.lexsort((sites.rep, -sites.range_m, bs, rs))
+    keep = np.zeros(n, dtype=bool)
+    for s in order:
+        r = usable[s]
+        if r <= 0.0:
+            continue
+        j0 = max(0, math.ceil((nn[s] - r - ys[0]) / h))
+        j1 = min(len(ys) - 1, math.floor((nn[s] + r - ys[0]) / h))
+        spans = []
+        needed = False
+        for j in range(j0, j1 + 1):
+            dy = ys[j] - nn[s]
+            half = math.sqrt(max(0.0, r * r - dy * dy))
+            i0 = max(0, math.ceil((e[s] - half - xs[0]) / h))
+            i1 = min(len(xs) - 1, math.floor((e[s] + half - xs[0]) / h))
+            if i0 > i1:
+                continue
+            spans.append((j, i0, i1 + 1))
+            if not needed and count[j, i0:i1 + 1].min() < depth:
+                needed = True
+        if needed:
+            keep[s] = True
+            for j, i0, i1 in spans:
+                count[j, i0:i1] += 1
+    kept = np.flatnonzero(keep)
+    return sites.take(kept), n - int(kept.shape[0])
+
+
+def parse_latlon(text: str, what: str) -> tuple[float, float]:
+    """``LAT,LON`` in degrees -> (lat, lon); UsageError naming `what` otherwise."""
+    parts = text.split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        lat, lon = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise UsageError(f"{what} must be LAT,LON in degrees, got {quote(text)}") from None
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+        raise UsageError(f"{what} must have lat in [-90, 90] and lon in [-180, 180], got {quote(text)}")
+    return lat, lon
+
+
+__all__ = [
+    "HEADER", "RADIOS", "RADIO_DEFAULTS", "RadioDefaults", "CellFileError", "Corridor", "Cells", "ScanReport",
+    "Sites", "scan_cells", "merge_sites", "prune_dominated", "thin_coverage", "site_sigmas", "effective_range_m",
+    "default_half_width_m", "segment_distance_m", "parse_latlon", "quote",
+]
