@@ -34,8 +34,9 @@ Three steps, each a pure function (docs/cells.md has the reasoning):
    them: the pruning is conservative.
 
 The range the plan counts on is the export's `range`, capped per radio
-type (`RadioDefaults.max_range_m`); where it is missing, zero, negative or
-not finite, the radio type's `default_range_m`.  Fix accuracies are per
+type (`RadioDefaults.max_range_m`); where it is missing, zero, negative,
+not finite or absurd (beyond `ABSURD_RANGE_M`, more than any air interface
+reaches), the radio type's `default_range_m`.  Fix accuracies are per
 radio type too (`RADIO_DEFAULTS`, justified in docs/cells.md).
 """
 
@@ -77,19 +78,21 @@ class CellFileError(MissionFormatError):
 class RadioDefaults:
     """What the plan assumes for one radio type (docs/cells.md: sources)."""
 
-    default_range_m: float  # when the export's range is missing, zero, negative or not finite
-    max_range_m: float  # the export's range is capped here
+    default_range_m: float  # when the export's range is missing, zero, negative, not finite or absurd
+    max_range_m: float  # the export's range is capped here (the most the plan counts on)
     range_sigma_m: float  # 1-sigma of a range fix
     bearing_sigma_deg: float  # 1-sigma of a bearing fix
 
 
 RADIO_DEFAULTS: dict[str, RadioDefaults] = {
-    "GSM": RadioDefaults(default_range_m=4000.0, max_range_m=35000.0, range_sigma_m=160.0, bearing_sigma_deg=6.0),
-    "UMTS": RadioDefaults(default_range_m=2500.0, max_range_m=20000.0, range_sigma_m=40.0, bearing_sigma_deg=4.0),
-    "LTE": RadioDefaults(default_range_m=3000.0, max_range_m=20000.0, range_sigma_m=25.0, bearing_sigma_deg=3.0),
-    "NR": RadioDefaults(default_range_m=1000.0, max_range_m=10000.0, range_sigma_m=15.0, bearing_sigma_deg=2.0),
-    "CDMA": RadioDefaults(default_range_m=4000.0, max_range_m=35000.0, range_sigma_m=40.0, bearing_sigma_deg=6.0),
+    "GSM": RadioDefaults(default_range_m=4000.0, max_range_m=15000.0, range_sigma_m=160.0, bearing_sigma_deg=6.0),
+    "UMTS": RadioDefaults(default_range_m=2500.0, max_range_m=10000.0, range_sigma_m=40.0, bearing_sigma_deg=4.0),
+    "LTE": RadioDefaults(default_range_m=3000.0, max_range_m=10000.0, range_sigma_m=25.0, bearing_sigma_deg=3.0),
+    "NR": RadioDefaults(default_range_m=1000.0, max_range_m=5000.0, range_sigma_m=15.0, bearing_sigma_deg=2.0),
+    "CDMA": RadioDefaults(default_range_m=4000.0, max_range_m=15000.0, range_sigma_m=40.0, bearing_sigma_deg=6.0),
 }
+# an export range beyond this is an artefact (LTE's and GSM's extended-range cells end near 100 km)
+ABSURD_RANGE_M = 100_000.0
 
 # rows with these ranges of identifiers are malformed (larger than any air interface allows)
 _ID_LIMITS = {"mcc": 999, "net": 99_999, "area": 2**32 - 1, "cell": 2**40 - 1}
@@ -235,13 +238,13 @@ RANGE_FROM_EXPORT, RANGE_CAPPED, RANGE_DEFAULT = 0, 1, 2
 
 def effective_range_m(export_range_m: np.ndarray, radio: np.ndarray,
                       defaults: dict[str, RadioDefaults]) -> tuple[np.ndarray, np.ndarray]:
-    """(range_m, source): the export's range capped per radio, its default where missing, <= 0 or not finite."""
+    """(range_m, source): the export's range capped per radio; the default where missing, <= 0, NaN or absurd."""
     export_range_m = np.asarray(export_range_m, dtype=float)
     radio = np.asarray(radio)
     default = np.array([defaults[r].default_range_m for r in RADIOS])[radio]
     cap = np.array([defaults[r].max_range_m for r in RADIOS])[radio]
     with np.errstate(invalid="ignore"):
-        missing = ~(np.isfinite(export_range_m) & (export_range_m > 0.0))
+        missing = ~(np.isfinite(export_range_m) & (export_range_m > 0.0) & (export_range_m <= ABSURD_RANGE_M))
         capped = ~missing & (export_range_m > cap)
     range_m = np.where(missing, default, np.minimum(np.where(missing, 0.0, export_range_m), cap))
     source = np.where(missing, RANGE_DEFAULT, np.where(capped, RANGE_CAPPED, RANGE_FROM_EXPORT)).astype(np.int8)
@@ -321,9 +324,9 @@ def scan_cells(
     ends_en = corridor.endpoints_en
     parts: list[Cells] = []
     with _open_export(path, report) as fh:
-        for lineno, lines in _line_chunks(fh, path, report):
-            cols = _parse_chunk(lines, lineno, box, report, strict, path)
-            report.rows += len(lines)
+        for lineno, data in _line_chunks(fh, path, report):
+            cols = _parse_chunk(data, lineno, box, report, strict, path)
+            report.rows += data.count(b"\n")
             if report.rows > max_rows:
                 raise CellFileError(f"{path}: more than {max_rows} rows (the limit; --max-rows raises it)")
             if cols is None:
@@ -429,11 +432,12 @@ def _read(fh, path: str, lineno: int) -> bytes:
         raise FileError(f"{path}: cannot read cell export: {exc.strerror or exc}") from None
 
 
-def _line_chunks(fh, path: str, report: ScanReport) -> Iterator[tuple[int, list[bytes]]]:
-    """(line number of the first, lines) in bounded memory, after checking line 1 is the header or a row.
+def _line_chunks(fh, path: str, report: ScanReport) -> Iterator[tuple[int, bytes]]:
+    """(line number of the first, whole lines each ending in a newline) in bounded memory.
 
-    Lines longer than MAX_LINE_BYTES come out as `_OVERLONG` (their bytes
-    are skipped, never held).
+    Checks first that line 1 is the header or a data row (and skips the
+    header).  A line longer than MAX_LINE_BYTES is replaced by `_OVERLONG`
+    (its bytes are skipped, never held).
     """
     tail = b""
     lineno = 1  # of the next line to yield
@@ -442,41 +446,45 @@ def _line_chunks(fh, path: str, report: ScanReport) -> Iterator[tuple[int, list[
     while True:
         block = _read(fh, path, lineno)
         eof = not block
+        if not eof and skipping:
+            cut = block.find(b"\n")
+            if cut < 0:
+                continue
+            block = block[cut + 1:]
+            skipping = False
+        data = tail + block
+        overlong = False
         if eof:
-            lines = [tail] if tail else []
+            body, tail = data, b""
         else:
-            if skipping:
-                cut = block.find(b"\n")
-                if cut < 0:
-                    continue
-                block = block[cut + 1:]
-                skipping = False
-            lines = (tail + block).split(b"\n")
-            tail = lines.pop()
+            cut = data.rfind(b"\n")
+            body, tail = (b"", data) if cut < 0 else (data[:cut + 1], data[cut + 1:])
             if len(tail) > MAX_LINE_BYTES:
-                lines.append(_OVERLONG)
-                tail = b""
-                skipping = True
-        if not checked and (lines or eof):
+                overlong, tail, skipping = True, b"", True
+        if body and not body.endswith(b"\n"):
+            body += b"\n"
+        if overlong:
+            body += _OVERLONG + b"\n"
+        if not checked and (body or eof):
             checked = True
-            _check_first(lines, path, report)
+            if body.startswith(b"\xef\xbb\xbf"):
+                body = body[3:]
+            end = body.find(b"\n")
+            _check_first(body[:end] if end >= 0 else body, path, report)
             if report.header:
-                lines = lines[1:]
+                body = body[end + 1:]
                 lineno += 1
-        if lines:
-            yield lineno, lines
-            lineno += len(lines)
+        if body:
+            yield lineno, body
+            lineno += body.count(b"\n")
         if eof:
             return
 
 
-def _check_first(lines: list[bytes], path: str, report: ScanReport) -> None:
-    if not lines:
-        raise CellFileError(f"{path}: empty file, not a cell export (expected the header {','.join(HEADER)})")
-    head = lines[0]
-    if head.startswith(b"\xef\xbb\xbf"):
-        head = head[3:]
-        lines[0] = head  # the caller's list: a headerless file's first row is read without its BOM
+def _check_first(head: bytes, path: str, report: ScanReport) -> None:
+    if not head.strip():
+        raise CellFileError(f"{path}: {'empty file' if not head else 'line 1 is blank'}, not a cell export "
+                            f"(expected the header {','.join(HEADER)})")
     names = [f.strip().lower() for f in head.rstrip(b"\r").split(b",")]
     if names == [h.lower().encode() for h in HEADER]:
         report.header = True
@@ -498,45 +506,106 @@ def _mostly_text(raw: bytes) -> bool:
     return printable >= 0.9 * max(1, len(sample))
 
 
-def _parse_chunk(lines: list[bytes], lineno: int, box, report: ScanReport, strict: bool, path: str) -> dict | None:
-    """Columns of the rows inside the bounding box (validated), counting malformed rows; the hot loop."""
+_BOX_SLACK_DEG = 0.002  # `_approx_degrees` reads 3 decimals: within 0.001 deg
+_FIELD_WIDTH = 12  # longer lon/lat fields ("-179.12345678") take the slow path
+
+
+def _approx_degrees(buf: np.ndarray, start: np.ndarray, stop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(values within 0.001, ok) of the numbers buf[start:stop] of the form [-]digits[.digits] (vectorised).
+
+    Only a prefilter for the bounding box: the rows it places in the box
+    are parsed again exactly; where `ok` is False (1e3, +5, ' 7', nan,
+    garbage, more than `_FIELD_WIDTH` bytes) the caller uses float().
+    """
+    n = buf.shape[0]
+    width = stop - start
+    j = np.arange(_FIELD_WIDTH, dtype=np.int64)
+    inside = j[None, :] < width[:, None]
+    ch = buf[np.minimum(start[:, None] + j[None, :], n - 1)]
+    ch[~inside] = 48  # padding reads as a digit: validity is decided on the bytes inside
+    neg = ch[:, 0] == 45  # '-'
+    ch[:, 0] = np.where(neg, 48, ch[:, 0])
+    dot = ch == 46
+    digit = (ch >= 48) & (ch <= 57)
+    ndot = np.count_nonzero(dot, axis=1)
+    ok = (width >= 1 + neg) & (width <= _FIELD_WIDTH) & np.all(digit | dot, axis=1) & (ndot <= 1)
+    ok &= width - neg - ndot >= 1
+    point = np.where(ndot == 1, np.argmax(dot, axis=1), width)
+    rows = np.arange(start.shape[0])
+    value = np.zeros(start.shape[0])
+    body = neg.astype(np.int64)
+    for k, scale in ((-1, 1.0), (-2, 10.0), (-3, 100.0), (1, 0.1), (2, 0.01), (3, 0.001)):
+        at = point + k
+        use = (at >= body) & (at < width)
+        d = ch[rows, np.clip(at, 0, _FIELD_WIDTH - 1)].astype(np.float64) - 48.0
+        value += np.where(use, d * scale, 0.0)
+    value = np.where(point - body > 3, 1e9, value)  # >= 1000: outside any box, still a number
+    return np.where(neg, -value, value), ok
+
+
+def _parse_chunk(data: bytes, lineno: int, box, report: ScanReport, strict: bool, path: str) -> dict | None:
+    """Columns of the rows inside the bounding box (validated), counting malformed rows.
+
+    The hot path is vectorised over the chunk: the comma count of every
+    line (14 fields), then lon/lat read by `_fast_floats` and tested
+    against the box; only the rows in the box, and lines the fast path
+    cannot read, go through Python.
+    """
     lat_lo, lat_hi, lon_lo, lon_hi = box
-    hits: list[tuple[int, bytes]] = []
-    bad: list[tuple[int, str]] = []
-    max_line = MAX_LINE_BYTES
-    for i, line in enumerate(lines):
-        parts = line.split(b",", 8)
-        if len(parts) == 9 and len(line) <= max_line and parts[8].count(b",") == 5:
-            try:
-                lon = float(parts[6])
-                lat = float(parts[7])
-            except ValueError:
-                bad.append((lineno + i, line))
-                continue
-            if lat_lo <= lat <= lat_hi and lon_lo <= lon <= lon_hi:
-                hits.append((lineno + i, line))
-        elif line.strip(b" \r\t"):
-            bad.append((lineno + i, line))
-    problems = [(n, _why(line)) for n, line in bad]
-    if not hits:
+    buf = np.frombuffer(data, dtype=np.uint8)
+    nl = np.flatnonzero(buf == 10)  # data ends with one
+    starts = np.concatenate([[0], nl[:-1] + 1])
+
+    def line(i: int) -> bytes:
+        return data[starts[i]:nl[i]]
+
+    commas = np.flatnonzero(buf == 44)
+    before = np.searchsorted(commas, nl)  # commas before each line's end
+    count = np.diff(np.concatenate([[0], before]))
+    regular = (count == N_FIELDS - 1) & (nl - starts <= MAX_LINE_BYTES)
+    rows = np.flatnonzero(regular)
+    first = before[rows] - (N_FIELDS - 1)
+    c6, c7, c8 = commas[first + 5], commas[first + 6], commas[first + 7]
+    lon, ok_lon = _approx_degrees(buf, c6 + 1, c7)
+    lat, ok_lat = _approx_degrees(buf, c7 + 1, c8)
+    ok = ok_lon & ok_lat
+    slack = _BOX_SLACK_DEG
+    in_box = ok & (lat >= lat_lo - slack) & (lat <= lat_hi + slack) & (lon >= lon_lo - slack) & (lon <= lon_hi + slack)
+    hit_index = rows[in_box].tolist()
+    problems: list[tuple[int, str]] = []
+    for i in rows[~ok].tolist():  # numbers the fast path does not read: 1e3, +5, ' 7', nan, garbage
+        parts = line(i).split(b",", 8)
+        try:
+            lo, la = float(parts[6]), float(parts[7])
+        except ValueError:
+            problems.append((lineno + i, _why(line(i))))
+            continue
+        if lat_lo <= la <= lat_hi and lon_lo <= lo <= lon_hi:
+            hit_index.append(i)
+    for i in np.flatnonzero(~regular).tolist():
+        if line(i).strip(b" \r\t"):
+            problems.append((lineno + i, _why(line(i))))
+    if not hit_index:
         _report_malformed(report, problems, strict, path)
         return None
-    report.in_box += len(hits)
+    hit_index.sort()
+    report.in_box += len(hit_index)
     cols: dict[str, list] = {k: [] for k in ("radio", "mcc", "net", "area", "cell", "lat_deg", "lon_deg",
                                              "export_range_m", "samples", "line")}
-    for n, line in hits:
-        row = _parse_row(line.rstrip(b"\r"))
+    for i in hit_index:
+        n = lineno + i
+        row = _parse_row(line(i).rstrip(b"\r"))
         if isinstance(row, str):
             problems.append((n, row))
             continue
-        radio, mcc, net, area, cell, lon, lat, rng, samples = row
+        radio, mcc, net, area, cell, lo, la, rng, samples = row
         cols["radio"].append(radio)
         cols["mcc"].append(mcc)
         cols["net"].append(net)
         cols["area"].append(area)
         cols["cell"].append(cell)
-        cols["lat_deg"].append(lat)
-        cols["lon_deg"].append(lon)
+        cols["lat_deg"].append(la)
+        cols["lon_deg"].append(lo)
         cols["export_range_m"].append(rng)
         cols["samples"].append(samples)
         cols["line"].append(n)
@@ -804,7 +873,7 @@ def parse_latlon(text: str, what: str) -> tuple[float, float]:
 
 
 __all__ = [
-    "HEADER", "RADIOS", "RADIO_DEFAULTS", "RadioDefaults", "CellFileError", "Corridor", "Cells", "ScanReport",
+    "ABSURD_RANGE_M", "HEADER", "RADIOS", "RADIO_DEFAULTS", "RadioDefaults", "CellFileError", "Corridor", "Cells", "ScanReport",
     "Sites", "scan_cells", "merge_sites", "prune_dominated", "thin_coverage", "site_sigmas", "effective_range_m",
     "default_half_width_m", "segment_distance_m", "parse_latlon", "quote",
 ]

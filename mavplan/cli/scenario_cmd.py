@@ -24,7 +24,8 @@ Kept: the cells whose coverage disc comes within --corridor-m of the
 segment start-goal (default: a quarter of the route, 5 km at least, half
 of it at most).  Cells within --merge-m of each other are one mast (one
 tower, the best range).  range_m is the export's range capped per radio
-type, or the radio type's default where it is missing or zero; the fix
+type, or the radio type's default where it is missing, zero or absurd
+(over 100 km); the fix
 sigmas are per radio type.  Towers whose coverage and fixes another
 tower's contain are dropped (--keep-dominated keeps them), then towers
 that bring no corridor point to --coverage-depth towers in range (0 keeps
@@ -113,7 +114,7 @@ def register(subparsers) -> None:
     p.add_argument("--bearing-sigma-deg", type=_per_radio(0.0, 180.0, "deg"), action="append", default=[],
                    metavar="[RADIO=]DEG", help="1-sigma of bearing fixes (default per radio type)")
     p.add_argument("--default-range-m", type=_per_radio(0.0, 1_000_000.0, "m"), action="append", default=[],
-                   metavar="[RADIO=]M", help="range where the export has none, zero or a negative one")
+                   metavar="[RADIO=]M", help="range where the export has none, zero, a negative or an absurd (> 100 km) one")
     p.add_argument("--max-range-m", type=_per_radio(0.0, 1_000_000.0, "m"), action="append", default=[],
                    metavar="[RADIO=]M", help="cap on the export's range")
     p.add_argument("--keep-dominated", action="store_true",
