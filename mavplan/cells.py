@@ -873,7 +873,24 @@ def parse_latlon(text: str, what: str) -> tuple[float, float]:
 
 
 __all__ = [
-    "ABSURD_RANGE_M", "HEADER", "RADIOS", "RADIO_DEFAULTS", "RadioDefaults", "CellFileError", "Corridor", "Cells", "ScanReport",
-    "Sites", "scan_cells", "merge_sites", "prune_dominated", "thin_coverage", "site_sigmas", "effective_range_m",
-    "default_half_width_m", "segment_distance_m", "parse_latlon", "quote",
+    "ABSURD_RANGE_M",
+    "HEADER",
+    "RADIOS",
+    "RADIO_DEFAULTS",
+    "CellFileError",
+    "Cells",
+    "Corridor",
+    "RadioDefaults",
+    "ScanReport",
+    "Sites",
+    "default_half_width_m",
+    "effective_range_m",
+    "merge_sites",
+    "parse_latlon",
+    "prune_dominated",
+    "quote",
+    "scan_cells",
+    "segment_distance_m",
+    "site_sigmas",
+    "thin_coverage",
 ]

@@ -146,15 +146,15 @@ def _header_lines(args, template, report, counts, table, overridden, radios_pres
     lines = [
         "Built by `mavplan scenario` from a cell-site export (OpenCelliD / Mozilla Location Service format);",
         "every number's source is in the comment above it (docs/cells.md: defaults and their reasons).",
-        f"cells: {report.path} ({report.rows} rows, {report.malformed} malformed skipped"
-        f"{'' if report.header else ', no header row'})",
+        (f"cells: {report.path} ({report.rows} rows, {report.malformed} malformed skipped"
+        f"{'' if report.header else ', no header row'})"),
         f"template: {template.source} (its towers, if any, are not used)",
-        f"corridor: cells whose coverage comes within {half_width_m:.0f} m of the {route_m / 1000:.1f} km "
-        f"segment start-goal ({'--corridor-m' if args.corridor_m is not None else 'default: route/4, >= 5 km, <= route/2'})",
+        (f"corridor: cells whose coverage comes within {half_width_m:.0f} m of the {route_m / 1000:.1f} km "
+        f"segment start-goal ({'--corridor-m' if args.corridor_m is not None else 'default: route/4, >= 5 km, <= route/2'})"),
         f"filters: radio {','.join(args.radio) if args.radio else 'all'}; min samples {args.min_samples}",
-        f"{counts['in_corridor']} cells -> {counts['sites']} sites (cells within {args.merge_m:g} m merged) "
+        (f"{counts['in_corridor']} cells -> {counts['sites']} sites (cells within {args.merge_m:g} m merged) "
         f"-> {counts['dominated']} dominated dropped -> {counts['thinned']} dropped by coverage depth "
-        f"{args.coverage_depth} -> {counts['towers']} towers",
+        f"{args.coverage_depth} -> {counts['towers']} towers"),
         "per radio type: range_sigma_m, bearing_sigma_deg, default_range_m, max_range_m (option or default):",
     ]
     for r in radios_present:
@@ -171,11 +171,23 @@ def _header_lines(args, template, report, counts, table, overridden, radios_pres
 def run(args) -> int:
     from ..atomic import write_atomic
     from ..cells import (
-        DEFAULT_MAX_ROWS, RADIOS, Corridor, default_half_width_m, merge_sites, parse_latlon, prune_dominated,
-        scan_cells, thin_coverage,
+        DEFAULT_MAX_ROWS,
+        RADIOS,
+        Corridor,
+        default_half_width_m,
+        merge_sites,
+        parse_latlon,
+        prune_dominated,
+        scan_cells,
+        thin_coverage,
     )
     from ..scenario_build import (
-        along_track_order, check_scenario_text, check_tower_count, load_template, route_frame, scenario_text,
+        along_track_order,
+        check_scenario_text,
+        check_tower_count,
+        load_template,
+        route_frame,
+        scenario_text,
         tower_entries,
     )
 
