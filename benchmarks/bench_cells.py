@@ -113,8 +113,12 @@ def generate(path: pathlib.Path, rows: int, sites: int, seed: int = 1) -> dict:
     return {"rows": n_bg + n_dense, "dense_cells": n_dense, "dense_sites": sites}
 
 
-def _child(cmd: list[str]) -> tuple[float, int, str]:
-    """(wall s, peak RSS MB of the child, stdout) of one command in its own process."""
+def _child(cmd: list[str]) -> tuple[float, float, int, str]:
+    """(wall s, CPU s, peak RSS MB, stdout) of one command in its own process.
+
+    CPU time (user + system) is what the work costs when other jobs share
+    the machine; wall time is what a user waits on a quiet one.
+    """
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
         t0 = time.perf_counter()
@@ -127,7 +131,7 @@ def _child(cmd: list[str]) -> tuple[float, int, str]:
         stdout, stderr = out.read().decode(), err.read().decode()
     if p.returncode not in (0, 4):
         raise SystemExit(f"{' '.join(cmd)} failed ({p.returncode}): {stderr.strip()}")
-    return wall, usage.ru_maxrss // 1024, stdout
+    return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss // 1024, stdout
 
 
 def main() -> int:
@@ -137,6 +141,7 @@ def main() -> int:
     ap.add_argument("--keep", metavar="DIR", help="keep the generated files here")
     ap.add_argument("--skip-plan", action="store_true")
     ap.add_argument("--coverage-depth", type=int, default=3)
+    ap.add_argument("--keep-dominated", action="store_true")
     args = ap.parse_args()
     work = pathlib.Path(args.keep) if args.keep else pathlib.Path(tempfile.mkdtemp(prefix="bench_cells."))
     work.mkdir(parents=True, exist_ok=True)
@@ -153,14 +158,17 @@ def main() -> int:
     (work / "template.yaml").write_text(TEMPLATE)
     py = sys.executable
     results = {}
+    wall, cpu, rss, _ = _child([py, "-m", "mavplan", "--version"])
+    print(f"baseline: `mavplan --version` {wall:.1f} s wall, {cpu:.1f} s CPU, peak RSS {rss} MB (imports)")
     for label, path in (("plain", csv), ("gzip", gz)):
         out = work / f"dense_{label}.yaml"
         cmd = [py, "-m", "mavplan", "scenario", str(path), "--from", str(work / "template.yaml"), "-o", str(out),
-               "--coverage-depth", str(args.coverage_depth), "--json"]
-        wall, rss, stdout = _child(cmd)
+               "--coverage-depth", str(args.coverage_depth), "--json"] + (["--keep-dominated"] if args.keep_dominated else [])
+        wall, cpu, rss, stdout = _child(cmd)
         d = json.loads(stdout)
         results[label] = d
-        print(f"scenario ({label:5s}) {wall:6.1f} s wall (scan {d['scan_s']:.1f} s), peak RSS {rss} MB: "
+        print(f"scenario ({label:5s}) {wall:6.1f} s wall, {cpu:.1f} s CPU (scan {d['scan_s']:.1f} s wall), "
+              f"peak RSS {rss} MB: "
               f"{d['cells']['rows']} rows -> {d['in_corridor']} cells in the corridor -> {d['sites']} sites -> "
               f"{d['towers']} towers ({d['dominated']} dominated, {d['thinned']} beyond coverage depth "
               f"{args.coverage_depth})")
@@ -168,9 +176,10 @@ def main() -> int:
         scen = work / "dense_gzip.yaml"
         cmd = [py, "-m", "mavplan", "plan", str(scen), "--json", "-o", str(work / "dense.waypoints")]
         _child(cmd)  # warm the numba cache
-        wall, rss, stdout = _child(cmd)
+        wall, cpu, rss, stdout = _child(cmd)
         d = json.loads(stdout)
-        print(f"plan {results['gzip']['towers']} towers: {wall:.1f} s wall (planner {d['wall_s']:.1f} s), peak RSS "
+        print(f"plan {results['gzip']['towers']} towers: {wall:.1f} s wall, {cpu:.1f} s CPU (planner {d['wall_s']:.1f} s "
+              f"wall), peak RSS "
               f"{rss} MB: {'feasible' if d['feasible'] else 'INFEASIBLE'}, arrival {d['arrival_time_s']} s vs "
               f"straight line {d['straight_line_time_s']:.0f} s, max sigma {d['max_sigma_m']:.1f} m <= "
               f"{d['bound_m']:.0f} m")

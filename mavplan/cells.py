@@ -86,7 +86,7 @@ class RadioDefaults:
 
 RADIO_DEFAULTS: dict[str, RadioDefaults] = {
     "GSM": RadioDefaults(default_range_m=4000.0, max_range_m=15000.0, range_sigma_m=160.0, bearing_sigma_deg=6.0),
-    "UMTS": RadioDefaults(default_range_m=2500.0, max_range_m=10000.0, range_sigma_m=40.0, bearing_sigma_deg=4.0),
+    "UMTS": RadioDefaults(default_range_m=2500.0, max_range_m=10000.0, range_sigma_m=40.0, bearing_sigma_deg=3.0),
     "LTE": RadioDefaults(default_range_m=3000.0, max_range_m=10000.0, range_sigma_m=25.0, bearing_sigma_deg=3.0),
     "NR": RadioDefaults(default_range_m=1000.0, max_range_m=5000.0, range_sigma_m=15.0, bearing_sigma_deg=2.0),
     "CDMA": RadioDefaults(default_range_m=4000.0, max_range_m=15000.0, range_sigma_m=40.0, bearing_sigma_deg=6.0),

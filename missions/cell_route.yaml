@@ -7,7 +7,7 @@
 # 137 cells -> 24 sites (cells within 50 m merged) -> 4 dominated dropped -> 1 dropped by coverage depth 3 -> 19 towers
 # per radio type: range_sigma_m, bearing_sigma_deg, default_range_m, max_range_m (option or default):
 #   GSM: 160 (default), 6 (default), 4000 (default), 15000 (default)
-#   UMTS: 40 (default), 4 (default), 2500 (default), 10000 (default)
+#   UMTS: 40 (default), 3 (default), 2500 (default), 10000 (default)
 #   LTE: 25 (default), 3 (default), 3000 (default), 10000 (default)
 name: "tumakuru-gubbi-cells"
 # origin: the template's origin
@@ -40,11 +40,11 @@ towers:
   # line 48 +8 cells within 50 m (LTE-404-45-3451-5248256, LTE-404-45-3451-5248257, +6 more); lat/lon: mean of 9 cells weighted by samples; range_m: the export (best of the site); sigmas: GSM
   - {id: GSM-404-10-3451-20503, lat: 13.3424141, lon: 77.1113596, range_m: 3139, range_sigma_m: 160, bearing_sigma_deg: 6}
   # line 75 +4 cells within 50 m (LTE-404-45-8047-5251840, LTE-404-45-8047-5251841, +2 more); lat/lon: mean of 5 cells weighted by samples; range_m: the export (best of the site); sigmas: UMTS
-  - {id: UMTS-404-10-8047-20516, lat: 13.3381740, lon: 77.1117269, range_m: 2759, range_sigma_m: 40, bearing_sigma_deg: 4}
+  - {id: UMTS-404-10-8047-20516, lat: 13.3381740, lon: 77.1117269, range_m: 2759, range_sigma_m: 40, bearing_sigma_deg: 3}
   # line 24 +9 cells within 50 m (GSM-404-10-1242-20488, NR-404-45-1242-5245184, +7 more); lat/lon: mean of 10 cells weighted by samples; range_m: the export (best of the site); sigmas: UMTS
-  - {id: UMTS-404-10-1242-20491, lat: 13.3254354, lon: 77.1117602, range_m: 3220, range_sigma_m: 40, bearing_sigma_deg: 4}
+  - {id: UMTS-404-10-1242-20491, lat: 13.3254354, lon: 77.1117602, range_m: 3220, range_sigma_m: 40, bearing_sigma_deg: 3}
   # line 81 +4 cells within 50 m (LTE-404-45-3135-5252608, UMTS-404-10-3135-20519, +2 more); lat/lon: mean of 5 cells weighted by samples; range_m: the export (best of the site); sigmas: UMTS
-  - {id: UMTS-404-10-3135-20521, lat: 13.3395792, lon: 77.1077350, range_m: 3080, range_sigma_m: 40, bearing_sigma_deg: 4}
+  - {id: UMTS-404-10-3135-20521, lat: 13.3395792, lon: 77.1077350, range_m: 3080, range_sigma_m: 40, bearing_sigma_deg: 3}
   # line 4 +6 cells within 50 m (GSM-404-10-7205-20481, GSM-404-10-7205-20482, +4 more); lat/lon: mean of 7 cells weighted by samples; range_m: the export (best of the site); sigmas: GSM
   - {id: GSM-404-10-7205-20483, lat: 13.3433106, lon: 77.1050044, range_m: 3475, range_sigma_m: 160, bearing_sigma_deg: 6}
   # line 71 +1 cell within 50 m (LTE-404-45-5109-5251584); lat/lon: mean of 2 cells weighted by samples; range_m: the export (best of the site); sigmas: GSM
@@ -62,9 +62,9 @@ towers:
   # line 124 +4 cells within 50 m (GSM-404-10-8843-20540, GSM-404-10-8843-20541, +2 more); lat/lon: mean of 5 cells weighted by samples; range_m: the export (best of the site); sigmas: LTE
   - {id: LTE-404-45-8843-5257984, lat: 13.3647646, lon: 77.0125857, range_m: 3750, range_sigma_m: 25, bearing_sigma_deg: 3}
   # line 129 +1 cell within 50 m (GSM-404-10-4088-20543); lat/lon: mean of 2 cells weighted by samples; range_m: the export (best of the site); sigmas: UMTS
-  - {id: UMTS-404-10-4088-20542, lat: 13.3636449, lon: 77.0096659, range_m: 3538, range_sigma_m: 40, bearing_sigma_deg: 4}
+  - {id: UMTS-404-10-4088-20542, lat: 13.3636449, lon: 77.0096659, range_m: 3538, range_sigma_m: 40, bearing_sigma_deg: 3}
   # line 90 +3 cells within 50 m (GSM-404-10-2301-20523, UMTS-404-10-2301-20525, +1 more); lat/lon: mean of 4 cells weighted by samples; range_m: the export (best of the site); sigmas: UMTS
-  - {id: UMTS-404-10-2301-20524, lat: 13.3076059, lon: 76.9434044, range_m: 3348, range_sigma_m: 40, bearing_sigma_deg: 4}
+  - {id: UMTS-404-10-2301-20524, lat: 13.3076059, lon: 76.9434044, range_m: 3348, range_sigma_m: 40, bearing_sigma_deg: 3}
   # line 115 +6 cells within 50 m (LTE-404-45-4229-5255936, UMTS-404-10-4229-20532, +4 more); lat/lon: mean of 7 cells weighted by samples; range_m: the export (best of the site); sigmas: GSM
   - {id: GSM-404-10-4229-20535, lat: 13.3130180, lon: 76.9389525, range_m: 3321, range_sigma_m: 160, bearing_sigma_deg: 6}
   # line 88 +5 cells within 50 m (LTE-404-45-1610-5253376, LTE-404-45-1610-5253377, +3 more); lat/lon: mean of 6 cells weighted by samples; range_m: the export (best of the site); sigmas: GSM
