@@ -323,7 +323,7 @@ def scan_cells(
     box = corridor.bounding_box(reach_m)
     ends_en = corridor.endpoints_en
     parts: list[Cells] = []
-    with _open_export(path, report) as fh:
+    with _Export(path, report) as fh:
         for lineno, data in _line_chunks(fh, path, report):
             cols = _parse_chunk(data, lineno, box, report, strict, path)
             report.rows += data.count(b"\n")
@@ -379,7 +379,7 @@ def _select(cols: dict, corridor: Corridor, ends_en, keep_radio, min_samples, de
 
 
 class _Export:
-    """Context manager: the export opened for binary reading (gzip undone), positioned after the header."""
+    """Context manager: the export opened for binary reading, gzip (found by its first two bytes) undone."""
 
     def __init__(self, path: str, report: ScanReport):
         self.path = path
@@ -412,10 +412,6 @@ class _Export:
         if self.raw is not None:
             self.raw.close()
         return False
-
-
-def _open_export(path: str, report: ScanReport) -> _Export:
-    return _Export(path, report)
 
 
 _OVERLONG = b"\x00" * (MAX_LINE_BYTES + 1)  # stands for a line too long to keep
