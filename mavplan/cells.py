@@ -655,12 +655,12 @@ def _parse_row(line: bytes) -> tuple | str:
     numbers = []
     for name, raw, lo, hi in (("lon", fields[6], -180.0, 180.0), ("lat", fields[7], -90.0, 90.0)):
         try:
-            value = float(raw)
+            degrees = float(raw)
         except ValueError:
             return f"{name} must be a number, got {quote(raw)}"
-        if not lo <= value <= hi:  # also refuses NaN
+        if not lo <= degrees <= hi:  # also refuses NaN
             return f"{name} must be in [{lo:g}, {hi:g}], got {quote(raw)}"
-        numbers.append(value)
+        numbers.append(degrees)
     raw = fields[8].strip()
     if raw:
         try:

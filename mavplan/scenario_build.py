@@ -104,7 +104,7 @@ def scenario_text(
     start: tuple[float, float] | None = None,
     goal: tuple[float, float] | None = None,
     name: str | None = None,
-    header: list[str] = (),
+    header: tuple[str, ...] | list[str] = (),
 ) -> str:
     """The scenario's YAML text: the template's sections, the start/goal (overrides), the towers."""
     sc = template.scenario
