@@ -26,6 +26,7 @@ COMMAND_MODULES = (
     "fly_cmd",
     "verify_cmd",
     "batch_cmd",
+    "scenario_cmd",
 )
 
 
