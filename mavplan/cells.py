@@ -489,10 +489,7 @@ def _check_first(head: bytes, path: str, report: ScanReport) -> None:
     if isinstance(row, tuple):  # OpenCelliD's per-country files have no header
         report.header = False
         return
-    if b"\x00" in head or not _mostly_text(head):
-        what = "binary data"
-    else:
-        what = f"line 1 is {quote(head)}"
+    what = "binary data" if b"\x00" in head or not _mostly_text(head) else f"line 1 is {quote(head)}"
     raise CellFileError(f"{path}: not a cell export: {what}; expected the header {','.join(HEADER)} or a data row")
 
 

@@ -37,7 +37,7 @@ def main() -> None:
     rng = np.random.default_rng(7)
     rows = []
     cell = 20_481
-    for name, lat0, lon0, masts, spread, (lo, hi) in PLACES:
+    for _name, lat0, lon0, masts, spread, (lo, hi) in PLACES:
         m_per_deg_lon = 111_320.0 * math.cos(math.radians(lat0))
         for _ in range(masts):
             de, dn = rng.normal(0.0, spread / 2.0, 2).clip(-spread, spread)
