@@ -24,12 +24,32 @@ What is measured (`VerifyReport`):
   fraction of flights that went over it;
 * the fraction of (flight, step) samples whose true error exceeds 3 sigma
   (for a consistent Gaussian filter at most ``exp(-4.5) = 1.1 %``);
-* **NEES** on the 2-D position, ``e^T P_pos^-1 e``: at every step where all N
-  flights are still flying, the N-flight average is chi-square with 2N
-  degrees of freedom over N; `nees_mean` is its mean over those steps,
-  `nees_interval_95` the two-sided 95 % interval for one step
-  (``chi2.ppf([0.025, 0.975], 2N) / N``) and `nees_steps_inside` the fraction
-  of steps inside it (about 0.95 when the filter is consistent).
+* **NEES** on the 2-D position, ``e^T P_pos^-1 e`` (`nees_verdict`): the
+  filter is called consistent when two tests, at 2.5 % each (5 % for the
+  verdict, by the union bound), both pass:
+
+  1. *total*: the mean NEES over every (flight, step) sample against its
+     dof (2), with the autocorrelation handled by the flights themselves:
+     within a flight the step NEES values are strongly correlated (the
+     error is a random walk between fixes), but flights are independent,
+     so the per-flight sums ``S_n`` and step counts ``C_n`` are i.i.d. and
+     the ratio ``sum S / sum C`` has the standard error of a ratio
+     estimator, ``sqrt(N/(N-1) sum (S_n - r C_n)^2) / sum C`` (a Student t
+     on N-1 degrees of freedom);
+  2. *per step*: at step k the sum over the N_k flights still flying is
+     exactly chi-square(2 N_k) for a consistent Gaussian filter (which
+     flights still fly depends on the estimates, which a consistent
+     filter's errors are independent of); every step is tested two-sided
+     at 2.5 % / K (Bonferroni over the K steps: valid whatever their
+     correlation), so a stretch of over-confidence that the time average
+     dilutes is still caught.
+
+  `nees_mean` is the total mean, `nees_interval_95` its acceptance interval
+  (test 1's share of the 5 % verdict), `nees_steps_flagged` the steps test 2
+  rejects, `nees_steps_inside` (informational) the fraction of steps whose
+  N-flight average lies in its single-step 95 % interval
+  (``chi2.ppf([0.025, 0.975], 2N) / N``, `nees_interval`), which a
+  consistent filter leaves on ~5 % of the steps.
 """
 
 from __future__ import annotations
@@ -51,6 +71,7 @@ SUB_BATCH_RUNS = 64  # flights flown at once inside a chunk (their NEES rows are
 MAX_FLIGHT_STEPS = 1_000_000  # 64 x 1e6 x 8 bytes = 512 MB of NEES rows at most
 MAX_RUNS = 10_000_000
 NEES_DOF = 2
+NEES_ALPHA = 0.05  # level of the consistency verdict (false alarms of a consistent filter)
 DEFAULT_MIN_SUCCESS = 0.95
 
 ProgressFn = Callable[[int, int], None]
@@ -93,6 +114,8 @@ class ChunkResult:
     out_f (F, N_OUT_F), out_i (F, N_OUT_I): per flight (see sitl_stub.vehicle.fly_batch)
     nees_sum, nees_count (max_steps + 1,): sum of the 2-D NEES over the chunk's
         flights still flying at each step, and how many they are
+    nees_run_sum, nees_run_count (F,): per flight, the sum of its NEES over its
+        steps and how many steps (the total test of `nees_verdict`)
     """
 
     chunk_index: int
@@ -100,6 +123,8 @@ class ChunkResult:
     out_i: np.ndarray
     nees_sum: np.ndarray
     nees_count: np.ndarray
+    nees_run_sum: np.ndarray = None
+    nees_run_count: np.ndarray = None
 
 
 def chunk_keys(seed: int, chunk_index: int, n_runs: int) -> np.ndarray:
@@ -121,20 +146,25 @@ def run_chunk(spec: VerifySpec, seed: int, chunk_index: int, n_runs: int) -> Chu
         raise UsageError(f"{spec.source}: flights of up to {rows - 1} steps are more than the {MAX_FLIGHT_STEPS} "
                          "verify records; lower planner.max_time_s or raise navigation.dt_s")
     keys = chunk_keys(seed, chunk_index, n_runs)
-    out_f, out_i = [], []
+    out_f, out_i, run_sum, run_count = [], [], [], []
     nees_sum = np.zeros(rows)
     nees_count = np.zeros(rows, dtype=np.int64)
     for start in range(0, n_runs, SUB_BATCH_RUNS):  # bounded memory; a fixed order, so sums are reproducible
         f, i, nees = fly_batch(spec.model, keys[start:start + SUB_BATCH_RUNS])
         valid = ~np.isnan(nees)
-        nees_sum += np.where(valid, nees, 0.0).sum(axis=0)
+        values = np.where(valid, nees, 0.0)
+        nees_sum += values.sum(axis=0)
         nees_count += valid.sum(axis=0)
+        run_sum.append(values.sum(axis=1))
+        run_count.append(valid.sum(axis=1).astype(np.int64))
         out_f.append(f)
         out_i.append(i)
     return ChunkResult(chunk_index=int(chunk_index),
                        out_f=np.concatenate(out_f) if out_f else np.zeros((0, N_OUT_F)),
                        out_i=np.concatenate(out_i) if out_i else np.zeros((0, N_OUT_I), dtype=np.int64),
-                       nees_sum=nees_sum, nees_count=nees_count)
+                       nees_sum=nees_sum, nees_count=nees_count,
+                       nees_run_sum=np.concatenate(run_sum) if run_sum else np.zeros(0),
+                       nees_run_count=np.concatenate(run_count) if run_count else np.zeros(0, dtype=np.int64))
 
 
 def chunk_sizes(runs: int, chunk_runs: int = CHUNK_RUNS) -> list[int]:
@@ -172,6 +202,7 @@ class VerifyReport:
     nees_interval_95: tuple[float, float]
     nees_steps: int
     nees_steps_inside: float
+    nees_steps_flagged: int
     nees_consistent: bool
     arrival_time_mean_s: float
     planned_arrival_time_s: float
@@ -185,11 +216,71 @@ class VerifyReport:
 
 
 def nees_interval(runs: int, dof: int = NEES_DOF, level: float = 0.95) -> tuple[float, float]:
-    """Two-sided interval of the N-run average NEES of a consistent filter."""
+    """Two-sided interval of the N-run average NEES of a consistent filter at one step."""
     from scipy.stats import chi2  # here, not at import: scipy.stats costs ~1 s of every CLI start
 
     a = (1.0 - level) / 2.0
     return float(chi2.ppf(a, dof * runs) / runs), float(chi2.ppf(1.0 - a, dof * runs) / runs)
+
+
+@dataclass(frozen=True)
+class NeesVerdict:
+    """The filter consistency test of the module doc (`nees_verdict`).
+
+    mean: sum of NEES over all (flight, step) samples / their number;
+    interval: the acceptance interval of `mean` (test 1), NaN with fewer than 2 flights;
+    t: (mean - dof) / standard error; steps: steps with at least one flight;
+    steps_inside: fraction of them inside their single-step 95 % interval;
+    steps_flagged: steps that test 2 rejects; consistent: both tests pass.
+    """
+
+    mean: float
+    interval: tuple[float, float]
+    t: float
+    steps: int
+    steps_inside: float
+    steps_flagged: int
+    consistent: bool
+
+
+def nees_verdict(nees_sum, nees_count, run_sum, run_count, *, dof: int = NEES_DOF,
+                 alpha: float = NEES_ALPHA) -> NeesVerdict:
+    """Consistency of NEES samples (module doc): per step k the sum over flights `nees_sum[k]` of
+    `nees_count[k]` flights; per flight n the sum over steps `run_sum[n]` of `run_count[n]` steps.
+
+    Level `alpha` overall: `alpha / 2` for the total test (t on the flights' ratio estimator),
+    `alpha / 2` for the per-step chi-square tests (Bonferroni over the steps).
+    """
+    from scipy.stats import chi2
+    from scipy.stats import t as student_t
+
+    nees_sum = np.asarray(nees_sum, dtype=float)
+    nees_count = np.asarray(nees_count, dtype=np.int64)
+    run_sum = np.asarray(run_sum, dtype=float)
+    run_count = np.asarray(run_count, dtype=float)
+    total_c = float(run_count.sum())
+    n = int(run_sum.shape[0])
+    if total_c <= 0.0:
+        return NeesVerdict(math.nan, (math.nan, math.nan), math.nan, 0, math.nan, 0, False)
+    mean = float(run_sum.sum() / total_c)
+    ok_total = True
+    t_stat = math.nan
+    interval = (math.nan, math.nan)
+    if n >= 2:
+        resid = run_sum - mean * run_count
+        se = math.sqrt(n / (n - 1) * float(resid @ resid)) / total_c
+        q = float(student_t.ppf(1.0 - alpha / 4.0, n - 1))
+        interval = (dof - q * se, dof + q * se)
+        t_stat = (mean - dof) / se if se > 0.0 else (0.0 if mean == dof else math.inf)
+        ok_total = abs(t_stat) <= q
+    used = nees_count > 0
+    k = int(used.sum())
+    x = nees_sum[used]
+    df = dof * nees_count[used]
+    tail = np.minimum(chi2.cdf(x, df), chi2.sf(x, df))  # one-sided p of the nearer tail
+    flagged = int(np.sum(tail < alpha / 2.0 / (2.0 * max(k, 1))))
+    inside = float(np.mean(tail >= 0.025)) if k else math.nan
+    return NeesVerdict(mean, interval, float(t_stat), k, inside, flagged, bool(ok_total and flagged == 0))
 
 
 def reduce_chunks(spec: VerifySpec, chunks: Sequence[ChunkResult], seed: int, wall_s: float = 0.0) -> VerifyReport:
@@ -210,14 +301,8 @@ def reduce_chunks(spec: VerifySpec, chunks: Sequence[ChunkResult], seed: int, wa
     max_err = out_f[:, V.O_MAX_TRUE_ERR]
     max_sig = out_f[:, V.O_MAX_SIGMA]
     samples = int(np.sum(out_i[:, V.O_STEPS] + 1))
-    full = nees_count == runs
-    lo, hi = nees_interval(runs)
-    if np.any(full):
-        per_step = nees_sum[full] / runs
-        nees_mean = float(per_step.mean())
-        inside = float(np.mean((per_step >= lo) & (per_step <= hi)))
-    else:
-        nees_mean, inside = math.nan, math.nan
+    nv = nees_verdict(nees_sum, nees_count, np.concatenate([c.nees_run_sum for c in chunks]),
+                      np.concatenate([c.nees_run_count for c in chunks]))
 
     def pct(values, q):
         values = values[np.isfinite(values)]
@@ -236,8 +321,8 @@ def reduce_chunks(spec: VerifySpec, chunks: Sequence[ChunkResult], seed: int, wa
         runs_over_bound_rate=float(np.mean(max_sig > spec.bound_m)),
         runs_true_error_over_bound_rate=float(np.mean(max_err > spec.bound_m)),
         over_3sigma_fraction=float(out_i[:, V.O_EXCEED3].sum() / samples),
-        nees_dof=NEES_DOF, nees_mean=nees_mean, nees_interval_95=(lo, hi), nees_steps=int(full.sum()),
-        nees_steps_inside=inside, nees_consistent=bool(lo <= nees_mean <= hi),
+        nees_dof=NEES_DOF, nees_mean=nv.mean, nees_interval_95=nv.interval, nees_steps=nv.steps,
+        nees_steps_inside=nv.steps_inside, nees_steps_flagged=nv.steps_flagged, nees_consistent=nv.consistent,
         arrival_time_mean_s=float(out_i[arrived, V.O_ARRIVAL_STEP].mean() * dt) if arrived.any() else math.nan,
         planned_arrival_time_s=spec.planned_arrival_time_s,
         flight_steps=samples, wall_s=float(wall_s),
@@ -285,8 +370,8 @@ def format_report(r: VerifyReport) -> str:
         f"{r.planned_max_sigma_m:.1f} m); {r.runs_over_bound_rate:.1%} of flights over the bound",
         f"  true error > bound  in {r.runs_true_error_over_bound_rate:.1%} of flights",
         f"  true error > 3 sigma {r.over_3sigma_fraction:.2%} of the time (consistent filter: <= 1.1%)",
-        f"  NEES (2-D position) mean {r.nees_mean:.3f}, 95% interval for {r.runs} runs [{lo:.3f}, {hi:.3f}], "
-        f"{r.nees_steps_inside:.0%} of {r.nees_steps} steps inside: {verdict}",
+        f"  NEES (2-D position) mean {r.nees_mean:.3f} in [{lo:.3f}, {hi:.3f}] over {r.runs} runs, "
+        f"{r.nees_steps_flagged} of {r.nees_steps} steps rejected: {verdict}",
         f"  arrival time        mean {r.arrival_time_mean_s:.0f} s (plan {r.planned_arrival_time_s:.0f} s)",
     ]
     return "\n".join(lines)

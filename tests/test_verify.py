@@ -54,18 +54,43 @@ def _numbers(r) -> dict:
     return d
 
 
-def test_feasible_plan_consistent_filter_and_high_success(report):
-    lo, hi = stats.chi2.ppf([0.025, 0.975], 2 * RUNS) / RUNS  # independent of mavplan.verify
-    assert report.nees_interval_95 == pytest.approx((lo, hi))
-    assert lo <= report.nees_mean <= hi and report.nees_consistent
-    # per step the N-run average leaves the interval for a while after the first fix that ends a long
-    # gap (the EKF linearised at a 50 m error is ~8 % over-confident there; documented), not elsewhere
-    assert report.nees_steps > 1000 and report.nees_steps_inside >= 0.3
+def test_feasible_plan_high_success_and_the_ekf_over_confidence_is_seen(report):
+    # after the first fix that ends a long gap the EKF, linearised at a 50 m error, is over-confident
+    # for a while (documented): the N-run average leaves its single-step interval there, and the
+    # verdict says so (the mean over all samples is ~5 % high, beyond what 300 flights allow)
+    lo, hi = report.nees_interval_95
+    assert lo < 2.0 < hi and report.nees_mean > 2.0 and not report.nees_consistent
+    assert report.nees_steps > 1000 and 0.3 <= report.nees_steps_inside <= 0.8
     # success: true position in the goal ball on believed arrival; 0.97 is ~ 3 binomial sigmas under 0.99
     assert report.success_rate >= 0.97 and report.arrived_rate == 1.0
     assert report.over_3sigma_fraction <= np.exp(-4.5)  # a consistent Gaussian filter: P(chi2_2 > 9)
     assert report.planned_max_sigma_m <= report.bound_m
     assert report.true_error_p50_m <= report.true_error_p90_m <= report.true_error_p99_m <= report.max_true_error_m
+
+
+def test_a_consistent_filter_passes_and_an_over_confident_one_is_flagged(scenario):
+    """With 0.3 x the dead-reckoning noise (errors small enough for the EKF's linearisation) the
+    filter passes; the same flights, the filter reporting its covariance as 1/1.1 (NEES x 1.1) or its
+    sigma as 1/1.1 (NEES x 1.21) of what it computes: both flagged at 200 runs."""
+    runs = 200
+    nav = scenario.navigation
+    quiet = dataclasses.replace(scenario, navigation=dataclasses.replace(
+        nav, speed_noise_m_per_sqrt_s=0.3 * nav.speed_noise_m_per_sqrt_s,
+        gyro_noise_deg_per_sqrt_s=0.3 * nav.gyro_noise_deg_per_sqrt_s))
+    spec = spec_from_mission(quiet, mission_items(quiet, PLAN_WAYPOINTS))
+    chunks = [run_chunk(spec, 4, i, n) for i, n in enumerate(chunk_sizes(runs))]
+    honest = reduce_chunks(spec, chunks, seed=4)
+    assert honest.nees_consistent and honest.nees_steps_flagged == 0
+    for scale in (1.1, 1.21):
+        over = [dataclasses.replace(c, nees_sum=c.nees_sum * scale, nees_run_sum=c.nees_run_sum * scale)
+                for c in chunks]
+        r = reduce_chunks(spec, over, seed=4)
+        assert not r.nees_consistent and r.nees_mean > r.nees_interval_95[1]
+    # the former test (time average against one step's chi-square interval) passed NEES x 1.1
+    full = chunks[0].nees_count == runs
+    per_step = chunks[0].nees_sum[full] / runs * 1.1
+    lo, hi = stats.chi2.ppf([0.025, 0.975], 2 * runs) / runs
+    assert lo <= per_step.mean() <= hi
 
 
 def test_straight_line_breaks_the_bound(scenario):
@@ -76,7 +101,7 @@ def test_straight_line_breaks_the_bound(scenario):
     assert r.max_sigma_m > 2 * r.bound_m and r.runs_over_bound_rate == 1.0
     assert r.true_error_p50_m > r.bound_m and r.runs_true_error_over_bound_rate > 0.8
     lo, hi = nees_interval(200)
-    assert lo <= r.nees_mean <= hi  # the filter still knows how lost it is
+    assert lo <= r.nees_mean <= hi  # the filter still knows how lost it is (on average)
 
 
 def test_unknown_gyro_bias_is_caught(spec):
