@@ -436,12 +436,125 @@ def _towers_near_segment(towers: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> 
 
 
 def coverage_gaps(params: ModelParams) -> np.ndarray:
-    """(T+2, T+2) coverage gaps [m] between S (0), G (1, the goal ball) and the tower discs (2..)."""
+    """(T+2, T+2) coverage gaps [m] between S (0), G (1, the goal ball) and the tower discs (2..).
+
+    Dense: for a few hundred towers at most (`near_discs` is the sparse form).
+    """
     t = params.towers
     centres = np.vstack([params.start[:2], params.goal, t[:, :2]])
     radii = np.concatenate([[0.0, params.goal_radius_m], t[:, 2]])
     d = np.hypot(centres[:, None, 0] - centres[None, :, 0], centres[:, None, 1] - centres[None, :, 1])
     return d - radii[:, None] - radii[None, :]
+
+
+def disc_geometry(params: ModelParams) -> tuple[np.ndarray, np.ndarray]:
+    """Centres (T+2, 2) and radii (T+2,) of the discs S (0, radius 0), G (1, the goal ball), towers (2..)."""
+    t = params.towers
+    return np.vstack([params.start[:2], params.goal, t[:, :2]]), np.concatenate([[0.0, params.goal_radius_m], t[:, 2]])
+
+
+@dataclass(frozen=True, eq=False)
+class NearDiscs:
+    """Sparse disc adjacency: for disc i (0 S, 1 G, 2 + tower), ``indices[indptr[i]:indptr[i+1]]``
+    are the discs j != i with coverage gap <= the threshold (ascending), `gaps` their gaps [m]."""
+
+    indptr: np.ndarray
+    indices: np.ndarray
+    gaps: np.ndarray
+
+    def of(self, i: int) -> np.ndarray:
+        return self.indices[self.indptr[i]:self.indptr[i + 1]]
+
+    def gaps_of(self, i: int) -> np.ndarray:
+        return self.gaps[self.indptr[i]:self.indptr[i + 1]]
+
+    @property
+    def n_discs(self) -> int:
+        return int(self.indptr.shape[0] - 1)
+
+
+def _gaps_to(centres: np.ndarray, radii: np.ndarray, i: int, js: np.ndarray) -> np.ndarray:
+    """Gaps from disc i to discs js, computed as `coverage_gaps` does (bit for bit)."""
+    d = np.hypot(centres[i, 0] - centres[js, 0], centres[i, 1] - centres[js, 1])
+    return d - radii[i] - radii[js]
+
+
+def near_discs(params: ModelParams, max_gap_m: float, max_neighbour_discs: int | None = None) -> NearDiscs:
+    """The disc pairs whose coverage gap is at most `max_gap_m`, without a (T+2)^2 matrix.
+
+    With `max_neighbour_discs` = k, a pair of tower discs is kept only when one of them is
+    among the other's k nearest tower discs by gap (itself included, ties by index), as
+    `build_roadmap` documents; pairs with S or G are always kept.  Tower pairs come from a
+    k-d tree over the centres: disc j can be within `max_gap_m` of disc i only when
+    ``|T_i - T_j| <= max_gap_m + r_i + r_max``, and among i's k nearest by gap only when
+    ``|T_i - T_j| <= D_k + r_max - r_min`` (D_k: distance to i's k-th nearest centre).
+    """
+    from scipy.spatial import cKDTree
+
+    centres, radii = disc_geometry(params)
+    n_t = params.n_towers
+    n = n_t + 2
+    rows: list[list[np.ndarray]] = [[] for _ in range(n)]
+    towers = np.arange(2, n, dtype=np.int64)
+    # S and G against everything
+    for i in (0, 1):
+        others = np.concatenate([[1 - i], towers]).astype(np.int64)
+        g = _gaps_to(centres, radii, i, others)
+        keep = g <= max_gap_m
+        rows[i].append(others[keep])
+        for j in others[keep]:
+            rows[int(j)].append(np.array([i], dtype=np.int64))
+    if n_t:
+        tree = cKDTree(centres[2:])
+        r_max = float(radii[2:].max())
+        r_min = float(radii[2:].min())
+        reach = max_gap_m + radii[2:] + r_max
+        k = max_neighbour_discs
+        if k is not None and k < n_t:
+            dk, _ = tree.query(centres[2:], k=max(k, 1))
+            dk = dk.reshape(n_t, -1)[:, -1]
+            reach = np.minimum(reach, dk + r_max - r_min)
+        reach = reach * (1.0 + 1e-12) + 1e-6
+        finite = np.isfinite(reach)
+        cand = [None] * n_t
+        if np.all(finite):
+            cand = tree.query_ball_point(centres[2:], reach, return_sorted=True)
+        else:
+            everyone = np.arange(n_t)
+            cand = [everyone if not finite[a] else tree.query_ball_point(centres[2 + a], reach[a], return_sorted=True)
+                    for a in range(n_t)]
+        kept: list[np.ndarray] = []
+        for a in range(n_t):
+            js = np.asarray(cand[a], dtype=np.int64) + 2
+            g = _gaps_to(centres, radii, a + 2, js)
+            ok = g <= max_gap_m
+            js, g = js[ok], g[ok]
+            if k is not None:
+                order = np.lexsort((js, g))[:k]  # by gap, ties by index (argsort "stable" on rows)
+                js = js[order]
+            kept.append(js)
+        if k is None:
+            for a in range(n_t):
+                js = kept[a]
+                rows[a + 2].append(js[js != a + 2])
+        else:
+            # i ~ j when j is in K_i or i in K_j
+            for a in range(n_t):
+                js = kept[a]
+                js = js[js != a + 2]
+                rows[a + 2].append(js)
+                for j in js:
+                    rows[int(j)].append(np.array([a + 2], dtype=np.int64))
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    parts = []
+    for i in range(n):
+        js = np.unique(np.concatenate(rows[i])) if rows[i] else np.zeros(0, dtype=np.int64)
+        js = js[js != i]
+        parts.append(js)
+        indptr[i + 1] = indptr[i] + js.shape[0]
+    indices = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+    gaps = np.concatenate([_gaps_to(centres, radii, i, parts[i]) for i in range(n)]) if n else np.zeros(0)
+    return NearDiscs(indptr, indices.astype(np.int64), gaps)
 
 
 def build_roadmap(
@@ -455,7 +568,11 @@ def build_roadmap(
     centres: bool = True,
     max_neighbour_discs: int | None = None,
 ) -> Roadmap:
-    """The roadmap of `params` (see the module doc); `max_gap_m` limits legs between discs."""
+    """The roadmap of `params` (see the module doc); `max_gap_m` limits legs between discs.
+
+    Sparse: the candidate legs come from `near_discs` (a k-d tree over the towers), so memory
+    and time grow with the legs, not with the square of the nodes (10 000 towers plan).
+    """
     if ring_points < 0 or not 0.0 < ring_fraction <= 1.0:
         raise ValueError("ring_points must be >= 0 and ring_fraction in (0, 1]")
     r_min = min_turn_radius_m if min_turn_radius_m is not None else params.speed_mps / params.max_turn_rate_rad_s
@@ -465,41 +582,52 @@ def build_roadmap(
     per = (1 if centres else 0) + ring_points
     if 2 + n_t * per > MAX_NODES:
         raise ValueError(f"roadmap would have {2 + n_t * per} nodes, more than {MAX_NODES}")
-    pts = [params.start[:2].copy(), params.goal.copy()]
-    owner = [-1, -1]
     angles = 2.0 * np.pi * np.arange(ring_points) / max(ring_points, 1)
-    for jt in range(n_t):
-        e, n, r = towers[jt, 0], towers[jt, 1], towers[jt, 2]
-        if centres:
-            pts.append(np.array([e, n]))
-            owner.append(jt)
-        for ang in angles:
-            pts.append(np.array([e + ring_fraction * r * math.cos(ang), n + ring_fraction * r * math.sin(ang)]))
-            owner.append(jt)
-    nodes = np.array(pts, dtype=float)
-    node_tower = np.array(owner, dtype=np.int64)
-    gaps = coverage_gaps(params)  # disc indices: 0 S, 1 G, 2 + tower
-    disc = np.where(node_tower >= 0, node_tower + 2, np.arange(nodes.shape[0]).clip(max=1))
-    disc[0], disc[1] = 0, 1
-    near = gaps <= max_gap_m
-    if max_neighbour_discs is not None and near.shape[0] > 2:
-        # keep, for each disc, only its nearest `max_neighbour_discs` tower discs (and S, G if near)
-        order = np.argsort(np.where(near, gaps, np.inf)[:, 2:], axis=1, kind="stable")[:, :max_neighbour_discs] + 2
-        keep = np.zeros_like(near)
-        np.put_along_axis(keep, order, True, axis=1)
-        keep[:, :2] = True
-        keep[:2, :] = True
-        near &= keep | keep.T
-    np.fill_diagonal(near, True)
-    dist = np.hypot(nodes[:, None, 0] - nodes[None, :, 0], nodes[:, None, 1] - nodes[None, :, 1])
-    allowed = near[disc[:, None], disc[None, :]] & (dist >= min_leg)
-    allowed[:, S_NODE] = False  # never fly back to the start
-    allowed[G_NODE, :] = False  # the goal ends the route
-    allowed[:, G_NODE] = near[disc, 1] & (dist[:, G_NODE] > 0.0)  # the last leg may be short
-    allowed[S_NODE, G_NODE] = True  # the straight line is always a candidate
-    np.fill_diagonal(allowed, False)
-    neighbours = [np.flatnonzero(allowed[i]).astype(np.int64) for i in range(nodes.shape[0])]
-    lengths = dist.copy()
-    lengths[:, G_NODE] = np.maximum(0.0, dist[:, G_NODE] - params.goal_radius_m)
-    times = [leg_steps(params, lengths[i, nb]) * params.dt_s for i, nb in enumerate(neighbours)]
+    # e + ring_fraction * r * cos(ang), in the same float operations as one point at a time
+    cos_a = np.array([math.cos(x) for x in angles])
+    sin_a = np.array([math.sin(x) for x in angles])
+    ring_e = towers[:, 0:1] + (ring_fraction * towers[:, 2:3]) * cos_a[None, :]
+    ring_n = towers[:, 1:2] + (ring_fraction * towers[:, 2:3]) * sin_a[None, :]
+    if centres:
+        ring_e = np.hstack([towers[:, 0:1], ring_e])
+        ring_n = np.hstack([towers[:, 1:2], ring_n])
+    tower_pts = np.stack([ring_e.ravel(), ring_n.ravel()], axis=-1)
+    nodes = np.vstack([params.start[:2], params.goal, tower_pts]).astype(float)
+    node_tower = np.concatenate([[-1, -1], np.repeat(np.arange(n_t, dtype=np.int64), per)]).astype(np.int64)
+    near = near_discs(params, max_gap_m, max_neighbour_discs)
+    n_nodes = nodes.shape[0]
+    neighbours: list = [None] * n_nodes
+    times: list = [None] * n_nodes
+    goal = nodes[G_NODE]
+    step_dt = params.dt_s
+
+    def legs_from(a_nodes: np.ndarray, discs: np.ndarray, to_goal: bool):
+        """Neighbours and leg times of the nodes `a_nodes` (one disc) toward the nodes of `discs`."""
+        tw = discs[discs >= 2] - 2  # ascending tower indices
+        cand = (2 + tw[:, None] * per + np.arange(per)[None, :]).ravel() if per else np.zeros(0, dtype=np.int64)
+        pa = nodes[a_nodes]
+        pc = nodes[cand]
+        dist = np.hypot(pa[:, None, 0] - pc[None, :, 0], pa[:, None, 1] - pc[None, :, 1])
+        ok = (dist >= min_leg) & (cand[None, :] != a_nodes[:, None])
+        dg = np.hypot(pa[:, 0] - goal[0], pa[:, 1] - goal[1])
+        for q, a in enumerate(a_nodes):
+            nb = cand[ok[q]]
+            ln = dist[q, ok[q]]
+            if to_goal and (a == S_NODE or dg[q] > 0.0):
+                nb = np.concatenate([[G_NODE], nb]).astype(np.int64)
+                ln = np.concatenate([[max(0.0, dg[q] - params.goal_radius_m)], ln])
+            neighbours[a] = nb.astype(np.int64)
+            times[a] = leg_steps(params, ln) * step_dt if ln.shape[0] else np.zeros(0)
+
+    s_discs = near.of(0)
+    legs_from(np.array([S_NODE]), s_discs, True)  # S -> G is always a candidate
+    neighbours[G_NODE] = np.zeros(0, dtype=np.int64)  # the goal ends the route
+    times[G_NODE] = np.zeros(0)
+    for t in range(n_t):
+        d = t + 2
+        discs = np.concatenate([[d], near.of(d)])
+        discs.sort()
+        g_near = bool(np.any(near.of(d) == 1))
+        legs_from(np.arange(2 + t * per, 2 + (t + 1) * per, dtype=np.int64), discs, g_near)
     return Roadmap(params, nodes, node_tower, neighbours, min_leg, float(max_gap_m), times)
+

@@ -1,0 +1,119 @@
+"""The sparse roadmap (k-d tree neighbour discs) builds exactly the dense one on small instances:
+same nodes, same candidate legs in the same order, same leg times.  The dense construction is kept
+here as the reference (it needs a nodes x nodes matrix: 65 GB at the 10 000 towers the schema allows)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mavplan.model import ModelParams
+from mavplan.planners.roadmap import G_NODE, S_NODE, Roadmap, build_roadmap, coverage_gaps, leg_steps, near_discs
+from mavplan.scenario import scenario_from_dict
+
+MAX_NODES = 200_000
+
+
+def random_params(rng, n_towers, spread=30000.0):
+    towers = [{"id": f"T{i}", "east_m": float(rng.uniform(-0.2, 1.2) * spread),
+               "north_m": float(rng.uniform(-0.3, 0.3) * spread), "range_m": float(rng.uniform(500, 6000))}
+              for i in range(n_towers)]
+    if n_towers >= 3:  # coincident centres and a tower at S: ties in the neighbour order
+        towers[1]["east_m"], towers[1]["north_m"] = towers[0]["east_m"], towers[0]["north_m"]
+        towers[2]["east_m"], towers[2]["north_m"] = 0.0, 0.0
+    data = {"name": "r", "origin": {"lat": 12.0, "lon": 77.0}, "start": {"east_m": 0, "north_m": 0},
+            "goal": {"east_m": spread, "north_m": float(rng.uniform(-3000, 3000)), "radius_m": 150},
+            "vehicle": {"speed_mps": 20, "min_turn_radius_m": 120}, "towers": towers}
+    return ModelParams.from_scenario(scenario_from_dict(data, "r.yaml"))
+
+
+def dense_roadmap(
+    params: ModelParams,
+    *,
+    max_gap_m: float,
+    ring_points: int = 8,
+    ring_fraction: float = 0.9,
+    min_leg_m: float | None = None,
+    min_turn_radius_m: float | None = None,
+    centres: bool = True,
+    max_neighbour_discs: int | None = None,
+) -> Roadmap:
+    """The roadmap of `params` (see the module doc); `max_gap_m` limits legs between discs."""
+    if ring_points < 0 or not 0.0 < ring_fraction <= 1.0:
+        raise ValueError("ring_points must be >= 0 and ring_fraction in (0, 1]")
+    r_min = min_turn_radius_m if min_turn_radius_m is not None else params.speed_mps / params.max_turn_rate_rad_s
+    min_leg = 2.0 * r_min if min_leg_m is None else float(min_leg_m)
+    towers = params.towers
+    n_t = towers.shape[0]
+    per = (1 if centres else 0) + ring_points
+    if 2 + n_t * per > MAX_NODES:
+        raise ValueError(f"roadmap would have {2 + n_t * per} nodes, more than {MAX_NODES}")
+    pts = [params.start[:2].copy(), params.goal.copy()]
+    owner = [-1, -1]
+    angles = 2.0 * np.pi * np.arange(ring_points) / max(ring_points, 1)
+    for jt in range(n_t):
+        e, n, r = towers[jt, 0], towers[jt, 1], towers[jt, 2]
+        if centres:
+            pts.append(np.array([e, n]))
+            owner.append(jt)
+        for ang in angles:
+            pts.append(np.array([e + ring_fraction * r * math.cos(ang), n + ring_fraction * r * math.sin(ang)]))
+            owner.append(jt)
+    nodes = np.array(pts, dtype=float)
+    node_tower = np.array(owner, dtype=np.int64)
+    gaps = coverage_gaps(params)  # disc indices: 0 S, 1 G, 2 + tower
+    disc = np.where(node_tower >= 0, node_tower + 2, np.arange(nodes.shape[0]).clip(max=1))
+    disc[0], disc[1] = 0, 1
+    near = gaps <= max_gap_m
+    if max_neighbour_discs is not None and near.shape[0] > 2:
+        # keep, for each disc, only its nearest `max_neighbour_discs` tower discs (and S, G if near)
+        order = np.argsort(np.where(near, gaps, np.inf)[:, 2:], axis=1, kind="stable")[:, :max_neighbour_discs] + 2
+        keep = np.zeros_like(near)
+        np.put_along_axis(keep, order, True, axis=1)
+        keep[:, :2] = True
+        keep[:2, :] = True
+        near &= keep | keep.T
+    np.fill_diagonal(near, True)
+    dist = np.hypot(nodes[:, None, 0] - nodes[None, :, 0], nodes[:, None, 1] - nodes[None, :, 1])
+    allowed = near[disc[:, None], disc[None, :]] & (dist >= min_leg)
+    allowed[:, S_NODE] = False  # never fly back to the start
+    allowed[G_NODE, :] = False  # the goal ends the route
+    allowed[:, G_NODE] = near[disc, 1] & (dist[:, G_NODE] > 0.0)  # the last leg may be short
+    allowed[S_NODE, G_NODE] = True  # the straight line is always a candidate
+    np.fill_diagonal(allowed, False)
+    neighbours = [np.flatnonzero(allowed[i]).astype(np.int64) for i in range(nodes.shape[0])]
+    lengths = dist.copy()
+    lengths[:, G_NODE] = np.maximum(0.0, dist[:, G_NODE] - params.goal_radius_m)
+    times = [leg_steps(params, lengths[i, nb]) * params.dt_s for i, nb in enumerate(neighbours)]
+    return Roadmap(params, nodes, node_tower, neighbours, min_leg, float(max_gap_m), times)
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("cap", [None, 1, 3, 10])
+def test_sparse_roadmap_equals_the_dense_one(seed, cap):
+    rng = np.random.default_rng(seed)
+    params = random_params(rng, int(rng.integers(0, 40)))
+    for max_gap in (0.0, 3000.0, 12000.0, math.inf):
+        kw = dict(max_gap_m=max_gap, max_neighbour_discs=cap, ring_points=int(rng.integers(0, 9)),
+                  centres=bool(rng.integers(0, 2)) or seed % 2 == 0)
+        a = build_roadmap(params, **kw)
+        b = dense_roadmap(params, **kw)
+        np.testing.assert_array_equal(a.nodes_en, b.nodes_en)
+        np.testing.assert_array_equal(a.node_tower, b.node_tower)
+        assert len(a.neighbours) == len(b.neighbours)
+        for i in range(a.n_nodes):
+            np.testing.assert_array_equal(a.neighbours[i], b.neighbours[i])
+            np.testing.assert_array_equal(a.neighbour_time_s[i], b.neighbour_time_s[i])
+
+
+def test_near_discs_is_the_thresholded_gap_matrix():
+    params = random_params(np.random.default_rng(7), 60)
+    gaps = coverage_gaps(params)
+    for thr in (-500.0, 0.0, 2500.0, 1e9):
+        near = near_discs(params, thr)
+        for i in range(gaps.shape[0]):
+            want = np.flatnonzero((gaps[i] <= thr) & (np.arange(gaps.shape[0]) != i))
+            np.testing.assert_array_equal(near.of(i), want)
+            np.testing.assert_array_equal(near.gaps_of(i), gaps[i, want])
