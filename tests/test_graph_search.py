@@ -142,7 +142,7 @@ def test_leg_checkpoints_see_the_peak_sigma():
     come within 2 % of them inside runs with fixes (stride FIX_RUN_STRIDE)."""
     rng = np.random.default_rng(3)
     worst = 0.0
-    for trial in range(4):
+    for _trial in range(4):
         params = make_params(random_towers(rng, 5))
         p0 = initial_covariance(params)
         for _ in range(10):
@@ -248,8 +248,7 @@ def test_infeasibility_verdicts_agree_with_exhaustive_check(seed):
     straight = walk(base, [base.start[:2], base.goal])[1]
     for frac in (0.05, 0.15, 0.3, 0.6):
         params = dataclasses.replace(base, sigma_bound_m=frac * straight)
-        rm = build_roadmap(params, max_gap_m=math.inf, ring_points=0, min_leg_m=0.0)
-        rm._legs = roadmap._legs
+        rm = build_roadmap(params, max_gap_m=math.inf, ring_points=0, min_leg_m=0.0, leg_cache=roadmap.leg_cache)
         ref_t, ref_route = exhaustive(params, rm)
         got = search_route(rm, params.sigma_bound_m)
         assert (got is None) == (ref_route is None), (frac, ref_t)
@@ -331,7 +330,7 @@ def test_plan_command_reports_the_certificate(capsys):
     assert "smallest bound a path meets" in err and "WEST-SHORE -> EAST-SHORE" in err
     assert main(["plan", str(MISSIONS / "latlon.yaml"), "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
-    assert d["method"] == "hybrid"  # the default since issue 6
+    assert d["method"] == "hybrid"  # the default since the graph and hybrid planners
     assert d["feasible"] and d["lower_bound_s"] <= d["arrival_time_s"]
     assert d["optimality_gap"] == pytest.approx(d["arrival_time_s"] / d["lower_bound_s"] - 1.0)
     assert main(["plan", str(MISSIONS / "latlon.yaml")]) == 0

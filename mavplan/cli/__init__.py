@@ -13,6 +13,7 @@ import importlib
 import sys
 
 from ..errors import MavplanError
+from .options import add_common_options  # noqa: F401  (the subcommands' shared options, re-exported)
 
 # subcommand modules, in the order `mavplan --help` lists them
 COMMAND_MODULES = (
@@ -38,8 +39,9 @@ def build_parser() -> argparse.ArgumentParser:
             "  mavplan plan missions/two_towns.yaml -o two_towns.waypoints\n"
             "  mavplan COMMAND --help            options and examples of one command\n"
             "\nexit codes: 0 ok, 1 internal error, 2 bad input, 3 malformed mission file, 4 infeasible,\n"
-            "5 file error, 10 no heartbeat, 11 link timeout, 12 rejected by the vehicle,\n"
-            "13 read-back mismatch, 14 verification failed (see README.md)"
+            "5 file error, 6 worker pool / cluster error, 10 no heartbeat (or link not opened),\n"
+            "11 link timeout, 12 mission rejected by the vehicle, 13 read-back mismatch,\n"
+            "14 verification failed, 15 command refused by the vehicle, 16 flight timed out (see README.md)"
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -51,13 +53,6 @@ def build_parser() -> argparse.ArgumentParser:
     for name in COMMAND_MODULES:
         importlib.import_module(f"{__name__}.{name}").register(sub)
     return parser
-
-
-def add_common_options(parser: argparse.ArgumentParser) -> None:
-    """-q/-v and --json, the options every subcommand has."""
-    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout instead of the summary")
-    parser.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors (and --json output)")
-    parser.add_argument("-v", "--verbose", action="count", default=0, help="say more (repeat for debug detail)")
 
 
 def main(argv: list[str] | None = None) -> int:
