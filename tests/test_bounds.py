@@ -67,7 +67,7 @@ def test_drift_bound_grows_and_the_chord_inverts_it(two_towns):
     assert all(b >= a for a, b in itertools.pairwise(f))
     for bound in (10.0, 60.0, 300.0):
         dmax = max_chord_m(params, bound)
-        assert drift_sigma_m(params, dmax) <= bound < drift_sigma_m(params, dmax + 1.0)
+        assert drift_sigma_m(params, dmax - 1e-3) <= bound < drift_sigma_m(params, dmax)
     assert admissible_gap_m(params, 60.0) < admissible_gap_m(params, 80.0)
 
 

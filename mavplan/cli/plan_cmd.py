@@ -94,6 +94,7 @@ def certificate_dict(result) -> dict:
         "min_feasible_bound_m": getattr(result, "min_feasible_bound_m", None),
         "certified_min_bound_m": getattr(result, "certified_min_bound_m", None),
         "bottleneck": None if bn is None else {"from": bn[0], "to": bn[1], "uncovered_m": bn[2]},
+        "certificate_note": getattr(result, "certificate_note", None),
     }
 
 
@@ -112,7 +113,9 @@ def format_summary(d: dict, verbose: int = 0) -> str:
     lines.append(f"  feasible            {'yes' if d['feasible'] else 'no'}")
     lines.append(f"  evaluations         {d['evaluations']} ({d['iterations']} iterations, {d['particles']} particles)")
     lines.append(f"  wall time           {d['wall_s']:.3f} s")
-    if d.get("certified_infeasible"):
+    if d.get("certificate_note"):
+        lines.append(f"  lower bound         none: {d['certificate_note']}")
+    elif d.get("certified_infeasible"):
         lines.append("  lower bound         none: no flight of any shape meets the bound (certified)")
     elif d.get("lower_bound_s") is not None:
         gap = f" (optimality gap {d['optimality_gap'] * 100.0:.1f}%)" if d.get("optimality_gap") is not None else ""

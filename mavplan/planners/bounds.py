@@ -3,6 +3,19 @@
 The bound holds for *every* path the vehicle can fly (any waypoints, any
 guidance), not only for the roadmap's routes, so ``arrival / lower_bound - 1``
 is a true optimality gap, and "no relaxed route" is a proof of infeasibility.
+The argument is for the planning model (`ModelParams.from_scenario`: towers
+shrunk by ``planner.coverage_margin_m``, fixes thinned by ``fix_interval``),
+whatever the scenario schema allows: S or G inside one or several discs,
+overlapping discs, towers at S or G (a disc of radius 0.5 m gives no fix at
+all: counting it as a disc only adds relaxed routes), P0 above or below the
+bound, no gyro noise, any step.
+
+0. Row 0 is the same for every path
+-----------------------------------
+Every rollout starts with row 0 at S: P0, then the fixes at S.  Its sigma
+``sigma(0)`` is computed by the rollout itself (a rollout of no step), so if
+it exceeds the bound no flight is feasible (certified).  P0 alone says
+nothing: the fixes at S may bring it under the bound.
 
 1. Dead reckoning between two fixes cannot beat the gyro
 --------------------------------------------------------
@@ -11,8 +24,9 @@ Let rows ``a < b`` carry fixes and rows ``a+1 .. b-1`` none.  With
 covariance at row ``b-1`` is at least the heading noise injected at each
 predict, carried by the lever arm to the later position: a heading error
 ``dpsi`` entering at row ``j`` moves row ``m`` by ``rot90(p_m - p_j) dpsi``
-(this is exactly what ``F``'s third column does).  So for the unit vector
-``w = rot90(u)``, ``u`` along ``p_{b-1} - p_{a+1}``, ``D' = |p_{b-1} - p_{a+1}|``::
+(this is exactly what ``F``'s third column does, since ``p_{t+1} - p_t =
+v dt (cos psi_t, sin psi_t)``).  So for the unit vector ``w = rot90(u)``,
+``u`` along ``p_{b-1} - p_{a+1}``, ``D' = |p_{b-1} - p_{a+1}|``::
 
     sigma(b-1)^2 >= w' P(b-1) w >= q_w dt sum_{j=a+1}^{b-1} ((p_{b-1} - p_j) . u)^2
                                  >= q_w dt sum_{i>=0} max(0, D' - i v dt)^2  =:  f(D')^2
@@ -23,47 +37,80 @@ path, whatever its turns.  ``f`` increases with ``D'``.  If ``p_a`` is in tower 
 disc and ``p_b`` in tower j's, ``D' >= gap_ij - 2 v dt`` with
 ``gap_ij = |T_i - T_j| - r_i - r_j``; so a feasible flight (sigma <= B
 at every row) can only go from a fix in disc i to the next fix in disc j
-when ``gap_ij <= D_max(B) + 2 v dt`` (`admissible_gap_m`), ``f(D_max) = B``.
-The start S counts as a disc of radius 0 (row 0, P0 >= 0 dropped) and
-the goal ball as a disc of radius ``goal_radius_m`` (arrival row).
+when ``gap_ij <= D_max(B) + 2 v dt`` (`admissible_gap_m`, "i, j
+admissible"; ``D_max`` is taken from above, ``f(D_max) > B``).  Row 0 counts
+as a fix in the disc ``{S}`` of radius 0 (P0 dropped) and the arrival row
+as one in the goal ball.  A feasible flight therefore has a *chain*
+``S = d_0, d_1 .. d_k, d_k+1 = goal`` of discs (where its successive fixes
+are; consecutive discs admissible) and points ``x_i`` in them, in flying
+order; it is at least as long as the polyline ``x_0 .. x_k+1``.
 
-2. Relaxed routes
------------------
-Every feasible flight therefore passes through a chain of discs, each
-consecutive pair admissible, and is at least as long as the shortest
-polyline ``S -> points of the chain's discs -> goal ball`` (straight lines
-are shortest; inside a disc, convexity keeps the chord in it).  Such a
-polyline can be taken through disc *boundary* points (entry and exit of
-each visit; a visit need not be repeated).  We sample each boundary
-circle at M points; a true boundary point is within ``eps = 2 r sin(pi/2M)``
-of a sample, so a relaxed edge costs ``max(0, |p - q| - eps_p - eps_q)``,
-never more than the true segment.  A Dijkstra over (sample, entered |
-exited) states - a chord inside a disc takes "entered" to "exited", a jump
-between admissible discs "exited" to "entered" - gives a length ``L_lb``
-no longer than any feasible flight; with the straight-line bound
-``|SG| - r_goal`` we take the larger.  The arrival row ``t_f`` has flown
-``t_f v dt`` metres, so ``t_f >= ceil(L_lb / (v dt))``.
+2. Relaxed routes through boundary samples
+------------------------------------------
+Take a chain and its points, and merge forward: for i = 1 .. k+1, if
+``x_{i-1}`` lies in disc ``d_i``, set ``x_i = x_{i-1}`` (by the triangle
+inequality the polyline gets no longer).  The chain falls into *blocks* of
+consecutive elements sharing one point ``z_m``: ``z_m`` lies in every disc of
+its block, so the block's first disc ``f_m`` and last disc ``l_m`` overlap;
+the block of S has ``z_0 = S``, and ``z_{m-1}`` is outside ``f_m``.  The
+segment ``z_{m-1} z_m`` therefore enters ``f_m`` at one boundary point
+``e_m``, and ``|e_{m-1} e_m| <= |e_{m-1} z_{m-1}| + |z_{m-1} e_m|``: the
+polyline ``S, e_1, e_2, .., G-ball`` is no longer than the flight.  Between
+blocks, ``l_{m-1}`` and ``f_m`` are consecutive in the chain, so admissible;
+hence ``f_{m-1} -> f_m`` is *admissible through an overlap*: ``adm+(a, b)``
+= some disc c overlapping a (c = a included; for a = S: c = S or a disc
+containing S) is admissible to b.  The same holds into the goal (``adm+(a,
+G)``; when the goal block holds tower discs, ``|e_M G| - r_G <= |e_M z_M|``).
+
+Each boundary circle is sampled at M points; a boundary point is within
+``eps = 2 r sin(pi/2M)`` of a sample, so an edge between samples p, q costs
+``max(0, |p - q| - eps_p - eps_q)``, never more than the true segment.  A
+Dijkstra over the samples (S -> sample of b when adm+(S, b); sample of a ->
+sample of b, a = b included, when adm+(a, b); sample of a -> G when adm+(a,
+G), cost ``|q - G| - r_G - eps``; S -> G when adm+(S, G)) gives ``L_s`` no
+longer than any feasible flight.  Where the samples would be too many
+(`MAX_EDGES`, thousands of overlapping discs), a coarser bound replaces it:
+the same Dijkstra over discs with an edge cost of ``max(0, gap)`` (the
+distance between the discs, a lower bound on ``|x_i x_{i+1}|`` for any
+points in them, no merging needed).  With the straight-line bound
+``|SG| - r_goal`` we take the largest, ``L_lb``.  The arrival row ``t_f`` has
+flown ``t_f v dt`` metres, so ``t_f >= ceil(L_lb / (v dt))``; more than
+``max_steps`` is infeasible (no arrival in time).
 
 If the relaxation has no route at all, no flight of any shape meets the
 bound: `lower_bound` reports ``inf`` (certified infeasible), and
 `certified_min_bound_m` gives a bound below which every scenario flight
-is infeasible (the bottleneck gap of the disc graph through ``f``).
+is infeasible (the bottleneck gap of the disc graph through ``f``, or
+``sigma(0)``).
+
+3. At run time
+--------------
+A bug in this argument or its code would show as a feasible plan faster than
+the bound, or feasible beside "certified infeasible": `certificate.certify`
+checks every plan against its certificate and drops a contradicted one
+(saying so) instead of printing it.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import heapq
 import math
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
-from ..model import ModelParams
-from .roadmap import coverage_gaps
+from ..model import ModelParams, rollout_batch
+from .roadmap import NearDiscs, disc_geometry, near_discs
 
 MAX_SAMPLES = 8_000
 MIN_PER_DISC = 16
 MAX_PER_DISC = 256
+# the sampled relaxation relaxes at most this many edges (else the disc-distance bound)
+MAX_EDGES = 40_000_000
+LOWEST_PER_DISC = 6
+SCAN_STATES = 20_000  # the sampled Dijkstra scans for its next state up to this many samples
 
 
 def drift_sigma_m(params: ModelParams, chord_m: float) -> float:
@@ -80,13 +127,14 @@ def drift_sigma_m(params: ModelParams, chord_m: float) -> float:
 
 
 def max_chord_m(params: ModelParams, bound_m: float) -> float:
-    """D_max(B): the longest dead-reckoning chord whose least sigma stays <= B [m] (inf if no gyro noise)."""
+    """D_max(B): a chord length with f(D_max) > B, just above the longest whose least sigma is <= B [m]
+    (inf if no gyro noise).  Taken from above so that `admissible_gap_m` never excludes a feasible hop."""
     if params.gyro_psd_rad2_per_s <= 0.0:
         return math.inf
     lo, hi = 0.0, params.speed_mps * params.dt_s
     while drift_sigma_m(params, hi) <= bound_m:
         hi *= 2.0
-        if hi > 1e9:
+        if hi > 1e12:
             return math.inf
     for _ in range(80):
         mid = 0.5 * (lo + hi)
@@ -94,92 +142,135 @@ def max_chord_m(params: ModelParams, bound_m: float) -> float:
             lo = mid
         else:
             hi = mid
-    return lo
+    return hi
 
 
 def admissible_gap_m(params: ModelParams, bound_m: float) -> float:
-    """Largest coverage gap a feasible flight can cross between two fixes: D_max + 2 v dt [m]."""
-    return max_chord_m(params, bound_m) + 2.0 * params.speed_mps * params.dt_s
+    """Largest coverage gap a feasible flight can cross between two fixes: D_max + 2 v dt [m]
+    (with a relative 1e-9 for rounding)."""
+    return (max_chord_m(params, bound_m) + 2.0 * params.speed_mps * params.dt_s) * (1.0 + 1e-9) + 1e-6
+
+
+def initial_sigma_m(params: ModelParams) -> float:
+    """sigma(0): row 0's sigma (P0 and the fixes at S) as the rollout computes it; the same for every path."""
+    p0 = dataclasses.replace(params, max_steps=0)
+    return float(rollout_batch(p0, np.zeros((1, 0, 2))).max_sigma_m[0])
 
 
 def bottleneck_gap(params: ModelParams) -> tuple[float, tuple[int, int]]:
     """Minimax coverage gap [m] of any disc chain S -> G, and the (disc, disc) pair that sets it.
 
-    Disc indices as `roadmap.coverage_gaps`: 0 = S, 1 = goal ball, 2 + k = tower k.
+    Disc indices as `roadmap.near_discs`: 0 = S, 1 = goal ball, 2 + k = tower k.  Sparse: the
+    minimax path is searched among the pairs within a threshold, doubled until S reaches G
+    (exact: a chain whose worst gap is below the threshold uses only such pairs).
     """
-    gaps = np.maximum(coverage_gaps(params), 0.0)
-    n = gaps.shape[0]
-    best = np.full(n, np.inf)
-    via = np.full(n, -1)
-    best[0] = 0.0
-    done = np.zeros(n, dtype=bool)
-    for _ in range(n):
-        u = int(np.argmin(np.where(done, np.inf, best)))
-        if done[u]:
+    centres, radii = disc_geometry(params)
+    sg = float(np.hypot(*(centres[1] - centres[0]))) - radii[1]
+    thr = max(1.0, min(sg, 2000.0))
+    while True:
+        near = near_discs(params, thr)
+        best, via = _minimax(near)
+        if math.isfinite(best[1]) or thr >= sg:
             break
-        done[u] = True
-        cand = np.maximum(best[u], gaps[u])
-        better = (~done) & (cand < best)
-        best[better] = cand[better]
-        via[better] = u
-    # walk back from G to find the edge that attains the minimax value
+        thr *= 2.0
     k = 1
     worst, pair = -1.0, (0, 1)
     while via[k] >= 0:
-        g = gaps[via[k], k]
+        nb = near.of(int(via[k]))
+        g = max(0.0, float(near.gaps_of(int(via[k]))[np.searchsorted(nb, k)]))
         if g >= worst:
             worst, pair = g, (int(via[k]), k)
         k = int(via[k])
     return float(best[1]), pair
 
 
+def _minimax(near: NearDiscs) -> tuple[np.ndarray, np.ndarray]:
+    """Minimax Dijkstra from S (0) over the sparse disc graph (gaps clipped at 0); S and G do not relay."""
+    n = near.n_discs
+    best = np.full(n, np.inf)
+    via = np.full(n, -1, dtype=np.int64)
+    best[0] = 0.0
+    heap = [(0.0, 0)]
+    done = np.zeros(n, dtype=bool)
+    while heap:
+        b, u = heapq.heappop(heap)
+        if done[u]:
+            continue
+        done[u] = True
+        if u == 1:
+            break
+        if u != 0 and u < 2:
+            continue
+        nb = near.of(u)
+        cand = np.maximum(b, np.maximum(near.gaps_of(u), 0.0))
+        better = cand < best[nb]
+        for j, c in zip(nb[better], cand[better]):
+            best[j] = c
+            via[j] = u
+            heapq.heappush(heap, (float(c), int(j)))
+    return best, via
+
+
 def certified_min_bound_m(params: ModelParams) -> float:
-    """Every flight with a bound below this is infeasible (bottleneck gap through f)."""
+    """Every flight with a bound below this is infeasible: the bottleneck gap through f, or sigma(0)."""
     g, _ = bottleneck_gap(params)
-    return drift_sigma_m(params, g - 2.0 * params.speed_mps * params.dt_s)
+    return max(drift_sigma_m(params, g - 2.0 * params.speed_mps * params.dt_s), initial_sigma_m(params))
 
 
 @njit(cache=True)
-def _relaxed_dijkstra(pts, eps, disc, adm, start, goal, goal_r, start_adm, goal_adm, straight_ok):
-    """Dense Dijkstra over states 0 = S, 1 + 2k (+1) = sample k entered (exited); returns L_lb."""
+def _sample_dijkstra(pts, eps, disc, disc_ptr, plus_ptr, plus_idx, s_cost, goal_cost, s_goal):
+    """Dijkstra over boundary samples (module doc, 2): shortest S -> G relaxed length.
+
+    pts (n, 2), eps (n,), disc (n,) local disc of each sample; disc_ptr: samples of local disc d
+    are disc_ptr[d]..disc_ptr[d+1]-1; plus_ptr/plus_idx: CSR of adm+(d) (d itself included);
+    s_cost (n,) cost S -> sample (inf: not adm+); goal_cost (n,) cost sample -> G (inf: not);
+    s_goal: cost S -> G (inf: not adm+).
+    """
     n = pts.shape[0]
-    inf = np.inf
-    dist = np.full(2 * n, inf)
-    done = np.zeros(2 * n, dtype=np.bool_)
-    best_goal = inf
-    if straight_ok:
-        best_goal = max(0.0, math.hypot(goal[0] - start[0], goal[1] - start[1]) - goal_r)
+    dist = np.full(n, np.inf)
+    done = np.zeros(n, dtype=np.bool_)
+    best_goal = s_goal
+    scan = n <= SCAN_STATES  # pick the next state by a scan (few states) or from a heap (many)
+    heap = [(0.0, -1)]
+    heap.pop()
     for k in range(n):
-        if start_adm[disc[k]]:
-            dist[2 * k] = max(0.0, math.hypot(pts[k, 0] - start[0], pts[k, 1] - start[1]) - eps[k])
-    for _ in range(2 * n):
-        u = -1
-        du = inf
-        for s in range(2 * n):
-            if not done[s] and dist[s] < du:
-                du = dist[s]
-                u = s
-        if u < 0 or du >= best_goal:
+        if s_cost[k] < np.inf:
+            dist[k] = s_cost[k]
+            if not scan:
+                heapq.heappush(heap, (s_cost[k], k))
+    while True:
+        if scan:
+            u = -1
+            du = np.inf
+            for k in range(n):
+                if not done[k] and dist[k] < du:
+                    du = dist[k]
+                    u = k
+            if u < 0:
+                break
+        else:
+            if len(heap) == 0:
+                break
+            du, u = heapq.heappop(heap)
+            if done[u] or du > dist[u]:
+                continue
+        if du >= best_goal:
             break
         done[u] = True
-        k = u // 2
-        if u % 2 == 0:  # entered: chords inside the same disc to "exited"
-            for m in range(n):
-                if disc[m] == disc[k]:
-                    c = max(0.0, math.hypot(pts[m, 0] - pts[k, 0], pts[m, 1] - pts[k, 1]) - eps[k] - eps[m])
-                    if m == k:
-                        c = 0.0
-                    s = 2 * m + 1
-                    dist[s] = min(dist[s], du + c)
-        else:  # exited: jumps to admissible discs, or the goal
-            if goal_adm[disc[k]]:
-                c = max(0.0, math.hypot(goal[0] - pts[k, 0], goal[1] - pts[k, 1]) - goal_r - eps[k])
-                best_goal = min(best_goal, du + c)
-            for m in range(n):
-                if disc[m] != disc[k] and adm[disc[k], disc[m]]:
-                    c = max(0.0, math.hypot(pts[m, 0] - pts[k, 0], pts[m, 1] - pts[k, 1]) - eps[k] - eps[m])
-                    s = 2 * m
-                    dist[s] = min(dist[s], du + c)
+        if goal_cost[u] < np.inf:
+            best_goal = min(best_goal, du + goal_cost[u])
+        d = disc[u]
+        for q in range(plus_ptr[d], plus_ptr[d + 1]):
+            b = plus_idx[q]
+            for m in range(disc_ptr[b], disc_ptr[b + 1]):
+                if done[m]:
+                    continue
+                c = math.hypot(pts[m, 0] - pts[u, 0], pts[m, 1] - pts[u, 1]) - eps[u] - eps[m]
+                nd = du + max(0.0, c)
+                if nd < dist[m]:
+                    dist[m] = nd
+                    if not scan:
+                        heapq.heappush(heap, (nd, m))
     return best_goal
 
 
@@ -189,7 +280,9 @@ class LowerBound:
 
     time_s: inf when no flight can meet the bound (certified infeasible).
     length_m: the relaxed route length; straight_m: ``|SG| - goal radius``.
-    samples: boundary samples used; admissible_gap_m: the gap threshold.
+    samples: boundary samples used (0: the straight line or the disc-distance bound decided);
+    admissible_gap_m: the gap threshold; sigma0_m: row 0's sigma; reason: why infeasible, or
+    which relaxation set the length ("straight", "samples", "discs").
     """
 
     time_s: float
@@ -198,71 +291,159 @@ class LowerBound:
     bound_m: float
     admissible_gap_m: float
     samples: int
+    sigma0_m: float = math.nan
+    reason: str = ""
 
     @property
     def infeasible(self) -> bool:
         return not math.isfinite(self.time_s)
 
 
-def lower_bound(params: ModelParams, bound_m: float | None = None, *, max_samples: int = MAX_SAMPLES) -> LowerBound:
-    """The certified lower bound on arrival time for `bound_m` (default: the scenario's bound)."""
+def lower_bound(params: ModelParams, bound_m: float | None = None, *, max_samples: int = MAX_SAMPLES,
+                max_edges: int = MAX_EDGES) -> LowerBound:
+    """The certified lower bound on arrival time for `bound_m` (default: the scenario's bound); module doc."""
     bound = params.sigma_bound_m if bound_m is None else float(bound_m)
     if not bound > 0.0:
         raise ValueError("bound_m must be > 0")
+    key = (id(params), bound, max_samples, max_edges)
+    got = _CACHE.get(key)
+    if got is not None and got[0] is params:
+        return got[1]
+    lb = _lower_bound(params, bound, max_samples, max_edges)
+    if len(_CACHE) > 64:
+        _CACHE.clear()
+    _CACHE[key] = (params, lb)
+    return lb
+
+
+_CACHE: dict = {}  # ModelParams is immutable: (id, bound, ...) -> (params, LowerBound)
+
+
+def _lower_bound(params: ModelParams, bound: float, max_samples: int, max_edges: int) -> LowerBound:
     step_m = params.speed_mps * params.dt_s
     thr = admissible_gap_m(params, bound)
-    gaps = coverage_gaps(params)
-    adm = gaps <= thr
-    np.fill_diagonal(adm, True)
-    start = params.start[:2].astype(float)
-    goal = params.goal.astype(float)
-    straight = max(0.0, float(np.hypot(*(goal - start))) - params.goal_radius_m)
-    # initial sigma already above the bound: nothing is feasible
-    if params.initial_sigma_m > bound:
-        return LowerBound(math.inf, math.inf, straight, bound, thr, 0)
-    # discs that can be on a relaxed route: reachable from S and from G through admissible pairs
-    reach_s = _reach(adm, 0)
-    reach_g = _reach(adm, 1)
+    centres, radii = disc_geometry(params)
+    straight = max(0.0, float(np.hypot(*(centres[1] - centres[0]))) - params.goal_radius_m)
+    sigma0 = initial_sigma_m(params)
+
+    def result(length: float, samples: int, reason: str) -> LowerBound:
+        if not math.isfinite(length):
+            return LowerBound(math.inf, math.inf, straight, bound, thr, samples, sigma0, reason)
+        steps = math.ceil(length / step_m - 1e-9)
+        if steps > params.max_steps:
+            return LowerBound(math.inf, length, straight, bound, thr, samples, sigma0, "no arrival within max_time_s")
+        return LowerBound(steps * params.dt_s, length, straight, bound, thr, samples, sigma0, reason)
+
+    if sigma0 > bound:  # (0): row 0 already breaks the bound, whatever the path
+        return result(math.inf, 0, "sigma(0) above the bound")
+    sg_gap = straight  # gap between S (radius 0) and the goal ball
+    if sg_gap <= thr:  # S -> G admissible: the relaxation is the straight line
+        return result(straight, 0, "straight")
+    near = near_discs(params, thr)
+    n = near.n_discs
+    reach_s = _reach(near, 0)
+    reach_g = _reach(near, 1)
+    if not reach_s[1]:
+        return result(math.inf, 0, "no relaxed route")
     relevant = np.flatnonzero(reach_s & reach_g)
     relevant = relevant[relevant >= 2]
-    if not (reach_s[1]):
-        return LowerBound(math.inf, math.inf, straight, bound, thr, 0)
-    towers = params.towers
+    # the disc-distance bound (always affordable)
+    l_disc = _disc_distance(near, reach_s & reach_g)
     n_d = relevant.shape[0]
-    length = straight if adm[0, 1] else math.inf
-    samples = 0
-    if n_d:
-        m = int(np.clip(max_samples // n_d, MIN_PER_DISC, MAX_PER_DISC))
-        ang = 2.0 * np.pi * np.arange(m) / m
-        t = towers[relevant - 2]
-        pts = np.concatenate([
-            np.stack([t[:, 0:1] + t[:, 2:3] * np.cos(ang), t[:, 1:2] + t[:, 2:3] * np.sin(ang)], axis=-1).reshape(-1, 2)
-        ])
-        eps = np.repeat(2.0 * t[:, 2] * math.sin(math.pi / (2 * m)) + 1e-9, m)
-        disc = np.repeat(np.arange(n_d), m).astype(np.int64)
-        sub = adm[np.ix_(relevant, relevant)]
-        start_adm = adm[0, relevant].copy()
-        goal_adm = adm[relevant, 1].copy()
-        length = _relaxed_dijkstra(
-            np.ascontiguousarray(pts), eps, disc, np.ascontiguousarray(sub), start, goal,
-            float(params.goal_radius_m), start_adm, goal_adm, bool(adm[0, 1]),
-        )
-        samples = int(pts.shape[0])
-    if not math.isfinite(length):
-        return LowerBound(math.inf, math.inf, straight, bound, thr, samples)
-    length = max(length, straight)
-    steps = math.ceil(length / step_m - 1e-9)
-    return LowerBound(steps * params.dt_s, length, straight, bound, thr, samples)
+    if n_d == 0:
+        return result(max(l_disc, straight), 0, "straight" if straight >= l_disc else "discs")
+    local = np.full(n, -1, dtype=np.int64)
+    local[relevant] = np.arange(n_d)
+    # adm(a) and overlap(a) among the relevant discs, then adm+(a) = union of adm(c), c overlapping a
+    adm_lists, over_lists = [], []
+    for d in relevant:
+        nb = near.of(int(d))
+        g = near.gaps_of(int(d))
+        ok = nb >= 2
+        ln = local[nb[ok]]
+        keep = ln >= 0
+        adm_lists.append(np.concatenate([[local[d]], ln[keep]]))
+        over_lists.append(np.concatenate([[local[d]], ln[keep & (g[ok] <= 0.0)]]))
+    plus = []
+    total = 0
+    for a in range(n_d):
+        p = np.unique(np.concatenate([adm_lists[c] for c in over_lists[a]]))
+        plus.append(p)
+        total += p.shape[0]
+    m = int(np.clip(max_samples // n_d, MIN_PER_DISC, MAX_PER_DISC))
+    if total * m * m > max_edges:
+        m = int(math.sqrt(max_edges / max(total, 1)))
+    if m < LOWEST_PER_DISC:
+        return result(max(l_disc, straight), 0, "straight" if straight >= l_disc else "discs")
+    # adm+(S, b) and adm+(a, G): through S itself / discs containing S, discs adjacent to G
+    s_adm = np.zeros(n_d, dtype=bool)
+    s_nb = near.of(0)
+    s_local = local[s_nb[s_nb >= 2]]
+    s_gaps = near.gaps_of(0)[s_nb >= 2]
+    s_adm[s_local[s_local >= 0]] = True
+    containing_s = s_local[(s_local >= 0) & (s_gaps <= 0.0)]
+    for c in containing_s:
+        s_adm[adm_lists[c]] = True
+    g_adm_direct = np.zeros(n_d, dtype=bool)
+    g_nb = near.of(1)
+    g_local = local[g_nb[g_nb >= 2]]
+    g_adm_direct[g_local[g_local >= 0]] = True
+    g_adm = np.array([bool(g_adm_direct[over_lists[a]].any()) for a in range(n_d)])
+    s_goal = straight if bool(g_adm_direct[containing_s].any()) else math.inf
+    t = params.towers[relevant - 2]
+    ang = 2.0 * np.pi * np.arange(m) / m
+    pts = np.stack([t[:, 0:1] + t[:, 2:3] * np.cos(ang), t[:, 1:2] + t[:, 2:3] * np.sin(ang)], axis=-1).reshape(-1, 2)
+    # eps: chord to the nearest sample, 2 r sin(pi / 2M), with room for rounding
+    eps = np.repeat(2.0 * t[:, 2] * math.sin(math.pi / (2 * m)) * (1.0 + 1e-9) + 1e-6, m)
+    disc = np.repeat(np.arange(n_d), m).astype(np.int64)
+    disc_ptr = (np.arange(n_d + 1) * m).astype(np.int64)
+    s_cost = np.where(np.repeat(s_adm, m), np.maximum(0.0, np.hypot(pts[:, 0] - centres[0, 0],
+                                                                   pts[:, 1] - centres[0, 1]) - eps), np.inf)
+    goal_cost = np.where(np.repeat(g_adm, m), np.maximum(0.0, np.hypot(pts[:, 0] - centres[1, 0], pts[:, 1] - centres[1, 1])
+                                                           - params.goal_radius_m - eps), np.inf)
+    plus_ptr = np.zeros(n_d + 1, dtype=np.int64)
+    plus_ptr[1:] = np.cumsum([p.shape[0] for p in plus])
+    plus_idx = np.concatenate(plus).astype(np.int64)
+    l_s = _sample_dijkstra(np.ascontiguousarray(pts), eps, disc, disc_ptr, plus_ptr, plus_idx,
+                           s_cost, goal_cost, float(s_goal))
+    length = max(l_s, l_disc, straight)
+    reason = "straight" if straight >= max(l_s, l_disc) else ("samples" if l_s >= l_disc else "discs")
+    return result(length, int(pts.shape[0]), reason)
 
 
-def _reach(adm: np.ndarray, src: int) -> np.ndarray:
-    seen = np.zeros(adm.shape[0], dtype=bool)
+def _disc_distance(near: NearDiscs, allowed: np.ndarray) -> float:
+    """Shortest S -> G over admissible discs with edge cost max(0, gap) (module doc, 2); S, G do not relay."""
+    n = near.n_discs
+    dist = np.full(n, np.inf)
+    dist[0] = 0.0
+    heap = [(0.0, 0)]
+    done = np.zeros(n, dtype=bool)
+    while heap:
+        du, u = heapq.heappop(heap)
+        if done[u]:
+            continue
+        done[u] = True
+        if u == 1:
+            return float(du)
+        if u == 0 or u >= 2:
+            nb = near.of(u)
+            nd = du + np.maximum(near.gaps_of(u), 0.0)
+            ok = (nd < dist[nb]) & (allowed[nb] | (nb == 1))
+            for j, c in zip(nb[ok], nd[ok]):
+                dist[j] = c
+                heapq.heappush(heap, (float(c), int(j)))
+    return math.inf
+
+
+def _reach(near: NearDiscs, src: int) -> np.ndarray:
+    """Discs reachable from `src` through admissible pairs; the goal ball ends a route, S starts one: neither relays."""
+    seen = np.zeros(near.n_discs, dtype=bool)
     seen[src] = True
     frontier = [src]
     while frontier:
         u = frontier.pop()
-        new = np.flatnonzero(adm[u] & ~seen)
+        nb = near.of(u)
+        new = nb[~seen[nb]]
         seen[new] = True
-        # the goal ball ends a route; S starts one: neither relays
         frontier.extend(int(x) for x in new if x >= 2)
     return seen

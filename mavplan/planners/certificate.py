@@ -25,10 +25,16 @@ def certify(scenario, result: PlanResult) -> PlanResult:
     or the plan's own max sigma when lower) and the bottleneck gap of that path."""
     params = ModelParams.from_scenario(scenario)
     lb = lower_bound(params)
+    cmin = certified_min_bound_m(params)
     gap = None
     if result.feasible and math.isfinite(lb.time_s) and lb.time_s > 0.0:
         gap = float(result.arrival_time_s / lb.time_s - 1.0)
-    fields: dict[str, Any] = {"lower_bound_s": float(lb.time_s), "gap": gap, "certified_min_bound_m": certified_min_bound_m(params)}
+    fields: dict[str, Any] = {"lower_bound_s": float(lb.time_s), "gap": gap, "certified_min_bound_m": cmin}
+    note = contradiction(result, lb.time_s, cmin)
+    if note is not None:
+        # the argument (bounds.py) says this cannot happen; if it does, the certificate is wrong: never print it
+        fields.update(lower_bound_s=None, gap=None, certified_min_bound_m=None,
+                      certificate_note=f"certificate dropped: {note}")
     if not result.feasible:
         mb = minimal_feasible_bound(params, scenario)
         ids = [t.id for t in scenario.towers]
@@ -41,3 +47,23 @@ def certify(scenario, result: PlanResult) -> PlanResult:
             fields["min_feasible_bound_m"] = float(own)
             fields["bottleneck"] = bottleneck_of(params, result.trajectory, ids)
     return dataclasses.replace(result, **fields)
+
+
+def contradiction(result: PlanResult, lower_bound_s: float, certified_min_bound_m: float) -> str | None:
+    """What the plan's own flight contradicts in its certificate (None: nothing).
+
+    A feasible flight proves that a flight meets the bound (so "certified infeasible" is wrong),
+    that one arrives at its arrival time (so a larger lower bound is wrong), and that one meets a
+    bound of its own max sigma (so a larger certified minimal bound is wrong).
+    """
+    if not result.feasible:
+        return None
+    if not math.isfinite(lower_bound_s):
+        return "the plan's flight is feasible, the bound said no flight can be"
+    if result.arrival_time_s < lower_bound_s:
+        return (f"the plan's flight arrives at {result.arrival_time_s:.0f} s, before the lower bound "
+                f"{lower_bound_s:.0f} s")
+    if result.max_sigma_m < certified_min_bound_m:
+        return (f"the plan's flight meets a bound of {result.max_sigma_m:.2f} m, below the certified "
+                f"minimum {certified_min_bound_m:.2f} m")
+    return None

@@ -44,7 +44,7 @@ class ParetoPoint:
     arrival_time_s: float
     max_sigma_m: float
     planned_bound_m: float
-    lower_bound_s: float  # certified lower bound on arrival for a bound of max_sigma_m
+    lower_bound_s: float  # certified lower bound on arrival for a bound of max_sigma_m (NaN: dropped)
     waypoints_en: np.ndarray
 
 
@@ -82,6 +82,8 @@ def pareto_front(scenario, *, points: int = 10, method: str = "graph", seed: int
         if not traj.arrived:
             continue
         lb = lower_bound(params, max(traj.max_sigma_m, 1e-9)).time_s
+        if not lb <= traj.arrival_time_s:  # the point's own flight contradicts it: never report it (NaN)
+            lb = math.nan
         found.append(ParetoPoint(float(traj.arrival_time_s), float(traj.max_sigma_m), bound, float(lb), wp))
     return non_dominated(found)
 

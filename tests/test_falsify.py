@@ -1,0 +1,38 @@
+"""Property: the certificate is never wrong.  Random small scenarios (tests/falsify_cases.py: S or G
+inside one or several discs, overlapping discs, towers at S or G, P0 above or below the bound,
+coverage margins, thinned fixes), a hard search for feasible flights in each (pso, graph, hybrid,
+and differential evolution over 1 and 2 waypoints on the same rollout): no feasible flight arrives
+before the certified lower bound, none exists where the certificate says none can, and no plan is
+printed with a certificate its own flight contradicts.  Budget: ~25 scenarios, well under a minute;
+benchmarks/bench_falsify.py runs hundreds."""
+
+from __future__ import annotations
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from falsify_cases import contradictions, scenario_data  # tests/falsify_cases.py
+
+
+class HypothesisDraw:
+    """`Draw` from hypothesis' data object (so failures shrink)."""
+
+    def __init__(self, data):
+        self.data = data
+
+    def uniform(self, lo, hi):
+        return self.data.draw(st.floats(lo, hi, allow_nan=False, allow_infinity=False))
+
+    def integer(self, lo, hi):
+        return self.data.draw(st.integers(lo, hi))
+
+    def choice(self, options):
+        return self.data.draw(st.sampled_from(options))
+
+
+@settings(max_examples=25, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(st.data())
+def test_no_feasible_flight_contradicts_the_certificate(data):
+    scenario = scenario_data(HypothesisDraw(data))
+    assert contradictions(scenario, de_iterations=25) == []
