@@ -34,6 +34,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
+REGION_BOUND_M = 60.0
 CASES = ("region-500", "region-2000", "region-10000", "corridor-500", "corridor-2000")
 
 
@@ -47,7 +48,7 @@ def region(n_towers: int, seed: int = 1) -> dict:
     ranges = rng.uniform(1500.0, 4000.0, n_towers)
     start = np.array([30_000.0, 120_000.0])
     goal = np.array([330_000.0, 120_000.0])
-    return _scenario(f"region-{n_towers}", pts - start, ranges, goal - start, bound_m=60.0, gyro=0.05, rng=rng)
+    return _scenario(f"region-{n_towers}", pts - start, ranges, goal - start, bound_m=REGION_BOUND_M, gyro=0.05, rng=rng)
 
 
 def corridor(n_towers: int, seed: int = 1) -> dict:
@@ -80,7 +81,7 @@ def build(case: str) -> dict:
     return {"region": region, "corridor": corridor}[kind](int(n))
 
 
-def run_case(case: str, method: str) -> dict:
+def run_case(case: str, method: str, certificate: bool = True) -> dict:
     """Plan one case in this process; the numbers the table prints."""
     import dataclasses
 
@@ -94,7 +95,7 @@ def run_case(case: str, method: str) -> dict:
     t1 = time.perf_counter()
     from mavplan.planners.certificate import certify
 
-    res = certify(sc, plain)
+    res = certify(sc, plain) if certificate else plain
     t2 = time.perf_counter()
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB on Linux
     return {"case": case, "towers": len(sc.towers), "method": method, "plan_s": t1 - t0, "certificate_s": t2 - t1,
@@ -109,9 +110,10 @@ def main(argv=None) -> int:
     ap.add_argument("--method", default="hybrid", choices=("pso", "graph", "hybrid"))
     ap.add_argument("--one", help=argparse.SUPPRESS)  # child process: run this case, print JSON
     ap.add_argument("--timeout-s", type=float, default=900.0)
+    ap.add_argument("--no-certificate", action="store_true", help="plan only (no lower bound, no bisection)")
     args = ap.parse_args(argv)
     if args.one:
-        print(json.dumps(run_case(args.one, args.method)))
+        print(json.dumps(run_case(args.one, args.method, not args.no_certificate)))
         return 0
     cases = CASES if args.cases == "all" else tuple(args.cases.split(","))
     # warm the numba cache once, so that no case pays for compiling
@@ -120,7 +122,8 @@ def main(argv=None) -> int:
     print(f"{'case':>15} {'towers':>6} {'km':>5} {'wall s':>8} {'(cert s)':>8} {'peak MiB':>9} "
           f"{'arrival s':>9} {'lower bd s':>10} feasible")
     for case in cases:
-        p = subprocess.run([sys.executable, __file__, "--one", case, "--method", args.method], capture_output=True,
+        extra = ["--no-certificate"] if args.no_certificate else []
+        p = subprocess.run([sys.executable, __file__, "--one", case, "--method", args.method, *extra], capture_output=True,
                            text=True, timeout=args.timeout_s, cwd=ROOT)
         if p.returncode != 0:
             print(f"{case:>15} FAILED: {p.stderr.strip().splitlines()[-1] if p.stderr.strip() else p.returncode}")

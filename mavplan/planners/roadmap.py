@@ -425,16 +425,46 @@ def leg_transfer(params: ModelParams, start_en, end_en, *, to_goal: bool = False
 
 
 def _towers_near_segment(towers: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
-    """Indices of towers whose coverage disc meets the segment p0 -> p1."""
+    """Indices (ascending) of towers whose coverage disc meets the segment p0 -> p1.
+
+    Many towers: only those a k-d tree finds within ``L/2 + r_max`` of the midpoint are tested
+    (the same exact test, so the same answer as testing them all).
+    """
     if towers.shape[0] == 0:
         return np.zeros(0, dtype=np.int64)
+    idx = None
+    if towers.shape[0] > KDTREE_MIN_TOWERS:
+        tree, r_max = _tower_tree(towers)
+        mid = 0.5 * (p0 + p1)
+        reach = 0.5 * float(np.hypot(*(p1 - p0))) + r_max
+        idx = np.asarray(tree.query_ball_point(mid, reach * (1.0 + 1e-9) + 1e-6, return_sorted=True), dtype=np.int64)
+        sub = towers[idx]
+    else:
+        sub = towers
     d = p1 - p0
     l2 = float(d @ d)
-    rel = towers[:, :2] - p0
-    t = np.clip(rel @ d / l2, 0.0, 1.0) if l2 > 0.0 else np.zeros(towers.shape[0])
+    rel = sub[:, :2] - p0
+    t = np.clip(rel @ d / l2, 0.0, 1.0) if l2 > 0.0 else np.zeros(sub.shape[0])
     closest = p0 + t[:, None] * d
-    dist = np.hypot(*(towers[:, :2] - closest).T)
-    return np.flatnonzero(dist <= towers[:, 2] + 1e-6).astype(np.int64)
+    dist = np.hypot(*(sub[:, :2] - closest).T)
+    hit = np.flatnonzero(dist <= sub[:, 2] + 1e-6).astype(np.int64)
+    return hit if idx is None else idx[hit]
+
+
+KDTREE_MIN_TOWERS = 256
+_TREES: dict = {}  # id(towers) -> (towers, cKDTree, r_max); ModelParams.towers is read-only
+
+
+def _tower_tree(towers: np.ndarray):
+    got = _TREES.get(id(towers))
+    if got is None or got[0] is not towers:
+        from scipy.spatial import cKDTree
+
+        if len(_TREES) > 8:
+            _TREES.clear()
+        got = (towers, cKDTree(towers[:, :2]), float(towers[:, 2].max()))
+        _TREES[id(towers)] = got
+    return got[1], got[2]
 
 
 def coverage_gaps(params: ModelParams) -> np.ndarray:
@@ -615,14 +645,18 @@ def build_roadmap(
         dist = np.hypot(pa[:, None, 0] - pc[None, :, 0], pa[:, None, 1] - pc[None, :, 1])
         ok = (dist >= min_leg) & (cand[None, :] != a_nodes[:, None])
         dg = np.hypot(pa[:, 0] - goal[0], pa[:, 1] - goal[1])
+        # leg_steps is elementwise: the same times as leg by leg
+        t_all = leg_steps(params, dist) * step_dt if dist.size else np.zeros(dist.shape)
+        t_goal = leg_steps(params, np.maximum(0.0, dg - params.goal_radius_m)) * step_dt
         for q, a in enumerate(a_nodes):
-            nb = cand[ok[q]]
-            ln = dist[q, ok[q]]
+            sel = ok[q]
+            nb = cand[sel]
+            tt = t_all[q, sel]
             if to_goal and (a == S_NODE or dg[q] > 0.0):
-                nb = np.concatenate([[G_NODE], nb]).astype(np.int64)
-                ln = np.concatenate([[max(0.0, dg[q] - params.goal_radius_m)], ln])
+                nb = np.concatenate([[G_NODE], nb])
+                tt = np.concatenate([[t_goal[q]], tt])
             neighbours[a] = nb.astype(np.int64)
-            times[a] = leg_steps(params, ln) * step_dt if ln.shape[0] else np.zeros(0)
+            times[a] = tt
 
     s_discs = near.of(0)
     legs_from(np.array([S_NODE]), s_discs, True)  # S -> G is always a candidate
