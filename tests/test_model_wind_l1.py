@@ -292,7 +292,7 @@ def test_lower_bound_in_wind_never_exceeds_a_flight(seed):
     ))
     p = ModelParams.from_scenario(sc)
     lb = lower_bound(p)
-    assert math.isfinite(lb.time_s) and certified_min_bound_m(p) == 0.0
+    assert math.isfinite(lb.time_s) and certified_min_bound_m(p) == lb.sigma0_m  # only sigma(0) certifies in wind
     w = rng.uniform(-4000, 10000, (256, 2, 2))
     batch = rollout_batch(p, w)
     assert batch.arrived.any()
