@@ -94,3 +94,12 @@ class VerificationError(MavplanError):
     """A flight (live or Monte Carlo) broke what the plan promised."""
 
     exit_code = 14
+
+
+class NonFiniteCovarianceError(ScenarioError):
+    """The model's covariance went NaN or infinite (inputs beyond its numeric range).
+
+    The scenario's bounds keep every input physical, so this is reached only
+    with hand-made `ModelParams`; a rollout in that state is never feasible
+    and a trajectory is refused rather than carrying NaN into a verdict.
+    """

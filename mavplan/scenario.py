@@ -27,6 +27,19 @@ MAX_FILE_BYTES = 2_000_000
 MAX_TOWERS = 10_000
 MAX_PLANNER_WAYPOINTS = 200
 
+# Physical ranges of the noise model's inputs.  Beyond them the covariance
+# under- or overflows float64 (1e100 m squared is 1e200; a 1e-300 m sigma
+# squared is 0 and a fix divides by it): refused here, named by key.
+MIN_SIGMA_M = 1e-3  # initial_sigma_m, max_position_sigma_m, range_sigma_m [m]
+MAX_SIGMA_M = 1_000_000.0
+MIN_ANGLE_SIGMA_DEG = 1e-3  # initial_heading_sigma_deg, bearing_sigma_deg
+MAX_SPEED_NOISE = 100.0  # speed_noise_m_per_sqrt_s [m/s/sqrt(s)]
+MAX_GYRO_NOISE = 100.0  # gyro_noise_deg_per_sqrt_s [deg/sqrt(s)]
+MIN_DT_S = 1e-3
+MIN_SPEED_MPS = 0.1
+# steps one rollout may take: ceil(max_time_s / dt_s) (mavplan.model.params uses this too)
+MAX_STEPS = 10_000_000
+
 OBJECTIVES = ("time", "covariance", "weighted")
 PLANNER_METHODS = ("pso", "graph", "hybrid")
 AUTOPILOTS = ("ardupilot", "px4")
@@ -210,7 +223,7 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
 
     v = top.section("vehicle")
     vehicle = Vehicle(
-        speed_mps=v.number("speed_mps", gt=0.0, le=400.0),
+        speed_mps=v.number("speed_mps", ge=MIN_SPEED_MPS, le=400.0),
         min_turn_radius_m=v.number("min_turn_radius_m", gt=0.0, le=100_000.0),
         altitude_m=v.number("altitude_m", default=120.0, gt=0.0, le=20_000.0),
     )
@@ -218,13 +231,13 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
 
     n = top.section("navigation", optional=True)
     navigation = Navigation(
-        dt_s=n.number("dt_s", default=1.0, gt=0.0, le=60.0),
-        initial_sigma_m=n.number("initial_sigma_m", default=5.0, gt=0.0),
-        initial_heading_sigma_deg=n.number("initial_heading_sigma_deg", default=2.0, gt=0.0, le=180.0),
-        speed_noise_m_per_sqrt_s=n.number("speed_noise_m_per_sqrt_s", default=0.5, ge=0.0),
-        gyro_noise_deg_per_sqrt_s=n.number("gyro_noise_deg_per_sqrt_s", default=0.05, ge=0.0),
-        max_position_sigma_m=n.number("max_position_sigma_m", default=60.0, gt=0.0),
-        fix_interval_s=n.number("fix_interval_s", default=None, gt=0.0),
+        dt_s=n.number("dt_s", default=1.0, ge=MIN_DT_S, le=60.0),
+        initial_sigma_m=n.number("initial_sigma_m", default=5.0, ge=MIN_SIGMA_M, le=MAX_SIGMA_M),
+        initial_heading_sigma_deg=n.number("initial_heading_sigma_deg", default=2.0, ge=MIN_ANGLE_SIGMA_DEG, le=180.0),
+        speed_noise_m_per_sqrt_s=n.number("speed_noise_m_per_sqrt_s", default=0.5, ge=0.0, le=MAX_SPEED_NOISE),
+        gyro_noise_deg_per_sqrt_s=n.number("gyro_noise_deg_per_sqrt_s", default=0.05, ge=0.0, le=MAX_GYRO_NOISE),
+        max_position_sigma_m=n.number("max_position_sigma_m", default=60.0, ge=MIN_SIGMA_M, le=MAX_SIGMA_M),
+        fix_interval_s=n.number("fix_interval_s", default=None, gt=0.0, le=86_400.0),
     )
     n.finish()
     if navigation.fix_interval_s is not None and navigation.fix_interval_s < navigation.dt_s:
@@ -238,9 +251,9 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
     gd = top.section("guidance", optional=True)
     r_min = vehicle.min_turn_radius_m
     guidance = Guidance(
-        carrot_distance_m=gd.number("carrot_distance_m", default=2.0 * r_min, gt=0.0),
+        carrot_distance_m=gd.number("carrot_distance_m", default=2.0 * r_min, gt=0.0, le=1_000_000.0),
         heading_gain_per_s=gd.number("heading_gain_per_s", default=1.0, gt=0.0, le=100.0),
-        switch_radius_m=gd.number("switch_radius_m", default=r_min, gt=0.0),
+        switch_radius_m=gd.number("switch_radius_m", default=r_min, gt=0.0, le=1_000_000.0),
     )
     gd.finish()
 
@@ -271,6 +284,8 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
     m.finish()
     top.finish()
 
+    _check_steps(source, vehicle, navigation, planner, math.hypot(goal_e - start_e, goal_n - start_n), goal_radius)
+
     if start_heading is None:
         start_heading = math.degrees(math.atan2(goal_e - start_e, goal_n - start_n)) % 360.0
     if math.hypot(goal_e - start_e, goal_n - start_n) <= goal_radius:
@@ -295,6 +310,23 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
     )
 
 
+def _check_steps(source: str, vehicle: Vehicle, nav: Navigation, planner: Planner, line_m: float,
+                 goal_radius_m: float) -> None:
+    """The flight the model simulates, max_time_s / dt_s steps, within MAX_STEPS (names the keys)."""
+    if planner.max_time_s is not None:
+        max_time_s = planner.max_time_s
+        why = f"planner.max_time_s {max_time_s:g} s"
+    else:
+        max_time_s = 4.0 * max(max(0.0, line_m - goal_radius_m) / vehicle.speed_mps, nav.dt_s)
+        why = f"4 x the straight line {line_m:.0f} m at vehicle.speed_mps {vehicle.speed_mps:g}"
+    steps = max_time_s / nav.dt_s
+    if not steps <= MAX_STEPS:
+        raise ScenarioError(
+            f"{source}: the model would simulate {steps:.3g} steps ({why} / navigation.dt_s {nav.dt_s:g}), "
+            f"more than the {MAX_STEPS} allowed; raise navigation.dt_s or vehicle.speed_mps, or lower planner.max_time_s"
+        )
+
+
 def _towers(top: _Section, origin: LocalFrame, source: str) -> tuple[Tower, ...]:
     raw = top.raw("towers", default=[])
     if raw is None:
@@ -314,8 +346,8 @@ def _towers(top: _Section, origin: LocalFrame, source: str) -> tuple[Tower, ...]
             east_m=east,
             north_m=north,
             range_m=t.number("range_m", gt=0.0, le=1_000_000.0),
-            range_sigma_m=t.number("range_sigma_m", default=15.0, gt=0.0),
-            bearing_sigma_deg=t.number("bearing_sigma_deg", default=3.0, gt=0.0, le=180.0),
+            range_sigma_m=t.number("range_sigma_m", default=15.0, ge=MIN_SIGMA_M, le=MAX_SIGMA_M),
+            bearing_sigma_deg=t.number("bearing_sigma_deg", default=3.0, ge=MIN_ANGLE_SIGMA_DEG, le=180.0),
         )
         t.finish()
         if tower_id in seen:

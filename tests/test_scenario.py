@@ -128,7 +128,7 @@ def test_out_of_range_negative_tower_range(tmp_path, capsys):
 
 
 def test_out_of_range_zero_speed_and_latitude(tmp_path, capsys):
-    expect_rejected(tmp_path, capsys, _edit(vehicle__speed_mps=0), "vehicle.speed_mps must be > 0, got 0")
+    expect_rejected(tmp_path, capsys, _edit(vehicle__speed_mps=0), "vehicle.speed_mps must be >= 0.1, got 0")
     expect_rejected(tmp_path, capsys, _edit(origin__lat=95), "origin.lat must be <= 90, got 95")
 
 

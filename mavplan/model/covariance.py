@@ -58,7 +58,8 @@ def covariance_along_states(
         if last.shape != (n_towers,):
             raise ScenarioError(f"last_fix_step must have shape ({n_towers},), got {last.shape}")
     if cov0 is None:
-        p0 = np.diag([params.initial_sigma_m**2, params.initial_sigma_m**2, params.initial_heading_sigma_rad**2])
+        s0, h0 = params.initial_sigma_m, params.initial_heading_sigma_rad
+        p0 = np.diag([s0 * s0, s0 * s0, h0 * h0])  # not **: that raises OverflowError where * gives inf
         fix_row0 = True
     else:
         p0 = np.array(cov0, dtype=np.float64)
@@ -73,6 +74,8 @@ def covariance_along_states(
         params.speed_mps, params.dt_s, params.speed_psd_m2_per_s, params.gyro_psd_rad2_per_s,
         params.towers, np.int64(params.fix_interval_steps), last, cov6, sigma, fixes,
     )
+    # a row whose covariance went NaN/infinite has sigma +inf: never within a bound (NaN compares False)
+    sigma[~np.all(np.isfinite(cov6), axis=1)] = np.inf
     cov = cov6[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(-1, 3, 3)
     return CovarianceTrack(covariance=cov, sigma_m=sigma, fixes=fixes, last_fix_step=last)
 

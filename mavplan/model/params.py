@@ -16,6 +16,7 @@ import numpy as np
 
 from ..errors import ScenarioError
 from ..geo import psi_from_heading_deg
+from ..scenario import MAX_STEPS
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..scenario import Scenario
@@ -28,7 +29,8 @@ TOWER_RANGE_SIGMA = 3
 TOWER_BEARING_SIGMA = 4
 TOWER_COLUMNS = ("east_m", "north_m", "range_m", "range_sigma_m", "bearing_sigma_rad")
 
-MAX_STEPS_LIMIT = 10_000_000  # bounds every rollout loop and a recorded trajectory's rows
+# bounds every rollout loop and a recorded trajectory's rows (the scenario checks its keys against it)
+MAX_STEPS_LIMIT = MAX_STEPS
 
 
 @dataclass(frozen=True, eq=False)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from ..errors import ScenarioError
+from ..errors import NonFiniteCovarianceError, ScenarioError
 from ..geo import heading_deg_from_psi
 from .angles import wrap_pi_scalar
 from .estimation import position_sigma_sym, predict_sym_cs, tower_fix_sym
@@ -37,9 +37,10 @@ class BatchResult:
     """Outcome of P rollouts.
 
     arrival_time_s  (P,) float: t_f * dt_s, np.inf where not arrived within max_steps
-    max_sigma_m     (P,) float: max sigma(t) over rows 0..t_f (all rows if not arrived)
+    max_sigma_m     (P,) float: max sigma(t) over rows 0..t_f (all rows if not arrived);
+                    +inf where the covariance went non-finite (NaN or overflow)
     arrived         (P,) bool
-    feasible        (P,) bool: arrived and max_sigma_m <= sigma_bound_m
+    feasible        (P,) bool: arrived and max_sigma_m <= sigma_bound_m (never for +inf)
     steps           (P,) int: steps simulated (transitions; rows = steps + 1)
     """
 
@@ -84,6 +85,20 @@ class Trajectory:
 
 
 # ------------------------------------------------------------------ kernel
+
+
+@njit(inline="always", **_JIT)
+def _sigma_or_inf(max_sigma, p00, p01, p02, p11, p12, p22):
+    """`max_sigma`, or +inf when the covariance went non-finite (NaN or overflow) on the way.
+
+    Checked once, at the end of a rollout: a NaN covariance stays NaN (every
+    later predict and fix keeps it), while ``sigma > max_sigma`` is False for
+    NaN, so without this a blown-up rollout would report its last finite max.
+    +inf is never <= the bound: such a rollout is infeasible.
+    """
+    if math.isfinite(max_sigma + p00 + p01 + p02 + p11 + p12 + p22):
+        return max_sigma
+    return math.inf
 
 
 @njit(**_JIT)
@@ -144,9 +159,9 @@ def _simulate_path(
             rec_i[t, 0] = n_fix
             rec_i[t, 1] = seg
         if (e - goal_e) * (e - goal_e) + (n - goal_n) * (n - goal_n) <= goal_r2:
-            return t, max_sigma, t
+            return t, _sigma_or_inf(max_sigma, p00, p01, p02, p11, p12, p22), t
         if t >= max_steps:
-            return -1, max_sigma, t
+            return -1, _sigma_or_inf(max_sigma, p00, p01, p02, p11, p12, p22), t
         # t -> t+1: predict with F, Q at the state at t, then move
         c = math.cos(psi)
         s = math.sin(psi)
@@ -261,7 +276,12 @@ def rollout_batch(params: ModelParams, waypoints_en: np.ndarray) -> BatchResult:
 
 
 def rollout_trajectory(params: ModelParams, waypoints_en: np.ndarray) -> Trajectory:
-    """Fly one path S, W1..WK, G (waypoints_en (K, 2) [m]) and record every row."""
+    """Fly one path S, W1..WK, G (waypoints_en (K, 2) [m]) and record every row.
+
+    Raises `NonFiniteCovarianceError` when the covariance goes NaN or
+    infinite (only possible with ModelParams beyond the scenario's bounds):
+    a trajectory with NaN in it never reaches a verdict or a file.
+    """
     w = _check_waypoints(waypoints_en, 2)
     path_e, path_n, seg_len = path_arrays(params.start, w, params.goal)
     # a first, non-recording pass finds the length, so memory is rows used, not max_steps
@@ -275,7 +295,18 @@ def rollout_trajectory(params: ModelParams, waypoints_en: np.ndarray) -> Traject
     rec_i = np.empty((rows, _REC_INT_COLS), dtype=np.int64)
     arrival, max_sigma, last = _trajectory_kernel(path_e, path_n, seg_len, *_model_args(params), rec_f, rec_i)
     assert last + 1 == rows  # same kernel, same inputs
+    if not math.isfinite(max_sigma):
+        raise NonFiniteCovarianceError(_non_finite_message(params, rec_f))
     return _trajectory_from_record(params, rec_f, rec_i, int(arrival), float(max_sigma))
+
+
+def _non_finite_message(params: ModelParams, rec_f: np.ndarray) -> str:
+    bad = np.flatnonzero(~np.all(np.isfinite(rec_f[:, _REC_SIGMA:]), axis=1))
+    where = f"at t = {bad[0] * params.dt_s:g} s (step {bad[0]})" if bad.size else "(overflow)"
+    return (
+        f"the predicted covariance is not a finite number {where}: the noise and sigma values "
+        "(navigation.*, towers[].range_sigma_m) are outside the model's numeric range"
+    )
 
 
 def _trajectory_from_record(params, rec_f, rec_i, arrival: int, max_sigma: float) -> Trajectory:

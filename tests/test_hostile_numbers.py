@@ -1,0 +1,105 @@
+"""Numbers that lie: huge, tiny or step-exploding scenario values are refused by key,
+and a covariance that goes NaN/infinite in the model never reads as feasible."""
+
+import copy
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from mavplan.errors import NonFiniteCovarianceError, ScenarioError
+from mavplan.model import ModelParams, rollout_batch, rollout_trajectory
+from mavplan.model.covariance import covariance_along_states
+from mavplan.scenario import scenario_from_dict
+
+BASE = {
+    "name": "t",
+    "origin": {"lat": 12.9716, "lon": 77.5946, "alt_m": 920},
+    "start": {"east_m": 0, "north_m": 0, "heading_deg": 60},
+    "goal": {"east_m": 24000, "north_m": 9000, "radius_m": 150},
+    "vehicle": {"speed_mps": 18, "min_turn_radius_m": 120},
+    "towers": [
+        {"id": "T1", "east_m": 6000, "north_m": 1500, "range_m": 3000},
+        {"id": "T2", "east_m": 12000, "north_m": 4500, "range_m": 3000},
+    ],
+}
+
+
+def _with(section, key, value):
+    data = copy.deepcopy(BASE)
+    if section == "towers":
+        data["towers"][0][key] = value
+    else:
+        data.setdefault(section, {})[key] = value
+    return data
+
+
+@pytest.mark.parametrize(
+    "section, key, value, shown",
+    [
+        ("navigation", "initial_sigma_m", 1.0e100, "navigation.initial_sigma_m must be <= 1e+06, got 1e+100"),
+        ("navigation", "initial_sigma_m", 1.0e-300, "navigation.initial_sigma_m must be >= 0.001"),
+        ("navigation", "speed_noise_m_per_sqrt_s", 1.0e100, "navigation.speed_noise_m_per_sqrt_s must be <= 100"),
+        ("navigation", "gyro_noise_deg_per_sqrt_s", 1.0e100, "navigation.gyro_noise_deg_per_sqrt_s must be <= 100"),
+        ("navigation", "max_position_sigma_m", 1.0e300, "navigation.max_position_sigma_m must be <= 1e+06"),
+        ("navigation", "dt_s", 1.0e-9, "navigation.dt_s must be >= 0.001"),
+        ("towers", "range_sigma_m", 1.0e160, "towers[0].range_sigma_m must be <= 1e+06, got 1e+160"),
+        ("towers", "bearing_sigma_deg", 1.0e-300, "towers[0].bearing_sigma_deg must be >= 0.001"),
+        ("vehicle", "speed_mps", 1.0e-300, "vehicle.speed_mps must be >= 0.1, got 1e-300"),
+        ("guidance", "carrot_distance_m", 1.0e300, "guidance.carrot_distance_m must be <= 1e+06"),
+    ],
+)
+def test_out_of_range_noise_values_are_refused_by_key(section, key, value, shown):
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(_with(section, key, value), source="s.yaml")
+    assert str(info.value).startswith("s.yaml: ")
+    assert shown in str(info.value)
+
+
+def test_step_count_is_bounded_with_the_keys_named():
+    data = _with("navigation", "dt_s", 0.001)
+    data["vehicle"]["speed_mps"] = 0.1  # 25.6 km at 0.1 m/s: 4 x 256,000 s in 1 ms steps
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(data, source="s.yaml")
+    message = str(info.value)
+    assert message.startswith("s.yaml: the model would simulate 1.02e+09 steps")
+    for key in ("vehicle.speed_mps", "navigation.dt_s", "planner.max_time_s"):
+        assert key in message
+    assert "ModelParams" not in message
+    data = _with("planner", "max_time_s", 86_400.0)
+    data["navigation"] = {"dt_s": 0.001}
+    with pytest.raises(ScenarioError, match=r"planner\.max_time_s 86400 s / navigation\.dt_s 0\.001"):
+        scenario_from_dict(data, source="s.yaml")
+
+
+def _params(**changes) -> ModelParams:
+    return dataclasses.replace(ModelParams.from_scenario(scenario_from_dict(copy.deepcopy(BASE))), **changes)
+
+
+@pytest.mark.parametrize("changes", [{"initial_sigma_m": 1.0e100}, {"initial_sigma_m": 1.0e200},
+                                     {"speed_psd_m2_per_s": 1.0e300}])
+def test_non_finite_covariance_is_never_feasible(changes):
+    params = _params(**changes, sigma_bound_m=1.0e300)  # a bound no NaN may pass for met
+    waypoints = np.array([[[12000.0, 4500.0]], [[6000.0, 1500.0]]])
+    batch = rollout_batch(params, waypoints)
+    assert batch.arrived.all()
+    assert not batch.feasible.any()
+    assert np.all(batch.max_sigma_m == math.inf)
+    with pytest.raises(NonFiniteCovarianceError, match="not a finite number"):
+        rollout_trajectory(params, waypoints[0])
+
+
+def test_finite_covariance_is_unchanged_by_the_check():
+    params = _params()
+    batch = rollout_batch(params, np.array([[[12000.0, 4500.0]]]))
+    traj = rollout_trajectory(params, np.array([[12000.0, 4500.0]]))
+    assert math.isfinite(batch.max_sigma_m[0]) and batch.max_sigma_m[0] == traj.max_sigma_m
+    assert traj.max_sigma_m == pytest.approx(float(np.max(traj.sigma_m)))
+
+
+def test_covariance_along_states_marks_non_finite_rows_infinite():
+    params = _params(initial_sigma_m=1.0e200)
+    states = np.array([[6000.0 + 18.0 * k, 1500.0, 0.0] for k in range(5)])
+    track = covariance_along_states(params, states)
+    assert np.all(track.sigma_m == math.inf)
