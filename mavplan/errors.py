@@ -103,3 +103,10 @@ class NonFiniteCovarianceError(ScenarioError):
     with hand-made `ModelParams`; a rollout in that state is never feasible
     and a trajectory is refused rather than carrying NaN into a verdict.
     """
+
+
+class MissionFileWarning(UserWarning):
+    """A mission file was read, but not as written (e.g. its seq column was renumbered).
+
+    The CLI prints it as one ``mavplan: warning: ...`` line on stderr.
+    """

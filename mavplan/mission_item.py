@@ -41,6 +41,21 @@ INT32_MIN = -(2**31)
 INT32_MAX = 2**31 - 1
 
 
+LAT_LIMIT_E7 = 90 * 10**7
+LON_LIMIT_E7 = 180 * 10**7
+
+
+def latlon_problem(frame: int, x: int, y: int) -> str | None:
+    """Why x/y of a global-frame item are no position on Earth (|lat| > 90, |lon| > 180), or None."""
+    if frame not in GLOBAL_FRAMES:
+        return None
+    if not -LAT_LIMIT_E7 <= x <= LAT_LIMIT_E7:
+        return f"latitude {x / 1e7:.7f} is beyond +-90 deg (frame {frame} is global: x is latitude)"
+    if not -LON_LIMIT_E7 <= y <= LON_LIMIT_E7:
+        return f"longitude {y / 1e7:.7f} is beyond +-180 deg (frame {frame} is global: y is longitude)"
+    return None
+
+
 def xy_scale(frame: int) -> int:
     """File value * scale = MISSION_ITEM_INT x/y integer, for `frame`."""
     if frame in GLOBAL_FRAMES:

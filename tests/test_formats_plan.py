@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,17 @@ from mavplan.formats import read_mission, read_mission_file, write_mission
 from mavplan.formats.qgc_plan import dumps_plan, loads_plan, loads_plan_file
 from mavplan.formats.waypoints import loads_waypoints
 from mavplan.mission import is_home_item
-from mavplan.mission_item import INT32_MAX, INT32_MIN, KNOWN_FRAMES, MissionItem, same_on_wire, xy_scale
+from mavplan.mission_item import (
+    GLOBAL_FRAMES,
+    INT32_MAX,
+    INT32_MIN,
+    KNOWN_FRAMES,
+    LAT_LIMIT_E7,
+    LON_LIMIT_E7,
+    MissionItem,
+    same_on_wire,
+    xy_scale,
+)
 
 CORPUS = Path(__file__).resolve().parents[1] / ".." / "shared" / "testdata" / "ardupilot-missions"
 DATA = Path(__file__).parent / "data" / "formats"
@@ -34,23 +45,27 @@ def plan_items(draw, max_size=10):
     n = draw(st.integers(0, max_size))
     items = []
     for seq in range(n):
+        frame = draw(st.sampled_from(sorted(KNOWN_FRAMES)))
+        lat_e7, lon_e7 = (LAT_LIMIT_E7, LON_LIMIT_E7) if frame in GLOBAL_FRAMES else (INT32_MAX, INT32_MAX)
         items.append(
             MissionItem(
                 seq=seq,
-                frame=draw(st.sampled_from(sorted(KNOWN_FRAMES))),
+                frame=frame,
                 command=draw(st.integers(0, 65535)),
                 autocontinue=draw(st.integers(0, 1)),
                 param1=draw(float32s),
                 param2=draw(float32s),
                 param3=draw(float32s),
                 param4=draw(float32s),
-                x=draw(st.integers(INT32_MIN, INT32_MAX)),
-                y=draw(st.integers(INT32_MIN, INT32_MAX)),
+                x=draw(st.integers(max(-lat_e7, INT32_MIN), lat_e7)),  # global frames: a place on Earth
+                y=draw(st.integers(max(-lon_e7, INT32_MIN), lon_e7)),
                 z=draw(st.floats(width=32, allow_nan=False, allow_infinity=False)),
             )
         )
     if items and draw(st.booleans()):  # half of the lists start with an ArduPilot home
-        items[0] = MissionItem(seq=0, frame=0, command=16, x=items[0].x, y=items[0].y, z=items[0].z)
+        lat_e7 = max(-LAT_LIMIT_E7, min(LAT_LIMIT_E7, items[0].x))
+        lon_e7 = max(-LON_LIMIT_E7, min(LON_LIMIT_E7, items[0].y))
+        items[0] = MissionItem(seq=0, frame=0, command=16, x=lat_e7, y=lon_e7, z=items[0].z)
     return items
 
 
@@ -152,6 +167,40 @@ def test_corpus_waypoints_plan_waypoints_like_mavwp(tmp_path):
                 assert (math.isnan(a) and math.isnan(b)) or a == float(np.float32(b)), (path, name)
             scale = xy_scale(w.frame)
             assert (it.x, it.y) == tuple(round(v * scale) for v in (w.x, w.y)), (path, it.seq)
+
+
+def test_corpus_keeps_every_item_through_convert(tmp_path, capsys):
+    """All 131 files, as `mavplan convert` runs: .waypoints -> .plan -> .waypoints gives the
+    file's items back, every one (fence files and missions without a home row included;
+    the two with seq gaps are read in file order, as MAVProxy does, with a warning), and
+    the maps draw every item that has a position."""
+    if not CORPUS.is_dir():
+        pytest.skip(f"ArduPilot mission corpus not found at {CORPUS} (it lives beside the project, not in it)")
+    files = sorted(p for p in CORPUS.iterdir() if p.suffix in (".txt", ".waypoints"))
+    assert len(files) == 131
+    plan, again = tmp_path / "m.plan", tmp_path / "m.waypoints"
+    geojson, kml = tmp_path / "m.geojson", tmp_path / "m.kml"
+    warned = set()
+    for path in files:
+        for out in (plan, again, geojson, kml):
+            out.unlink(missing_ok=True)
+        assert main(["convert", str(path), str(plan)]) == 0
+        if "mavplan: warning:" in capsys.readouterr().err:
+            warned.add(path.name)
+        assert main(["convert", str(plan), str(again)]) == 0
+        original = read_mission(path, renumber=True)
+        back = read_mission(again, renumber=False)
+        assert len(back) == len(original), path.name
+        for a, b in zip(original, back):  # `current` is not part of a .plan; everything else is exact
+            assert same_on_wire(dataclasses.replace(a, current=0), b), (path.name, a, b)
+        for out in (geojson, kml):
+            assert main(["convert", str(path), str(out), "--renumber"]) == 0
+        placed = [it for it in original if it.frame in GLOBAL_FRAMES and (it.x or it.y)]
+        points = [f for f in json.loads(geojson.read_text())["features"] if f["properties"].get("kind") == "item"]
+        assert [f["properties"]["seq"] for f in points] == [it.seq for it in placed], path.name
+        ET.fromstring(kml.read_bytes())
+    assert warned == {"ArduCopter_Tests__Weathervane__weathervane_mission.txt",
+                      "ArduSub_Tests__GripperMission__sub-gripper-mission.txt"}
 
 
 # ------------------------------------------------------------- malformed

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from pymavlink import mavwp
 
 from mavplan.cli import main
-from mavplan.errors import MissionFormatError
+from mavplan.errors import MissionFileWarning, MissionFormatError
 from mavplan.formats import read_mission
 from mavplan.formats.waypoints import MAX_ITEMS, dumps_waypoints, format_xy, loads_waypoints
 from mavplan.mission_item import (
@@ -23,7 +23,9 @@ from mavplan.mission_item import (
     INT32_MAX,
     INT32_MIN,
     KNOWN_FRAMES,
+    LAT_LIMIT_E7,
     LOCAL_FRAMES,
+    LON_LIMIT_E7,
     MAV_FRAME_MISSION,
     MissionItem,
     same_on_wire,
@@ -46,10 +48,12 @@ def item_lists(draw, max_size=12):
     n = draw(st.integers(0, max_size))
     items = []
     for seq in range(n):
+        frame = draw(st.sampled_from(sorted(KNOWN_FRAMES)))
+        lat_e7, lon_e7 = (LAT_LIMIT_E7, LON_LIMIT_E7) if frame in GLOBAL_FRAMES else (INT32_MAX, INT32_MAX)
         items.append(
             MissionItem(
                 seq=seq,
-                frame=draw(st.sampled_from(sorted(KNOWN_FRAMES))),
+                frame=frame,
                 command=draw(st.integers(0, 65535)),
                 current=draw(st.integers(0, 1)),
                 autocontinue=draw(st.integers(0, 1)),
@@ -57,8 +61,8 @@ def item_lists(draw, max_size=12):
                 param2=draw(float32s),
                 param3=draw(float32s),
                 param4=draw(float32s),
-                x=draw(int32s),
-                y=draw(int32s),
+                x=draw(st.integers(max(-lat_e7, INT32_MIN), lat_e7)),  # global frames: a place on Earth
+                y=draw(st.integers(max(-lon_e7, INT32_MIN), lon_e7)),
                 z=draw(st.floats(width=32, allow_nan=False, allow_infinity=False)),
             )
         )
@@ -107,7 +111,17 @@ def test_xy_survive_rounding_and_truncating_readers(value, frame):
     text = format_xy(value, frame)
     scale = xy_scale(frame)
     item = MissionItem(seq=0, frame=frame, command=16, x=value, y=-value if value > INT32_MIN else value)
-    assert loads_waypoints(dumps_waypoints([item]))[0].x == value
+    if frame in GLOBAL_FRAMES and abs(value) > LAT_LIMIT_E7:  # not a latitude: the text as a longitude
+        item = dataclasses.replace(item, x=0, y=value)
+    if frame in GLOBAL_FRAMES and abs(value) > LON_LIMIT_E7:  # no place on Earth: refused both ways
+        with pytest.raises(MissionFormatError, match="beyond"):
+            dumps_waypoints([item])
+        line = f"QGC WPL 110\n0\t0\t{frame}\t16\t0\t0\t0\t0\t0\t{text}\t0\t1\n"
+        with pytest.raises(MissionFormatError, match="longitude .* is beyond"):
+            loads_waypoints(line)
+    else:
+        back = loads_waypoints(dumps_waypoints([item]))[0]
+        assert (back.x, back.y) == (item.x, item.y)
     assert round(float(text) * scale) == value
     assert int(float(text) * scale) == value
 
@@ -163,7 +177,7 @@ def test_corpus_reads_like_mavwp(tmp_path):
     refused = set()
     for path in files:
         try:
-            items = read_mission(path)
+            items = read_mission(path, renumber=False)
         except MissionFormatError as exc:
             assert "seq" in str(exc) and str(path) in str(exc)
             refused.add(path.name)
@@ -214,10 +228,10 @@ MALFORMED = [
     ("param beyond float32", "QGC WPL 110\n" + line(p2="1e39") + "\n", "m.waypoints:2: param2 1e39 does not fit float32"),
     ("latitude beyond int32 degE7", "QGC WPL 110\n" + line(x="214.7483648") + "\n",
      "m.waypoints:2: x 214.7483648 does not fit MISSION_ITEM_INT: degE7 must be within int32 (frame 0 is global)"),
-    ("seq not starting at 0", "QGC WPL 110\n" + line(seq="1") + "\n", "m.waypoints:2: seq must start at 0, got 1 (--renumber takes the lines in file order)"),
-    ("seq gap", "QGC WPL 110\n" + GOOD + "\n\n" + line(seq="2") + "\n",
-     "m.waypoints:4: seq 2 where 1 was expected (seq must count 0, 1, 2, ...; a missing or repeated line? "
-     "--renumber takes the lines in file order)"),
+    ("latitude beyond 90", "QGC WPL 110\n" + line(x="90.0000001") + "\n",
+     "m.waypoints:2: latitude 90.0000001 is beyond +-90 deg (frame 0 is global: x is latitude)"),
+    ("longitude beyond 180", "QGC WPL 110\n" + line(frame="3", y="-180.5") + "\n",
+     "m.waypoints:2: longitude -180.5000000 is beyond +-180 deg (frame 3 is global: y is longitude)"),
 ]
 
 
@@ -271,6 +285,38 @@ def test_tolerated_like_the_other_readers():
 def test_renumber_takes_file_order():
     text = "QGC WPL 110\n" + line(seq="0") + "\n" + line(seq="7") + "\n" + line(seq="7") + "\n"
     assert [it.seq for it in loads_waypoints(text, renumber=True)] == [0, 1, 2]
+
+
+SEQ_STRICT = [
+    ("seq not starting at 0", "QGC WPL 110\n" + line(seq="1") + "\n",
+     "m.waypoints:2: seq must start at 0, got 1 (--renumber takes the lines in file order)"),
+    ("seq gap", "QGC WPL 110\n" + GOOD + "\n\n" + line(seq="2") + "\n",
+     "m.waypoints:4: seq 2 where 1 was expected (seq must count 0, 1, 2, ...; a missing or repeated line? "
+     "--renumber takes the lines in file order)"),
+]
+
+
+@pytest.mark.parametrize("kind, text, message", SEQ_STRICT, ids=[m[0] for m in SEQ_STRICT])
+def test_seq_gaps_are_read_like_ground_stations_with_a_warning(tmp_path, capsys, kind, text, message):
+    """renumber=False refuses (the text API's default); files are read as MAVProxy and Mission
+    Planner read them, items in file order, with one warning line (none with --renumber)."""
+    with pytest.raises(MissionFormatError) as exc:
+        loads_waypoints(text, source="m.waypoints", renumber=False)
+    assert str(exc.value) == message
+    src = tmp_path / "m.waypoints"
+    src.write_text(text)
+    with pytest.warns(MissionFileWarning, match=r"m\.waypoints:\d: seq \d where \d was expected; the"):
+        items = read_mission(src)
+    assert [it.seq for it in items] == list(range(len(items)))
+    out = tmp_path / "out.plan"
+    assert main(["convert", str(src), str(out)]) == 0
+    err = capsys.readouterr().err
+    assert err.startswith(f"mavplan: warning: {src}:") and err.count("\n") == 1
+    assert "taken in file order" in err
+    out.unlink()
+    assert main(["convert", str(src), str(out), "--renumber"]) == 0
+    assert capsys.readouterr().err == ""
+    assert len(read_mission(out)) == len(items)
 
 
 def test_writer_refuses_what_the_reader_would(tmp_path):

@@ -10,9 +10,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+import warnings
 
-from ..errors import MavplanError
+from ..errors import MavplanError, MissionFileWarning
+from ..textfile import one_line
 
 # subcommand modules, in the order `mavplan --help` lists them
 COMMAND_MODULES = (
@@ -39,7 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
             "  mavplan COMMAND --help            options and examples of one command\n"
             "\nexit codes: 0 ok, 1 internal error, 2 bad input, 3 malformed mission file, 4 infeasible,\n"
             "5 file error, 10 no heartbeat, 11 link timeout, 12 rejected by the vehicle,\n"
-            "13 read-back mismatch, 14 verification failed (see README.md)"
+            "13 read-back mismatch, 14 verification failed, 130 interrupted (Ctrl-C),\n"
+            "141 stdout closed early (e.g. piped into head; no message) (see README.md)"
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -61,18 +65,57 @@ def add_common_options(parser: argparse.ArgumentParser) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run one command; every outcome is an exit code and at most one line per message on stderr.
+
+    Ctrl-C at any point (parsing and imports included) exits 130 with
+    ``mavplan: interrupted``.  A closed stdout (``mavplan plan ... | head
+    -1``) exits 141 (128 + SIGPIPE, what a shell reports for a command a
+    pipe killed) without a message: the reader wanted no more.
+    """
+    args = None
     try:
-        return int(args.func(args) or 0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", MissionFileWarning)
+            warnings.showwarning = _print_warning
+            args = build_parser().parse_args(argv)
+            code = int(args.func(args) or 0)
+            sys.stdout.flush()
+            return code
     except MavplanError as exc:
-        print(f"mavplan: error: {exc}", file=sys.stderr)
+        _print_error(f"mavplan: error: {one_line(str(exc))}")
         return exc.exit_code
     except KeyboardInterrupt:
-        print("mavplan: interrupted", file=sys.stderr)
+        _print_error("mavplan: interrupted")
         return 130
+    except BrokenPipeError:
+        _silence_stdout()
+        return EXIT_BROKEN_PIPE
     except Exception as exc:  # a bug: one line, traceback only with -vv
         if getattr(args, "verbose", 0) >= 2:
             raise
-        print(f"mavplan: internal error: {type(exc).__name__}: {exc} (run with -vv for the traceback)", file=sys.stderr)
+        _print_error(f"mavplan: internal error: {type(exc).__name__}: {one_line(str(exc))} (run with -vv for the traceback)")
         return 1
+
+
+EXIT_BROKEN_PIPE = 141
+
+
+def _print_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    _print_error(f"mavplan: warning: {one_line(str(message))}")
+
+
+def _print_error(text: str) -> None:
+    try:
+        print(text, file=sys.stderr, flush=True)
+    except (OSError, ValueError):  # stderr closed too: the exit code is all there is
+        pass
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so the interpreter's last flush cannot fail again (the Python docs' recipe)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):
+        pass

@@ -18,7 +18,9 @@ travels with the mission: line 0 of a .waypoints file is the
 plannedHomePosition of a .plan and back.  .geojson/.kml draw the items;
 --scenario adds the tower coverage discs and the goal, and says which
 autopilot (firmwareType) a .plan is for.  A .waypoints file whose seq
-column has gaps or repeats is refused unless --renumber.  The output is
+column skips or repeats is read as MAVProxy and Mission Planner read it:
+items in file order, numbered 0, 1, 2, ... with a warning on stderr
+(--renumber: no warning).  The output is
 written atomically: on any error no file (and no temp file) is left.
 """
 
@@ -37,7 +39,8 @@ def register(subparsers) -> None:
     p.add_argument("output", metavar="OUT", help="file to write (.waypoints, .txt, .plan, .geojson or .kml)")
     p.add_argument("--scenario", metavar="S.yaml", help="scenario: adds towers and goal to maps, autopilot to .plan")
     p.add_argument("--renumber", action="store_true",
-                   help="take .waypoints items in file order even where the seq column skips or repeats")
+                   help="take .waypoints items in file order where the seq column skips or repeats without a "
+                   "warning (they are read so anyway, with one)")
     add_common_options(p)
     p.set_defaults(func=run)
 
@@ -48,7 +51,7 @@ def run(args) -> int:
 
     format_of(args.output)  # refuse an unknown extension before reading anything
     scenario = load_scenario(args.scenario) if args.scenario else None
-    mission = read_mission_file(args.input, renumber=args.renumber)
+    mission = read_mission_file(args.input, renumber=True if args.renumber else None)
     write_mission(
         args.output,
         mission.items,

@@ -11,12 +11,14 @@ never leaves a half-written file.  Malformed input raises
 `MissionFormatError` (exit 3) naming file and line; a file that cannot be
 read or written raises `FileError` (exit 5).
 
-Home.  A ``.waypoints`` file always holds home at line 0 (QGroundControl
-reads line 0 of a QGC WPL 110 file as the planned home; ArduPilot keeps home
-at seq 0).  An ArduPilot mission list already starts with it.  A PX4 list
-(no home item) written with its scenario gets the scenario's home line in
-front, the items following from seq 1; without a scenario (or a
-`planned_home`) the items are written as they are.
+Home.  Line 0 of a ``.waypoints`` file is the home slot (QGroundControl
+reads it as the planned home; ArduPilot keeps home at seq 0 and overwrites
+it on upload).  An ArduPilot mission list already starts with it; a list
+that is not said to be PX4's is written as it is, whatever its item 0 (a
+fence file, a mission written without home: every item survives
+``.waypoints -> .plan -> .waypoints``).  A PX4 list (no home item) gets
+the planned home (the scenario's, or a .plan's plannedHomePosition) in
+front, the items following from seq 1; without one it is written as it is.
 """
 
 from __future__ import annotations
@@ -83,7 +85,7 @@ def write_mission(
 
         planned_home = home_item(scenario)
     if ext in (".waypoints", ".txt"):
-        text = _module(ext).dumps_waypoints(waypoints_file_items(items, planned_home))
+        text = _module(ext).dumps_waypoints(waypoints_file_items(items, planned_home if autopilot == "px4" else None))
     elif ext == ".plan":
         text = _module(ext).dumps_plan(items, scenario=scenario, planned_home=planned_home, autopilot=autopilot)
     else:
@@ -92,7 +94,11 @@ def write_mission(
 
 
 def waypoints_file_items(items: list[MissionItem], planned_home: MissionItem | None) -> list[MissionItem]:
-    """The lines of a .waypoints file: a list without home (PX4) gets `planned_home` as line 0."""
+    """The lines of a .waypoints file: a list without home gets `planned_home` as line 0.
+
+    `write_mission` passes `planned_home` for PX4 lists only: an ArduPilot
+    or generic list is its own line 0 whatever item 0 is.
+    """
     from ..mission import is_home_item
 
     if planned_home is None or (items and is_home_item(items[0])):
@@ -109,16 +115,19 @@ class MissionFile:
     autopilot: str | None = None  # from a .plan's firmwareType: "ardupilot", "px4" or None
 
 
-def read_mission(path, *, renumber: bool = False) -> list[MissionItem]:
+def read_mission(path, *, renumber: bool | None = None) -> list[MissionItem]:
     """Read a .waypoints or .plan file.
 
-    `renumber` takes .waypoints items in file order whatever their seq
-    column says (as MAVProxy's loader does) instead of refusing gaps.
+    A .waypoints seq column that skips or repeats is read the way MAVProxy
+    and Mission Planner read it, items in file order numbered 0, 1, 2, ...;
+    with `renumber` None (the default) that also warns
+    (`mavplan.errors.MissionFileWarning`), True accepts it silently, False
+    refuses it (MissionFormatError).
     """
     return read_mission_file(path, renumber=renumber).items
 
 
-def read_mission_file(path, *, renumber: bool = False) -> MissionFile:
+def read_mission_file(path, *, renumber: bool | None = None) -> MissionFile:
     ext = format_of(path, reading=True)
     text = read_text(path)
     source = os.fspath(path)

@@ -63,6 +63,7 @@ from ..mission_item import (
     INT32_MIN,
     KNOWN_FRAMES,
     MAV_CMD_NAV_WAYPOINT,
+    latlon_problem,
     MAV_FRAME_GLOBAL,
     MissionItem,
     xy_scale,
@@ -238,6 +239,7 @@ def loads_plan_file(text: str, source: str = "<text>") -> PlanFile:
         y=_scaled(lon, MAV_FRAME_GLOBAL, source, f"{where}[1]"),
         z=_float32(alt, source, f"{where}[2]"),
     )
+    _check_latlon(home, source, where)
 
     items = [home] if ardupilot else []
     for i, raw in enumerate(raw_items):
@@ -283,7 +285,7 @@ def _item(raw: Any, seq: int, source: str, where: str) -> MissionItem:
     if len(params) != 7:
         raise MissionFormatError(f"{source}: {where}.params must hold 7 values, got {len(params)}")
     p = [_number(v, source, f"{where}.params[{k}]", allow_null=k < 4) for k, v in enumerate(params)]
-    return MissionItem(
+    return _check_latlon(MissionItem(
         seq=seq,
         frame=frame,
         command=command,
@@ -296,7 +298,14 @@ def _item(raw: Any, seq: int, source: str, where: str) -> MissionItem:
         x=_scaled(p[4], frame, source, f"{where}.params[4]"),
         y=_scaled(p[5], frame, source, f"{where}.params[5]"),
         z=_float32(p[6], source, f"{where}.params[6]"),
-    )
+    ), source, f"{where}.params[4:6]")
+
+
+def _check_latlon(item: MissionItem, source: str, where: str) -> MissionItem:
+    problem = latlon_problem(item.frame, item.x, item.y)
+    if problem:
+        raise MissionFormatError(f"{source}: {where}: {problem}")
+    return item
 
 
 def _parse_json(text: str, source: str) -> Any:

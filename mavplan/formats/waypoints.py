@@ -24,23 +24,26 @@ Anything else is refused with one line naming file, line and problem
 (``out.waypoints:7: expected 12 columns, got 9``): a wrong header, a wrong
 column count, a column that is not a number, a value out of range for its
 MAVLink field (frame not a MAV_FRAME, command beyond uint16, current or
-autocontinue not 0/1, x/y beyond int32 after scaling, NaN or infinite x, y
+autocontinue not 0/1, x/y beyond int32 after scaling, a latitude beyond +-90 or a longitude
+beyond +-180 deg in a global frame (x = lat, y = lon), NaN or infinite x, y
 or z, infinite params), seq not counting 0, 1, 2, ... in file order (unless
-``renumber=True``: then items are numbered in file order, as MAVProxy's
-loader does), more than `MAX_ITEMS` items, or more than `MAX_TEXT_CHARS`.
+``renumber`` is True or None: then items are numbered in file order, as
+MAVProxy's loader does; None warns), more than `MAX_ITEMS` items, or more than `MAX_TEXT_CHARS`.
 """
 
 from __future__ import annotations
 
 import math
 import re
+import warnings
 from collections.abc import Iterable
 from decimal import ROUND_HALF_UP, Decimal
 
 import numpy as np
 
-from ..errors import MissionFormatError
-from ..mission_item import INT32_MAX, INT32_MIN, KNOWN_FRAMES, MissionItem, xy_scale
+from ..errors import MissionFileWarning, MissionFormatError
+from ..textfile import quote_untrusted
+from ..mission_item import INT32_MAX, INT32_MIN, KNOWN_FRAMES, MissionItem, latlon_problem, xy_scale
 
 HEADER = "QGC WPL 110"
 MAX_ITEMS = 10_000
@@ -144,6 +147,9 @@ def check_items(items: list[MissionItem], where: str = "item") -> None:
                 raise MissionFormatError(f"{name}: {field} must be a whole number in {lo}..{hi}, got {value!r}")
         if it.frame not in KNOWN_FRAMES:
             raise MissionFormatError(f"{name}: frame {it.frame!r} is not a MAV_FRAME value (0..21)")
+        problem = latlon_problem(it.frame, it.x, it.y)
+        if problem:
+            raise MissionFormatError(f"{name}: {problem}")
         for field in ("param1", "param2", "param3", "param4", "z"):
             value = getattr(it, field)
             if not isinstance(value, (int, float)) or isinstance(value, bool):
@@ -157,27 +163,38 @@ def check_items(items: list[MissionItem], where: str = "item") -> None:
 # ----------------------------------------------------------------- reading
 
 
-def loads_waypoints(text: str, source: str = "<text>", *, renumber: bool = False) -> list[MissionItem]:
-    """QGC WPL 110 text -> items; `source` names the file in error messages."""
+def loads_waypoints(text: str, source: str = "<text>", *, renumber: bool | None = False) -> list[MissionItem]:
+    """QGC WPL 110 text -> items; `source` names the file in error messages.
+
+    A seq column that does not count 0, 1, 2, ...: ``renumber=False``
+    refuses it, ``True`` takes the lines in file order, ``None`` does that
+    too and warns once (`mavplan.errors.MissionFileWarning`), the way
+    MAVProxy and Mission Planner load such a file.
+    """
     if len(text) > MAX_TEXT_CHARS:
         raise MissionFormatError(f"{source}: {len(text)} characters, more than the {MAX_TEXT_CHARS} allowed")
     lines = text.split("\n")
     header = lines[0].lstrip("\ufeff").strip()
     if header != HEADER:
-        shown = header if len(header) <= 40 else header[:40] + "..."
-        raise MissionFormatError(f"{source}:1: expected the header {HEADER!r}, got {shown!r}")
+        raise MissionFormatError(f"{source}:1: expected the header {HEADER!r}, got {quote_untrusted(header, 40)}")
     items: list[MissionItem] = []
+    gaps: list[str] = []
     for lineno, raw in enumerate(lines[1:], start=2):
         line = raw.strip()
         if not line or line.startswith("#"):
             continue
         if len(items) >= MAX_ITEMS:
             raise MissionFormatError(f"{source}:{lineno}: more than the {MAX_ITEMS} items allowed")
-        items.append(_parse_line(line, len(items), renumber, f"{source}:{lineno}"))
+        items.append(_parse_line(line, len(items), renumber, f"{source}:{lineno}", gaps))
+    if gaps:
+        warnings.warn(MissionFileWarning(
+            f"{gaps[0]}; the {len(items)} items are taken in file order and numbered 0..{len(items) - 1}, "
+            "as MAVProxy and Mission Planner load them (DO_JUMP targets are not changed; --renumber says this is intended)"
+        ), stacklevel=3)
     return items
 
 
-def _parse_line(line: str, index: int, renumber: bool, where: str) -> MissionItem:
+def _parse_line(line: str, index: int, renumber: bool | None, where: str, gaps: list[str]) -> MissionItem:
     cols = line.split()
     if len(cols) != len(COLUMNS):
         raise MissionFormatError(f"{where}: expected {len(COLUMNS)} columns, got {len(cols)}")
@@ -205,7 +222,9 @@ def _parse_line(line: str, index: int, renumber: bool, where: str) -> MissionIte
         raise MissionFormatError(f"{where}: column {i + 1} ({COLUMNS[i]}): not a number: {_show(token)}")
 
     seq = whole(0, 0, 65535, "seq is uint16 (0..65535)")
-    if renumber:
+    if seq != index and renumber is None and not gaps:
+        gaps.append(f"{where}: seq {seq} where {index} was expected")
+    if renumber is not False:
         seq = index
     elif seq != index:
         if index == 0:
@@ -237,6 +256,9 @@ def _parse_line(line: str, index: int, renumber: bool, where: str) -> MissionIte
         if _NAN_RE.match(cols[i]):
             raise MissionFormatError(f"{where}: {COLUMNS[i]} is NaN (MISSION_ITEM_INT x/y are integers)")
         xy.append(_scaled_int(cols[i], frame, i, where))
+    problem = latlon_problem(frame, xy[0], xy[1])
+    if problem:
+        raise MissionFormatError(f"{where}: {problem}")
 
     return MissionItem(
         seq=seq,
@@ -270,5 +292,5 @@ def _scaled_int(token: str, frame: int, column: int, where: str) -> int:
 
 
 def _show(token: str) -> str:
-    return repr(token if len(token) <= 30 else token[:30] + "...")
+    return quote_untrusted(token, 30)
 
