@@ -1,12 +1,27 @@
 """Atomic file writes: a temp file in the same folder, fsync, rename.
 
 An error at any point leaves the destination as it was (absent or the old
-file) and no temp file behind.
+file) and no temp file behind.  `write_atomic_all` writes a set of files
+all or nothing: every temp file is written first, and only when all are
+there are they renamed into place (on any failure before that, every temp
+is removed and no destination is touched; the renames themselves, in one
+folder each, fail only when the file system does, and then the files
+renamed before stay written).
+
+Targets.  A destination that exists must be a regular file, or a symbolic
+link to one (or to nowhere yet): a device node, FIFO, socket or directory
+is refused with a `FileError` (renaming over it would replace the node
+with a regular file).  A symbolic link is written through, deliberately:
+its target is replaced atomically (the temp file is made in the target's
+folder) and the link stays a link, as ``>`` in a shell would write it.
+`check_writable` runs these checks without writing, so a command can
+refuse a bad output before it starts its work.
 """
 
 from __future__ import annotations
 
 import os
+import stat
 import tempfile
 
 from .errors import FileError
@@ -14,11 +29,71 @@ from .errors import FileError
 
 def write_atomic(path: str | os.PathLike, data: str | bytes) -> None:
     """Write `data` (text as UTF-8) to `path` atomically."""
-    path = os.fspath(path)
-    payload = data.encode("utf-8") if isinstance(data, str) else data
-    folder = os.path.dirname(os.path.abspath(path))
+    write_atomic_all([(path, data)])
+
+
+def write_atomic_all(files) -> None:
+    """Write every ``(path, data)`` of `files`, all or nothing (see the module docstring).
+
+    A path given twice is refused: one of the two would be lost.
+    """
+    files = [(os.fspath(p), d) for p, d in files]
+    targets = [check_writable(p) for p, _ in files]
+    seen: dict[str, str] = {}
+    for (path, _), target in zip(files, targets):
+        if target in seen:
+            raise FileError(f"{path}: given twice as an output (also as {seen[target]})")
+        seen[target] = path
+    temps: list[str] = []
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=folder)
+        for (path, data), target in zip(files, targets):
+            temps.append(_write_temp(path, target, data))
+        for (path, _), target, tmp in zip(files, targets, temps):
+            try:
+                os.replace(tmp, target)
+            except OSError as exc:
+                raise FileError(f"{path}: cannot write: {exc.strerror or exc}") from None
+            temps[temps.index(tmp)] = ""
+    finally:
+        for tmp in temps:
+            if tmp:
+                try:
+                    os.unlink(tmp)
+                except OSError:
+                    pass
+
+
+def check_writable(path: str | os.PathLike) -> str:
+    """The file a write to `path` replaces (symbolic links followed), or FileError why it cannot be written.
+
+    Checks that the destination, if it exists, is a regular file (through
+    links), and that its folder exists and can be written to.
+    """
+    path = os.fspath(path)
+    if not path:
+        raise FileError("an output file name is empty")
+    target = os.path.realpath(path)
+    try:
+        info = os.stat(target)
+    except FileNotFoundError:
+        info = None
+    except OSError as exc:
+        raise FileError(f"{path}: cannot write: {exc.strerror or exc}") from None
+    if info is not None and not stat.S_ISREG(info.st_mode):
+        raise FileError(f"{path}: cannot write: {_kind(info.st_mode)}, not a regular file (mavplan replaces only files)")
+    folder = os.path.dirname(target) or "."
+    if not os.path.isdir(folder):
+        raise FileError(f"{path}: cannot write: folder {os.path.dirname(path) or '.'} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise FileError(f"{path}: cannot write: folder {os.path.dirname(path) or '.'} is not writable")
+    return target
+
+
+def _write_temp(path: str, target: str, data: str | bytes) -> str:
+    payload = data.encode("utf-8") if isinstance(data, str) else data
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(target)}.", suffix=".tmp",
+                                   dir=os.path.dirname(target))
     except OSError as exc:
         raise FileError(f"{path}: cannot write: {exc.strerror or exc}") from None
     try:
@@ -27,7 +102,6 @@ def write_atomic(path: str | os.PathLike, data: str | bytes) -> None:
             fh.flush()
             os.fsync(fh.fileno())
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; a mission file is for everyone to read
-        os.replace(tmp, path)
     except BaseException as exc:
         try:
             os.unlink(tmp)
@@ -36,6 +110,15 @@ def write_atomic(path: str | os.PathLike, data: str | bytes) -> None:
         if isinstance(exc, OSError):
             raise FileError(f"{path}: cannot write: {exc.strerror or exc}") from None
         raise
+    return tmp
+
+
+def _kind(mode: int) -> str:
+    for test, name in ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return f"it is {name}"
+    return "it is a special file"
 
 
 def _umask() -> int:

@@ -15,6 +15,8 @@ prints ``mavplan: error: <message>`` on one line and exits with
     12  the vehicle rejected the mission (MAV_MISSION_RESULT named)
     13  read-back mismatch: the vehicle holds something else than was sent
     14  verification failed: Monte Carlo or live flight broke the promise
+    130 interrupted (Ctrl-C), printed as ``mavplan: interrupted``
+    141 stdout closed early (a pipe reader gone): no message (the CLI, not an exception)
 """
 
 from __future__ import annotations

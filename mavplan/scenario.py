@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -21,7 +22,7 @@ import yaml
 
 from .errors import ScenarioError
 from .geo import LocalFrame
-from .textfile import read_text_limited
+from .textfile import quote_untrusted, read_text_limited
 
 MAX_FILE_BYTES = 2_000_000
 MAX_TOWERS = 10_000
@@ -194,7 +195,7 @@ class _UniqueKeyLoader(yaml.SafeLoader):
                     continue
                 if duplicate:
                     raise yaml.constructor.ConstructorError(
-                        None, None, f"duplicate key {key!r}", key_node.start_mark
+                        None, None, f"duplicate key {quote_untrusted(key, 40)}", key_node.start_mark
                     )
         return super().construct_mapping(node, deep=deep)
 
@@ -351,7 +352,7 @@ def _towers(top: _Section, origin: LocalFrame, source: str) -> tuple[Tower, ...]
         )
         t.finish()
         if tower_id in seen:
-            raise ScenarioError(f"{source}: towers[{i}].id {tower_id!r} repeats towers[{seen[tower_id]}].id")
+            raise ScenarioError(f"{source}: towers[{i}].id {quote_untrusted(tower_id, 40)} repeats towers[{seen[tower_id]}].id")
         seen[tower_id] = i
         towers.append(tower)
     return tuple(towers)
@@ -370,8 +371,11 @@ def _kind(value: Any) -> str:
     if isinstance(value, list):
         return "a list"
     if isinstance(value, str):
-        return f"text {value!r}"
-    return f"{type(value).__name__} {value!r}"
+        return f"text {quote_untrusted(value, 40)}"
+    return f"{type(value).__name__} {quote_untrusted(value, 40)}"
+
+
+_PLAIN_KEY = re.compile(r"[A-Za-z0-9_]{1,40}\Z")
 
 
 class _Section:
@@ -392,6 +396,8 @@ class _Section:
         self.used: set[str] = set()
 
     def _name(self, key: str) -> str:
+        if not _PLAIN_KEY.match(key):  # a key from the file, not one of ours: escaped and cut
+            key = quote_untrusted(key, 40)
         return f"{self.prefix}.{key}" if self.prefix else key
 
     def _fail(self, key: str, message: str) -> ScenarioError:

@@ -67,11 +67,14 @@ def quote_untrusted(value, limit: int = 80) -> str:
     sequence or any control character shows as ``\\n``, ``\\x1b``, ... and can
     neither forge a second line nor drive the terminal; cut to `limit`
     characters, saying how long the whole was: ``'aaaa'... (3000000 characters)``.
+    A value that is not text is shown as its repr, cut the same way.
     """
-    text = value if isinstance(value, str) else str(value)
-    if len(text) <= limit:
-        return repr(text)
-    return f"{text[:limit]!r}... ({len(text)} characters)"
+    if not isinstance(value, str):
+        text = repr(value)
+        return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+    if len(value) <= limit:
+        return repr(value)
+    return f"{value[:limit]!r}... ({len(value)} characters)"
 
 
 def one_line(message: str, limit: int = 2000) -> str:

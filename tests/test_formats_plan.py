@@ -242,7 +242,7 @@ MALFORMED = [
     ("latitude beyond int32", item_change(params=[0, 0, 0, 0, 215, 2, 3]),
      "m.plan: mission.items[0].params[4] 215 does not fit MISSION_ITEM_INT (degE7 within int32)"),
     ("complex item", item_change(type="ComplexItem", complexItemType="survey"),
-     "m.plan: mission.items[0] is a ComplexItem (survey); mavplan reads SimpleItems only "
+     "m.plan: mission.items[0] is a ComplexItem ('survey'); mavplan reads SimpleItems only "
      "(QGroundControl can export the flattened mission as .waypoints)"),
     ("too many items", plan_text(items=[plan_text()["mission"]["items"][0]] * 10_000),
      "m.plan: mission.items has 10000 items (and home at seq 0), more than the 10000 allowed"),

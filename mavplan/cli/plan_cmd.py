@@ -20,6 +20,10 @@ The mission format follows each output's extension (.waypoints, .plan,
 .geojson, .kml).  When no path meets the scenario's covariance bound the
 command says so, with the best sigma reached, writes no file and exits 4;
 --allow-infeasible writes the best path found anyway (still exit 4).
+Every output is checked before planning starts (extension, folder exists
+and is writable, not a device, FIFO or directory; a symbolic link is
+written through to its file) and all of them are written all or nothing:
+if one cannot be written, none is replaced.
 """
 
 
@@ -138,15 +142,20 @@ def format_summary(d: dict, verbose: int = 0) -> str:
 
 
 def run(args) -> int:
-    from ..formats import format_of, write_mission
+    from ..atomic import check_writable, write_atomic_all
+    from ..formats import dumps_mission, format_of
     from ..mission import mission_items
     from ..planners import plan_scenario
     from ..progress import progress_for
     from ..scenario import load_scenario
-    from ..trajectory_csv import write_trajectory_csv
+    from ..trajectory_csv import trajectory_csv_text
 
-    for path in args.output:  # refuse an unknown extension before planning, not after
+    # every output is checked before planning (extension, folder, not a device or FIFO) ...
+    outputs = list(args.output) + ([args.trajectory] if args.trajectory else [])
+    for path in args.output:
         format_of(path)
+    for path in outputs:
+        check_writable(path)
     scenario = load_scenario(args.scenario)
     with progress_for(args, "plan") as bar:
         result = plan_scenario(scenario, seed=args.seed, progress=bar.update)
@@ -154,14 +163,15 @@ def run(args) -> int:
     write = result.feasible or args.allow_infeasible
     written: list[str] = []
     trajectory_path = None
-    if write:
+    if write:  # ... and written all or nothing: no file is replaced unless every one can be
         items = mission_items(scenario, result.waypoints_en)
-        for path in args.output:
-            write_mission(path, items, scenario=scenario, trajectory=result.trajectory)
-            written.append(path)
+        files = [(path, dumps_mission(path, items, scenario=scenario, trajectory=result.trajectory))
+                 for path in args.output]
         if args.trajectory:
-            write_trajectory_csv(args.trajectory, result.trajectory, scenario.origin)
-            trajectory_path = args.trajectory
+            files.append((args.trajectory, trajectory_csv_text(result.trajectory, scenario.origin)))
+        write_atomic_all(files)
+        written = list(args.output)
+        trajectory_path = args.trajectory
 
     d = summary_dict(scenario, result, written, trajectory_path)
     if args.json:

@@ -76,6 +76,24 @@ def write_mission(
     `planned_home` and `autopilot` ("ardupilot"/"px4") override what the
     scenario says (`convert` passes what it read).
     """
+    text = dumps_mission(path, items, scenario=scenario, trajectory=trajectory, planned_home=planned_home,
+                         autopilot=autopilot)
+    write_atomic(path, text)
+
+
+def dumps_mission(
+    path,
+    items: list[MissionItem],
+    *,
+    scenario=None,
+    trajectory=None,
+    planned_home: MissionItem | None = None,
+    autopilot: str | None = None,
+) -> str:
+    """The text `write_mission` writes to `path` (its extension picks the format), without writing it.
+
+    For writing several files all or nothing (`mavplan.atomic.write_atomic_all`).
+    """
     ext = format_of(path)
     items = list(items)
     if autopilot is None and scenario is not None:
@@ -85,12 +103,10 @@ def write_mission(
 
         planned_home = home_item(scenario)
     if ext in (".waypoints", ".txt"):
-        text = _module(ext).dumps_waypoints(waypoints_file_items(items, planned_home if autopilot == "px4" else None))
-    elif ext == ".plan":
-        text = _module(ext).dumps_plan(items, scenario=scenario, planned_home=planned_home, autopilot=autopilot)
-    else:
-        text = _module(ext).dumps(items, scenario=scenario, trajectory=trajectory, planned_home=planned_home)
-    write_atomic(path, text)
+        return _module(ext).dumps_waypoints(waypoints_file_items(items, planned_home if autopilot == "px4" else None))
+    if ext == ".plan":
+        return _module(ext).dumps_plan(items, scenario=scenario, planned_home=planned_home, autopilot=autopilot)
+    return _module(ext).dumps(items, scenario=scenario, trajectory=trajectory, planned_home=planned_home)
 
 
 def waypoints_file_items(items: list[MissionItem], planned_home: MissionItem | None) -> list[MissionItem]:

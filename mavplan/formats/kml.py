@@ -8,11 +8,15 @@ path).  Coordinates are ``lon,lat,alt`` with 7 decimals.  Altitudes: frame
 GLOBAL items are ``absolute`` (AMSL); relative and terrain frames are drawn
 ``relativeToGround`` (Google Earth measures from the terrain under each
 point, MAVLink's relative frame from home: the same over flat ground).
-Text from the scenario (tower ids, name) is XML-escaped by ElementTree.
+Text from the scenario (tower ids, name) is XML-escaped by ElementTree;
+characters XML 1.0 cannot hold at all (control characters other than tab
+and newlines) are written as Python escapes (``\x01``), so the file always
+parses.
 """
 
 from __future__ import annotations
 
+import re
 import xml.etree.ElementTree as ET
 
 from ..mission_item import MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT, MissionItem
@@ -85,8 +89,18 @@ def dumps(items: list[MissionItem], *, scenario=None, trajectory=None, planned_h
 def _sub(parent: ET.Element, tag: str, text: str | None = None, **attrs) -> ET.Element:
     el = ET.SubElement(parent, tag, attrs)
     if text is not None:
-        el.text = text
+        el.text = xml_text(text)
     return el
+
+
+# characters XML 1.0 cannot hold at all, not even as &#...; (ElementTree writes them raw: the file would not parse)
+_XML_INVALID = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
+
+
+def xml_text(text: str) -> str:
+    """`text` with the characters XML 1.0 forbids (control characters but tab and newlines,
+    lone surrogates, U+FFFE/U+FFFF) shown as Python escapes (``\\x01``), so the file parses."""
+    return _XML_INVALID.sub(lambda m: repr(m.group())[1:-1], text)
 
 
 def _placemark(parent: ET.Element, name: str, style: str | None) -> ET.Element:

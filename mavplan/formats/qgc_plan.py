@@ -68,6 +68,7 @@ from ..mission_item import (
     MissionItem,
     xy_scale,
 )
+from ..textfile import quote_untrusted
 from .waypoints import MAX_ITEMS, MAX_TEXT_CHARS, check_items, format_xy, to_float32
 
 MAV_AUTOPILOT_GENERIC = 0
@@ -206,7 +207,7 @@ def loads_plan_file(text: str, source: str = "<text>") -> PlanFile:
     doc = _parse_json(text, source)
     top = _Obj(doc, source, "")
     if top.get("fileType", str) != "Plan":
-        raise MissionFormatError(f"{source}: fileType must be \"Plan\", got {top.data.get('fileType')!r}")
+        raise MissionFormatError(f"{source}: fileType must be \"Plan\", got {quote_untrusted(top.data.get('fileType'), 30)}")
     version = top.get("version", int)
     if version != 1:
         raise MissionFormatError(f"{source}: version must be 1 (QGroundControl plan file), got {version}")
@@ -266,13 +267,13 @@ def _item(raw: Any, seq: int, source: str, where: str) -> MissionItem:
     obj = _Obj(raw, source, where)
     kind = obj.get("type", str)
     if kind == "ComplexItem":
-        pattern = raw.get("complexItemType", "?")
+        pattern = quote_untrusted(raw.get("complexItemType", "?"), 30)
         raise MissionFormatError(
             f"{source}: {where} is a ComplexItem ({pattern}); mavplan reads SimpleItems only "
             "(QGroundControl can export the flattened mission as .waypoints)"
         )
     if kind != "SimpleItem":
-        raise MissionFormatError(f"{source}: {where}.type must be \"SimpleItem\", got {kind!r}")
+        raise MissionFormatError(f"{source}: {where}.type must be \"SimpleItem\", got {quote_untrusted(kind, 30)}")
     command = obj.get("command", int)
     if not 0 <= command <= 65535:
         raise MissionFormatError(f"{source}: {where}.command {command} is out of range: command is uint16 (0..65535)")
@@ -366,7 +367,7 @@ def _kind(value: Any) -> str:
     if isinstance(value, (int, Decimal)):
         return f"the number {value}"
     if isinstance(value, str):
-        return f"the text {value[:30]!r}"
+        return f"the text {quote_untrusted(value, 30)}"
     return {list: "a list", dict: "an object"}.get(type(value), type(value).__name__)
 
 

@@ -1,0 +1,226 @@
+"""Files and processes under hostile input: outputs all or nothing, special files
+refused (never replaced, never read), untrusted text escaped and cut, and the CLI's
+exits on Ctrl-C and on a closed stdout."""
+
+from __future__ import annotations
+
+import copy
+import errno
+import json
+import os
+import signal
+import stat
+import subprocess
+import sys
+import time
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+from mavplan.atomic import write_atomic, write_atomic_all
+from mavplan.cli import main
+from mavplan.errors import FileError, ScenarioError
+from mavplan.formats import kml, read_mission
+from mavplan.formats import geojson as geojson_format
+from mavplan.scenario import scenario_from_dict
+from mavplan.textfile import one_line, quote_untrusted
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "tests" / "data" / "formats"
+SCENARIO = ROOT / "missions" / "two_towns.yaml"
+WAYPOINTS = DATA / "two_towns.waypoints"
+
+
+def run_mavplan(*args, timeout=60, **kwargs) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.run([sys.executable, "-m", "mavplan", *args], env=env, capture_output=True, text=True,
+                          timeout=timeout, **kwargs)
+
+
+# ----------------------------------------------------------- outputs
+
+
+def test_plan_checks_every_output_before_planning_and_writes_none(tmp_path, capsys):
+    old = tmp_path / "a.waypoints"
+    old.write_text("old")
+    started = time.monotonic()
+    code = main(["plan", str(SCENARIO), "-o", str(old), "-o", str(tmp_path / "missing" / "b.plan")])
+    assert code == 5
+    assert time.monotonic() - started < 5.0  # refused before planning
+    err = capsys.readouterr().err
+    assert err == f"mavplan: error: {tmp_path / 'missing' / 'b.plan'}: cannot write: folder {tmp_path / 'missing'} does not exist\n"
+    assert old.read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.waypoints"]
+
+
+def test_write_atomic_all_is_all_or_nothing(tmp_path, monkeypatch):
+    (tmp_path / "a.txt").write_text("old a")
+    calls = []
+
+    def fsync_fails_second(fd):
+        calls.append(fd)
+        if len(calls) == 2:
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", fsync_fails_second)
+    with pytest.raises(FileError, match=r"b\.txt: cannot write: No space left on device"):
+        write_atomic_all([(tmp_path / "a.txt", "new a"), (tmp_path / "b.txt", "new b")])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt"]  # no b, no temp files
+    assert (tmp_path / "a.txt").read_text() == "old a"
+    monkeypatch.undo()
+    with pytest.raises(FileError, match="given twice"):
+        write_atomic_all([(tmp_path / "a.txt", "1"), (tmp_path / "." / "a.txt", "2")])
+    write_atomic_all([(tmp_path / "a.txt", "new a"), (tmp_path / "b.txt", "new b")])
+    assert [(tmp_path / n).read_text() for n in ("a.txt", "b.txt")] == ["new a", "new b"]
+
+
+@pytest.mark.parametrize("kind", ["device", "fifo", "directory"])
+def test_special_targets_are_refused_not_replaced(tmp_path, capsys, kind):
+    out = tmp_path / "out.plan"
+    if kind == "device":
+        out.symlink_to(os.devnull)
+    elif kind == "fifo":
+        os.mkfifo(out)
+    else:
+        out.mkdir()
+    mode_before = os.stat(out).st_mode
+    assert main(["convert", str(WAYPOINTS), str(out)]) == 5
+    err = capsys.readouterr().err
+    assert "not a regular file" in err and err.count("\n") == 1
+    assert os.stat(out).st_mode == mode_before
+    if kind == "device":
+        assert out.is_symlink() and stat.S_ISCHR(os.stat(os.devnull).st_mode)
+    with pytest.raises(FileError, match="not a regular file"):
+        write_atomic(out, "x")
+
+
+def test_a_symlink_is_written_through(tmp_path):
+    real = tmp_path / "real" / "m.plan"
+    real.parent.mkdir()
+    real.write_text("old")
+    link = tmp_path / "m.plan"
+    link.symlink_to(real)
+    assert main(["convert", str(WAYPOINTS), str(link), "-q"]) == 0
+    assert link.is_symlink() and os.readlink(link) == str(real)
+    assert json.loads(real.read_text())["fileType"] == "Plan"
+    assert sorted(p.name for p in real.parent.iterdir()) == ["m.plan"]  # no temp left beside the target
+
+
+# ------------------------------------------------------------ inputs
+
+
+@pytest.mark.parametrize("role", ["scenario", "mission"])
+def test_a_fifo_as_input_is_refused_without_blocking(tmp_path, role):
+    fifo = tmp_path / ("s.yaml" if role == "scenario" else "m.waypoints")
+    os.mkfifo(fifo)
+    args = ["plan", str(fifo)] if role == "scenario" else ["convert", str(fifo), str(tmp_path / "o.plan")]
+    done = run_mavplan(*args, timeout=30)  # the old reader blocked here for ever
+    assert done.returncode == (2 if role == "scenario" else 5)
+    assert done.stderr == f"mavplan: error: {fifo}: cannot read{' scenario' if role == 'scenario' else ''}: " \
+                          "not a regular file (a FIFO)\n"
+
+
+# ------------------------------------------------------ untrusted text
+
+
+def test_quote_untrusted_escapes_and_cuts():
+    assert quote_untrusted("ok") == "'ok'"
+    assert quote_untrusted("a\nmavplan: error: forged") == "'a\\nmavplan: error: forged'"
+    assert quote_untrusted("\x1b[31mred") == "'\\x1b[31mred'"
+    assert quote_untrusted("x" * 3_000_000, 10) == "'xxxxxxxxxx'... (3000000 characters)"
+    assert one_line("two\nlines\r") == "two\\nlines\\r"
+
+
+BASE = {
+    "name": "t",
+    "origin": {"lat": 12.9716, "lon": 77.5946, "alt_m": 920},
+    "start": {"east_m": 0, "north_m": 0},
+    "goal": {"east_m": 24000, "north_m": 9000},
+    "vehicle": {"speed_mps": 18, "min_turn_radius_m": 120},
+    "towers": [{"id": "T1", "east_m": 6000, "north_m": 1500, "range_m": 3000}],
+}
+
+
+def test_scenario_errors_quote_keys_and_values_on_one_short_line():
+    data = copy.deepcopy(BASE)
+    data["vehicle"]["speed\nmavplan: error: forged"] = 1
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(data, source="s.yaml")
+    assert "\n" not in str(info.value) and "vehicle.'speed\\nmavplan: error: forged' is not a known key" in str(info.value)
+    data = copy.deepcopy(BASE)
+    data["vehicle"]["speed_mps"] = "9" * 3_000_000
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(data, source="s.yaml")
+    assert len(str(info.value)) < 200 and "(3000000 characters)" in str(info.value)
+    data = copy.deepcopy(BASE)
+    data["towers"].append({**data["towers"][0]})
+    data["towers"][0]["id"] = data["towers"][1]["id"] = "T\n1"
+    with pytest.raises(ScenarioError, match=r"towers\[1\]\.id 'T\\n1' repeats towers\[0\]\.id"):
+        scenario_from_dict(data, source="s.yaml")
+
+
+def test_mission_file_text_is_cut_in_errors(tmp_path, capsys):
+    plan = tmp_path / "m.plan"
+    plan.write_text(json.dumps({"fileType": "P\n" + "A" * 3_000_000, "version": 1}))
+    assert main(["convert", str(plan), str(tmp_path / "o.waypoints")]) == 3
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and len(err) < 300 and "'P\\nAAAA" in err
+
+
+def test_every_error_line_is_one_line(tmp_path, capsys):
+    missing = tmp_path / "no\nmavplan: error: forged.waypoints"
+    assert main(["convert", str(missing), str(tmp_path / "o.plan")]) == 5
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("mavplan: error: ") and "no\\nmavplan: error: forged" in err
+
+
+def test_maps_hold_control_characters_from_the_scenario():
+    data = copy.deepcopy(BASE)
+    data["name"] = "two\x0btowns\x00"
+    data["towers"][0]["id"] = "T\x01\x1b[31m\ud800<&>"
+    scenario = scenario_from_dict(data, source="s.yaml")
+    items = read_mission(WAYPOINTS)
+    text = kml.dumps(items, scenario=scenario)
+    root = ET.fromstring(text.encode("utf-8"))  # the file parses: no raw control character in it
+    names = [el.text for el in root.iter(f"{{{kml.KML_NS}}}name")]
+    assert "two\\x0btowns\\x00" in names and any(n.startswith("T\\x01\\x1b[31m\\ud800<&>") for n in names)
+    doc = json.loads(geojson_format.dumps(items, scenario=scenario))
+    assert any(f["properties"].get("id") == "T\x01\x1b[31m\ud800<&>" for f in doc["features"])
+
+
+# --------------------------------------------------------- processes
+
+
+def test_ctrl_c_in_the_first_moments_exits_130_without_a_traceback(tmp_path):
+    codes = []
+    for delay_s in (0.15, 0.35, 0.6, 1.0):
+        env = {**os.environ, "PYTHONPATH": str(ROOT)}
+        proc = subprocess.Popen([sys.executable, "-m", "mavplan", "plan", str(SCENARIO), "-q"], env=env,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        time.sleep(delay_s)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+        assert "Traceback" not in err, (delay_s, err)
+        # before the interpreter installs its handler the signal kills it outright: no output at all
+        assert proc.returncode in (130, -signal.SIGINT), (delay_s, proc.returncode, err)
+        if proc.returncode == 130:
+            assert err == "mavplan: interrupted\n"
+        codes.append(proc.returncode)
+    assert 130 in codes
+
+
+def test_a_closed_stdout_exits_141_quietly(tmp_path):
+    """`mavplan ... | head -1` where head is gone before mavplan writes: no traceback, no
+    internal error, exit 141 (128 + SIGPIPE); the same command with a reader exits 0."""
+    args = ["convert", str(WAYPOINTS), str(tmp_path / "o.plan"), "--json"]
+    assert json.loads(run_mavplan(*args).stdout)["items"] == len(read_mission(WAYPOINTS))
+    read_fd, write_fd = os.pipe()
+    os.close(read_fd)
+    try:
+        env = {**os.environ, "PYTHONPATH": str(ROOT)}
+        proc = subprocess.run([sys.executable, "-m", "mavplan", *args], env=env, stdout=write_fd,
+                              stderr=subprocess.PIPE, text=True, timeout=60)
+    finally:
+        os.close(write_fd)
+    assert (proc.returncode, proc.stderr) == (141, "")
