@@ -38,6 +38,8 @@ MAX_SPEED_NOISE = 100.0  # speed_noise_m_per_sqrt_s [m/s/sqrt(s)]
 MAX_GYRO_NOISE = 100.0  # gyro_noise_deg_per_sqrt_s [deg/sqrt(s)]
 MIN_DT_S = 1e-3
 MIN_SPEED_MPS = 0.1
+# wall time the planner's swarm may take (planner.time_budget_s) [s]
+DEFAULT_TIME_BUDGET_S = 120.0
 # steps one rollout may take: ceil(max_time_s / dt_s) (mavplan.model.params uses this too)
 MAX_STEPS = 10_000_000
 
@@ -105,6 +107,7 @@ class Planner:
     sigma_weight: float = 0.5  # objective "weighted": 0 = pure time, 1 = pure sigma
     max_time_s: float | None = None  # None: 4 x straight-line time
     coverage_margin_m: float = 0.0  # plan on fixes only this far inside each tower's range
+    time_budget_s: float = DEFAULT_TIME_BUDGET_S  # the swarm stops after this much wall time, best so far
 
 
 @dataclass(frozen=True)
@@ -269,6 +272,7 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
         sigma_weight=p.number("sigma_weight", default=0.5, ge=0.0, le=1.0),
         max_time_s=p.number("max_time_s", default=None, gt=0.0, le=10 * 86_400.0),
         coverage_margin_m=p.number("coverage_margin_m", default=0.0, ge=0.0, le=1_000_000.0),
+        time_budget_s=p.number("time_budget_s", default=DEFAULT_TIME_BUDGET_S, gt=0.0, le=86_400.0),
     )
     p.finish()
 

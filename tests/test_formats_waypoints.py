@@ -17,7 +17,12 @@ from pymavlink import mavwp
 from mavplan.cli import main
 from mavplan.errors import MissionFileWarning, MissionFormatError
 from mavplan.formats import read_mission
-from mavplan.formats.waypoints import MAX_ITEMS, dumps_waypoints, format_xy, loads_waypoints
+from mavplan.formats.waypoints import (
+    MAX_ITEMS,
+    dumps_waypoints,
+    format_xy,
+    loads_waypoints,
+)
 from mavplan.mission_item import (
     GLOBAL_FRAMES,
     INT32_MAX,

@@ -21,8 +21,8 @@ import pytest
 from mavplan.atomic import write_atomic, write_atomic_all
 from mavplan.cli import main
 from mavplan.errors import FileError, ScenarioError
-from mavplan.formats import kml, read_mission
 from mavplan.formats import geojson as geojson_format
+from mavplan.formats import kml, read_mission
 from mavplan.scenario import scenario_from_dict
 from mavplan.textfile import one_line, quote_untrusted
 

@@ -4,11 +4,12 @@ and a covariance that goes NaN/infinite in the model never reads as feasible."""
 import copy
 import dataclasses
 import math
+import time
 
 import numpy as np
 import pytest
 
-from mavplan.errors import NonFiniteCovarianceError, ScenarioError
+from mavplan.errors import NonFiniteCovarianceError, ScenarioError, UsageError
 from mavplan.model import ModelParams, rollout_batch, rollout_trajectory
 from mavplan.model.covariance import covariance_along_states
 from mavplan.scenario import scenario_from_dict
@@ -103,3 +104,82 @@ def test_covariance_along_states_marks_non_finite_rows_infinite():
     states = np.array([[6000.0 + 18.0 * k, 1500.0, 0.0] for k in range(5)])
     track = covariance_along_states(params, states)
     assert np.all(track.sigma_m == math.inf)
+
+
+# ------------------------------------------------------------ budgets
+
+
+def test_pso_stops_at_its_time_budget():
+    from mavplan.planners.pso import minimise
+
+    ticks = iter(range(1000))  # a clock that advances 1 s per reading
+    res = minimise(lambda x: np.sum(x * x, axis=1), [-1.0, -1.0], [1.0, 1.0], particles=8, iterations=1000,
+                   rng=np.random.default_rng(1), time_budget_s=5.0, clock=lambda: float(next(ticks)))
+    assert res.budget_exhausted and res.iterations == 5
+    res = minimise(lambda x: np.sum(x * x, axis=1), [-1.0, -1.0], [1.0, 1.0], particles=8, iterations=20,
+                   rng=np.random.default_rng(1), time_budget_s=1000.0)
+    assert not res.budget_exhausted and res.iterations == 20
+
+
+def test_a_huge_swarm_stops_at_the_scenario_budget_and_says_so(tmp_path, capsys):
+    import yaml
+
+    from mavplan.cli import main
+
+    data = copy.deepcopy(BASE)
+    data["planner"] = {"method": "pso", "particles": 5000, "iterations": 1_000_000, "time_budget_s": 2.0}
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(data))
+    started = time.monotonic()
+    code = main(["plan", str(path), "--allow-infeasible"])
+    assert time.monotonic() - started < 60.0
+    out = capsys.readouterr().out
+    assert code in (0, 4)
+    assert "time budget         reached: the swarm stopped at planner.time_budget_s 2 s after" in out
+    with pytest.raises(ScenarioError, match=r"planner\.time_budget_s must be <= 86400"):
+        scenario_from_dict({**BASE, "planner": {"time_budget_s": 1e9}}, source="s.yaml")
+
+
+def test_verify_refuses_a_job_of_hours_before_flying_it():
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    args = [sys.executable, "-m", "mavplan", "verify", str(root / "tests" / "data" / "formats" / "two_towns.waypoints"),
+            "--scenario", str(root / "missions" / "two_towns.yaml"), "--runs", "10000000", "--workers", "2"]
+    started = time.monotonic()
+    done = subprocess.run(args, env={**os.environ, "PYTHONPATH": str(root)}, capture_output=True, text=True,
+                          timeout=120)  # the old verify flew for hours here
+    assert time.monotonic() - started < 120
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.startswith("mavplan: error: --runs 10000000 would take ~")
+    assert "measured" in done.stderr and "2 workers" in done.stderr and "GiB of memory" in done.stderr
+    assert "pass --yes to run it anyway, or lower --runs" in done.stderr and done.stderr.count("\n") == 1
+
+
+def test_job_size_estimate_scales_with_runs_and_workers():
+    from pathlib import Path
+
+    from mavplan.cli.verify_cmd import (
+        BYTES_PER_RUN,
+        MAX_ESTIMATED_S,
+        check_job_size,
+        estimate_job,
+    )
+    from mavplan.formats import read_mission
+    from mavplan.scenario import load_scenario
+    from mavplan.verify import spec_from_mission
+
+    root = Path(__file__).resolve().parents[1]
+    spec = spec_from_mission(load_scenario(root / "missions" / "two_towns.yaml"),
+                             read_mission(root / "tests" / "data" / "formats" / "two_towns.waypoints"))
+    small = estimate_job(spec, 1000, 2, 1)
+    assert not small["measured"] and small["seconds"] < MAX_ESTIMATED_S  # no calibration for a small job
+    check_job_size(small, 1000, 2)
+    big = estimate_job(spec, 10_000_000, 1, 1)
+    assert big["measured"] and big["bytes"] == 10_000_000 * BYTES_PER_RUN
+    assert estimate_job(spec, 10_000_000, None, 1)["seconds"] is None  # a Dask cluster: size unknown
+    with pytest.raises(UsageError, match="would take"):
+        check_job_size(big, 10_000_000, 1)

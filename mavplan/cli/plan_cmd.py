@@ -79,6 +79,8 @@ def summary_dict(scenario, result, outputs: list[str], trajectory_path: str | No
         "iterations": result.iterations,
         "particles": result.particles,
         "wall_s": result.wall_s,
+        "time_budget_hit": bool(getattr(result, "time_budget_hit", False)),
+        "time_budget_s": scenario.planner.time_budget_s,
         "waypoints": [
             {"east_m": float(e), "north_m": float(n), "lat_deg": float(la), "lon_deg": float(lo)}
             for (e, n), la, lo in zip(wp, lat, lon)
@@ -118,6 +120,9 @@ def format_summary(d: dict, verbose: int = 0) -> str:
     lines.append(f"  feasible            {'yes' if d['feasible'] else 'no'}")
     lines.append(f"  evaluations         {d['evaluations']} ({d['iterations']} iterations, {d['particles']} particles)")
     lines.append(f"  wall time           {d['wall_s']:.3f} s")
+    if d.get("time_budget_hit"):
+        lines.append(f"  time budget         reached: the swarm stopped at planner.time_budget_s {d['time_budget_s']:g} s "
+                     f"after {d['iterations']} iterations (best path so far)")
     if d.get("certified_infeasible"):
         lines.append("  lower bound         none: no flight of any shape meets the bound (certified)")
     elif d.get("lower_bound_s") is not None:

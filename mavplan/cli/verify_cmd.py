@@ -27,13 +27,89 @@ whether the flights run in process (--workers 1, and the default below 50000
 runs), on the local cluster of processes (the default) or on a Dask cluster
 (--scheduler tcp://host:8786).
 
-exit codes: 0 success rate >= --min-success, 14 below it, 2 bad input,
-3 malformed mission file, 4 (scenario given as MISSION) no feasible plan.
+Size.  Before flying, verify estimates the job: time = runs x steps per
+flight (the planned arrival / dt_s) / (vehicle steps per second per worker
+x workers), memory = runs x 256 bytes (each flight's outcome is kept until
+the report).  When a pessimistic guess (200 k steps/s per worker) could
+exceed 10 minutes, the rate is measured by flying 64 flights first (well
+under a second).  A job estimated above 10 minutes or 1 GiB is refused
+(exit 2) saying how long and how big it would be, unless --yes.  With
+--scheduler the Dask cluster's size is unknown, so only memory is checked.
+
+exit codes: 0 success rate >= --min-success, 14 below it, 2 bad input
+(or a job over the size limits without --yes), 3 malformed mission file,
+4 (scenario given as MISSION) no feasible plan.
 """
 
+MAX_ESTIMATED_S = 600.0  # verify asks for --yes above this
+MAX_ESTIMATED_BYTES = 1 << 30
+BYTES_PER_RUN = 256  # out_f (6 floats) + out_i (4 ints) per flight, kept to the report, x3 for its sorted copies
+PESSIMISTIC_STEPS_PER_S = 200_000.0  # per worker; measured ~1.7 M on the 2-core machine (two_towns, warm)
+CALIBRATION_RUNS = 64
 
 
+def estimate_job(spec, runs: int, workers: int | None, seed: int, clock=None) -> dict:
+    """{seconds, bytes, steps_per_s, measured}: the size of `runs` flights of `spec` on `workers`.
 
+    `workers` None: unknown (a Dask cluster), no time estimate.  The rate
+    is measured (`CALIBRATION_RUNS` flights in this process, timed after one
+    warm-up flight) only when the pessimistic rate could exceed the limit.
+    """
+    import math
+    import time
+
+    from ..verify import run_chunk
+
+    clock = clock or time.perf_counter
+    params = spec.model.params
+    arrival = spec.planned_arrival_time_s
+    steps_per_flight = (arrival / params.dt_s if math.isfinite(arrival) else params.max_steps) + 1
+    total_steps = runs * steps_per_flight
+    est = {"bytes": runs * BYTES_PER_RUN, "seconds": None, "steps_per_s": None, "measured": False}
+    if workers is None:
+        return est
+    est["seconds"] = total_steps / (PESSIMISTIC_STEPS_PER_S * workers)
+    est["steps_per_s"] = PESSIMISTIC_STEPS_PER_S
+    if est["seconds"] > MAX_ESTIMATED_S:
+        n = min(CALIBRATION_RUNS, runs)
+        run_chunk(spec, seed, 0, 1)  # loads the compiled kernels
+        t0 = clock()
+        chunk = run_chunk(spec, seed, 0, n)
+        elapsed = max(clock() - t0, 1e-6)
+        flown = float(chunk.nees_count.sum()) if chunk.nees_count.sum() > 0 else n * steps_per_flight
+        rate = max(flown, n) / elapsed
+        est.update(steps_per_s=rate, measured=True, seconds=total_steps / (rate * workers))
+    return est
+
+
+def check_job_size(est: dict, runs: int, workers: int | None) -> None:
+    """UsageError (exit 2) when `est` is over the limits: how long, how big, and what to do."""
+    from ..errors import UsageError
+
+    too_long = est["seconds"] is not None and est["seconds"] > MAX_ESTIMATED_S
+    too_big = est["bytes"] > MAX_ESTIMATED_BYTES
+    if not (too_long or too_big):
+        return
+    parts = []
+    if est["seconds"] is not None:
+        how = "measured" if est["measured"] else "at least"
+        parts.append(f"~{est['seconds'] / 60.0:.0f} min ({how} {est['steps_per_s'] / 1e6:.2g} M vehicle steps/s "
+                     f"per worker, {workers} worker{'s' if workers != 1 else ''})")
+    parts.append(f"~{est['bytes'] / 2**30:.1f} GiB of memory")
+    raise UsageError(
+        f"--runs {runs} would take {' and '.join(parts)}, more than the {MAX_ESTIMATED_S / 60:.0f} min / "
+        f"{MAX_ESTIMATED_BYTES / 2**30:.0f} GiB verify runs without asking; pass --yes to run it anyway, or lower --runs"
+    )
+
+
+def _workers_for(args) -> int | None:
+    from ..cluster import LOCAL_POOL_MIN_FLIGHTS, available_cores
+
+    if getattr(args, "scheduler", None):
+        return None
+    if args.workers is not None:
+        return int(args.workers)
+    return 1 if args.runs < LOCAL_POOL_MIN_FLIGHTS else available_cores()
 
 
 def add_drift_options(p: argparse.ArgumentParser) -> None:
@@ -63,6 +139,8 @@ def register(subparsers) -> None:
                    "(towers, noise model, goal); required unless MISSION is a scenario")
     p.add_argument("--runs", type=RUNS, default=1000, metavar="N", help="number of flights (default 1000)")
     p.add_argument("--seed", type=SEED, default=1, metavar="K", help="seed of the noise draws (default 1)")
+    p.add_argument("--yes", action="store_true",
+                   help="run even when the job is estimated over 10 min or 1 GiB (see 'Size' below)")
     p.add_argument("--min-success", type=FRACTION, default=DEFAULT_MIN_SUCCESS, metavar="F",
                    help=f"exit 14 when the success rate is below this (default {DEFAULT_MIN_SUCCESS})")
     add_drift_options(p)
@@ -105,6 +183,9 @@ def run(args) -> int:
     scenario, items = load_mission_and_scenario(args.mission, args.scenario)
     drift = Drift.from_user(args.gyro_bias_deg_per_s, args.wind_mps, args.wind_deg)
     spec = spec_from_mission(scenario, items, drift)
+    if not args.yes:
+        workers = _workers_for(args)
+        check_job_size(estimate_job(spec, args.runs, workers, args.seed), args.runs, workers)
     from ..cluster import verify_on
     from .batch_cmd import backend_from_args
 

@@ -20,7 +20,14 @@ import re
 import xml.etree.ElementTree as ET
 
 from ..mission_item import MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT, MissionItem
-from .geojson import command_name, goal_ring, positioned_items, tower_rings, trajectory_latlon, trajectory_properties
+from .geojson import (
+    command_name,
+    goal_ring,
+    positioned_items,
+    tower_rings,
+    trajectory_latlon,
+    trajectory_properties,
+)
 
 KML_NS = "http://www.opengis.net/kml/2.2"
 _STYLES = {

@@ -63,9 +63,9 @@ from ..mission_item import (
     INT32_MIN,
     KNOWN_FRAMES,
     MAV_CMD_NAV_WAYPOINT,
-    latlon_problem,
     MAV_FRAME_GLOBAL,
     MissionItem,
+    latlon_problem,
     xy_scale,
 )
 from ..textfile import quote_untrusted

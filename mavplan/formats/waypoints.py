@@ -42,8 +42,15 @@ from decimal import ROUND_HALF_UP, Decimal
 import numpy as np
 
 from ..errors import MissionFileWarning, MissionFormatError
+from ..mission_item import (
+    INT32_MAX,
+    INT32_MIN,
+    KNOWN_FRAMES,
+    MissionItem,
+    latlon_problem,
+    xy_scale,
+)
 from ..textfile import quote_untrusted
-from ..mission_item import INT32_MAX, INT32_MIN, KNOWN_FRAMES, MissionItem, latlon_problem, xy_scale
 
 HEADER = "QGC WPL 110"
 MAX_ITEMS = 10_000

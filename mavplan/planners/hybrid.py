@@ -106,6 +106,7 @@ def plan_hybrid(
         iterations=pso.iterations + len(routes),
         particles=planner.particles,
         history=pso.history,
+        time_budget_hit=pso.time_budget_hit,
     )
 
 

@@ -26,6 +26,7 @@ brings no improvement.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -67,6 +68,7 @@ class PsoResult:
     evaluations: int  # number of candidates evaluated (rows passed to cost)
     iterations: int  # swarm updates done (excluding the initial evaluation)
     history: np.ndarray  # (iterations + 1,) global best cost after each evaluation round
+    budget_exhausted: bool = False  # stopped by `time_budget_s` before `iterations`
 
 
 def _check_box(lower, upper) -> tuple[np.ndarray, np.ndarray]:
@@ -97,13 +99,20 @@ def minimise(
     initial: np.ndarray | None = None,
     options: PsoOptions = PsoOptions(),
     progress: ProgressFn | None = None,
+    time_budget_s: float | None = None,
+    clock: Callable[[], float] = time.monotonic,
 ) -> PsoResult:
     """Minimise `cost` over the box [lower, upper] with a swarm of `particles`.
 
     `initial` (m, dims), m <= particles, seeds the first m particles (clipped
     into the box); the others start uniformly at random in the box.
-    `progress(done, total)` is called after each iteration.
+    `progress(done, total)` is called after each iteration.  `time_budget_s`
+    (wall seconds by `clock`, from the call) stops the swarm after the
+    iteration that reaches it, with ``budget_exhausted`` set; the result is
+    the best found so far.  (A budget makes the iteration count depend on
+    the machine: runs that must repeat bit for bit finish within it.)
     """
+    started = clock()
     lower, upper = _check_box(lower, upper)
     dims = lower.size
     if particles < 1:
@@ -130,6 +139,7 @@ def minimise(
     gbest_c = float(pbest_c[g])
     history = [gbest_c]
     stall = 0
+    budget_exhausted = False
 
     done = 0
     for it in range(iterations):
@@ -161,6 +171,9 @@ def minimise(
         stall = 0 if improved else stall + 1
         if options.stall_iterations is not None and stall >= options.stall_iterations:
             break
+        if time_budget_s is not None and done < iterations and clock() - started >= time_budget_s:
+            budget_exhausted = True
+            break
 
     return PsoResult(
         best_x=gbest_x,
@@ -168,6 +181,7 @@ def minimise(
         evaluations=evaluations,
         iterations=done,
         history=np.asarray(history),
+        budget_exhausted=budget_exhausted,
     )
 
 

@@ -43,6 +43,7 @@ class PlanResult:
     min_feasible_bound_m: float | None = None  # infeasible plans: smallest bound a path is known to meet
     certified_min_bound_m: float | None = None  # no flight at all meets a smaller bound
     bottleneck: tuple | None = None  # infeasible plans: (from tower id, to tower id, uncovered_m)
+    time_budget_hit: bool = False  # the swarm stopped at planner.time_budget_s, before its iterations
 
     def __post_init__(self) -> None:
         wp = np.asarray(self.waypoints_en, dtype=float)

@@ -284,6 +284,7 @@ def plan_pso(
             max_time_s=max_time, sigma_weight=planner.sigma_weight,
         )
 
+    budget_hit = False
     if k == 0:
         best_wp = np.zeros((0, 2))
         best_cost = float(cost_of_paths(best_wp[None])[0])
@@ -312,7 +313,9 @@ def plan_pso(
         res = minimise(
             cost, lower, upper, particles=planner.particles, iterations=planner.iterations,
             rng=rng, initial=base, options=PSO_OPTIONS, progress=progress,
+            time_budget_s=planner.time_budget_s - (time.perf_counter() - t0),
         )
+        budget_hit = res.budget_exhausted
         if progress is not None and res.iterations < planner.iterations:
             progress(planner.iterations, planner.iterations)  # stopped early: the work is done
         best_x, best_cost = res.best_x, res.best_cost
@@ -339,4 +342,5 @@ def plan_pso(
         iterations=iterations,
         particles=planner.particles,
         history=history,
+        time_budget_hit=budget_hit,
     )
