@@ -3,7 +3,9 @@
 It speaks the part of ArduPlane's MAVLink a ground station needs to fly a
 mission:
 
-* commands (COMMAND_LONG, answered with COMMAND_ACK): MAV_CMD_COMPONENT_ARM_DISARM,
+* commands (COMMAND_LONG, answered with COMMAND_ACK): MAV_CMD_COMPONENT_ARM_DISARM
+  (refused with DENIED under ``refuse_arm``; TEMPORARILY_REJECTED, as
+  ArduPlane before its pre-arm checks pass, until ``arm_ready_after_s``),
   MAV_CMD_MISSION_START (sets AUTO and starts the mission; a mission in
   progress resumes, as ArduPlane does with its default MIS_RESTART = 0; a
   finished one is flown again, from home),
@@ -13,7 +15,7 @@ mission:
 * the flight starts when the vehicle is armed in AUTO with a mission that
   has a navigation item: it launches airborne at home (the scenario's start
   S, on its start heading; NAV_TAKEOFF counts as reached at launch) and
-  flies `sitl_stub.vehicle.SimulatedFlight` (truth with drift, tower fixes,
+  flies `mavplan.sim.SimulatedFlight` (truth with drift, tower fixes,
   filterpy EKF, guidance on the estimate).  In MANUAL it flies wings level.
   ``speedup`` simulated seconds pass per wall-clock second.
 * telemetry at ``telemetry_hz`` (wall clock): HEARTBEAT fields (armed flag,
@@ -43,16 +45,15 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from mavplan.errors import ScenarioError
 from mavplan.mission_item import MissionItem, deg_to_e7
 from mavplan.model.params import ModelParams
-
-from .vehicle import (
+from mavplan.sim import (
     END_NAMES,
     PHASE_LANDED,
     Drift,
     FlightModel,
-    SimulatedFlight,
-    StepEvents,
     flight_plan_from_items,
+    flight_plan_from_waypoints,
 )
+from mavplan.sim.ekf_filterpy import SimulatedFlight, StepEvents
 
 M = mavlink2
 
@@ -78,8 +79,12 @@ class FlightOptions:
     drift: Drift = Drift()
     sysid: int = 1
     compid: int = 1
+    refuse_arm: bool = False  # answer every ARM with MAV_RESULT_DENIED
+    arm_ready_after_s: float = 0.0  # answer ARM TEMPORARILY_REJECTED until this long after boot (simulated s)
 
     def __post_init__(self) -> None:
+        if not (0.0 <= self.arm_ready_after_s <= 86400.0):
+            raise ValueError(f"arm_ready_after_s must be in [0, 86400], got {self.arm_ready_after_s}")
         if not (0 < self.speedup <= MAX_SPEEDUP):
             raise ValueError(f"speedup must be in (0, {MAX_SPEEDUP:g}], got {self.speedup}")
         if not (0 < self.telemetry_hz <= 200):
@@ -124,8 +129,6 @@ class FlyingVehicle:
 
     def _warm_up(self) -> None:
         """Compile the flight kernels now (numba), not in the middle of answering a command."""
-        from .vehicle import flight_plan_from_waypoints
-
         plan = flight_plan_from_waypoints(self.params, np.zeros((0, 2)))
         SimulatedFlight(FlightModel(self.params, plan, self.options.drift), 0).step()
 
@@ -223,6 +226,10 @@ class FlyingVehicle:
     def _command(self, command: int, msg: Any) -> int:
         if command == M.MAV_CMD_COMPONENT_ARM_DISARM:
             if msg.param1 == 1.0:
+                if self.options.refuse_arm:
+                    return M.MAV_RESULT_DENIED
+                if self.boot_s < self.options.arm_ready_after_s:  # pre-arm checks not passed yet
+                    return M.MAV_RESULT_TEMPORARILY_REJECTED
                 self.armed = True
                 self._maybe_launch()
                 return M.MAV_RESULT_ACCEPTED

@@ -33,7 +33,6 @@ from mavplan.mission_item import (
     xy_scale,
 )
 
-CORPUS = Path(__file__).resolve().parents[1] / ".." / "shared" / "testdata" / "ardupilot-missions"
 DATA = Path(__file__).parent / "data" / "formats"
 
 float32s = st.floats(width=32, allow_infinity=False)
@@ -146,10 +145,8 @@ def test_do_jump_targets(autopilot):
             loads_plan(json.dumps(doc), source="m.plan")
 
 
-def test_corpus_waypoints_plan_waypoints_like_mavwp(tmp_path):
-    if not CORPUS.is_dir():
-        pytest.skip(f"ArduPilot mission corpus not found at {CORPUS} (it lives beside the project, not in it)")
-    files = sorted(p for p in CORPUS.iterdir() if p.suffix in (".txt", ".waypoints"))
+def test_corpus_waypoints_plan_waypoints_like_mavwp(tmp_path, mission_corpus):
+    files = mission_corpus
     assert len(files) == 131
     for path in files:
         items = read_mission(path, renumber=True)

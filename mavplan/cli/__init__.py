@@ -16,6 +16,7 @@ import warnings
 
 from ..errors import MavplanError, MissionFileWarning
 from ..textfile import one_line
+from .options import add_common_options  # noqa: F401  (the subcommands' shared options, re-exported)
 
 # subcommand modules, in the order `mavplan --help` lists them
 COMMAND_MODULES = (
@@ -41,9 +42,10 @@ def build_parser() -> argparse.ArgumentParser:
             "  mavplan plan missions/two_towns.yaml -o two_towns.waypoints\n"
             "  mavplan COMMAND --help            options and examples of one command\n"
             "\nexit codes: 0 ok, 1 internal error, 2 bad input, 3 malformed mission file, 4 infeasible,\n"
-            "5 file error, 10 no heartbeat, 11 link timeout, 12 rejected by the vehicle,\n"
-            "13 read-back mismatch, 14 verification failed, 130 interrupted (Ctrl-C),\n"
-            "141 stdout closed early (e.g. piped into head; no message) (see README.md)"
+            "5 file error, 6 worker pool / cluster error, 10 no heartbeat (or link not opened),\n"
+            "11 link timeout, 12 mission rejected by the vehicle, 13 read-back mismatch,\n"
+            "14 verification failed, 15 command refused by the vehicle, 16 flight timed out,\n"
+            "130 interrupted (Ctrl-C), 141 stdout closed early (piped into head; no message) (see README.md)"
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -55,13 +57,6 @@ def build_parser() -> argparse.ArgumentParser:
     for name in COMMAND_MODULES:
         importlib.import_module(f"{__name__}.{name}").register(sub)
     return parser
-
-
-def add_common_options(parser: argparse.ArgumentParser) -> None:
-    """-q/-v and --json, the options every subcommand has."""
-    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout instead of the summary")
-    parser.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors (and --json output)")
-    parser.add_argument("-v", "--verbose", action="count", default=0, help="say more (repeat for debug detail)")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -9,6 +9,7 @@ import sys
 
 from ..errors import InfeasibleError
 from .argtypes import SEED
+from .options import add_common_options
 
 EPILOG = """\
 examples:
@@ -28,8 +29,6 @@ if one cannot be written, none is replaced.
 
 
 def register(subparsers) -> None:
-    from . import add_common_options
-
     p = subparsers.add_parser(
         "plan",
         help="plan the fastest path under the covariance bound and write the mission",
@@ -47,7 +46,6 @@ def register(subparsers) -> None:
                    help="write the files even when no path meets the bound (exit code stays 4)")
     add_common_options(p)
     p.set_defaults(func=run)
-
 
 
 def _seconds(value: float) -> str:
@@ -92,7 +90,7 @@ def summary_dict(scenario, result, outputs: list[str], trajectory_path: str | No
 
 
 def certificate_dict(result) -> dict:
-    """The quality certificate of a plan (issue 6; planners.bounds.certify), JSON-safe."""
+    """The quality certificate of a plan (planners.certificate.certify), JSON-safe."""
     lb = getattr(result, "lower_bound_s", None)
     bn = getattr(result, "bottleneck", None)
     return {
