@@ -29,6 +29,7 @@ COMMAND_MODULES = (
     "fly_cmd",
     "verify_cmd",
     "batch_cmd",
+    "scenario_cmd",
 )
 
 
