@@ -15,7 +15,13 @@ bit-for-bit the same on every backend and every number of workers.
                          never oversubscribes the cores.  A worker that dies
                          breaks the pool: the pool is rebuilt and only the
                          tasks without a result are run again (`retries`
-                         times at most)
+                         times at most).  Workers die with their parent:
+                         each asks the kernel for SIGTERM when its parent
+                         dies (Linux PR_SET_PDEATHSIG) and watches its
+                         parent pid besides (every `WATCHDOG_INTERVAL_S`), so
+                         a killed ``mavplan verify`` leaves no worker
+                         running; the CLI turns SIGTERM into an exception,
+                         so the pool is shut down as on Ctrl-C
     DaskBackend          an existing Dask distributed scheduler (optional
                          extra ``mavplan[cluster]``, imported only here).
                          Shared arguments (the flight model) go to the cluster
@@ -127,6 +133,43 @@ class _Tally:
             self.progress(self.done, self.total)
 
 
+WATCHDOG_INTERVAL_S = 0.5
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """Pool worker initializer: end this process when `parent_pid` (the pool's owner) is gone.
+
+    Linux: prctl(PR_SET_PDEATHSIG, SIGTERM), so the kernel signals the worker
+    the moment its parent exits, even by SIGKILL.  (The signal follows the
+    parent *thread* that started the worker; the pool is started from the
+    thread that calls `map`, which outlives it.)  Everywhere, and as a
+    fallback: a daemon thread that checks every `WATCHDOG_INTERVAL_S` whether
+    the parent is still this process's parent, and exits at once if not.
+    """
+    import signal
+    import sys
+    import threading
+
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+        except (OSError, AttributeError):
+            pass  # the watchdog below still ends the worker
+    if os.getppid() != parent_pid:  # the parent died before the request took effect
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(WATCHDOG_INTERVAL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="mavplan-parent-watchdog", daemon=True).start()
+
+
 class _ContextMixin:
     def __enter__(self):
         return self
@@ -178,7 +221,8 @@ class ProcessPoolBackend(_ContextMixin):
             from concurrent.futures import ProcessPoolExecutor
 
             self._pool = ProcessPoolExecutor(max_workers=self.workers,
-                                             mp_context=multiprocessing.get_context("spawn"))
+                                             mp_context=multiprocessing.get_context("spawn"),
+                                             initializer=die_with_parent, initargs=(os.getpid(),))
         return self._pool
 
     def _drop_pool(self, kill: bool = False) -> None:

@@ -21,6 +21,7 @@ prints ``mavplan: error: <message>`` on one line and exits with
     16  the flight did not end within its time limit
     130 interrupted (Ctrl-C), printed as ``mavplan: interrupted``
     141 stdout closed early (a pipe reader gone): no message (the CLI, not an exception)
+    143 terminated (SIGTERM): worker processes are shut down first (`TerminatedError`)
 """
 
 from __future__ import annotations
@@ -150,3 +151,13 @@ class MissionFileWarning(UserWarning):
 
     The CLI prints it as one ``mavplan: warning: ...`` line on stderr.
     """
+
+
+class TerminatedError(BaseException):
+    """SIGTERM reached the CLI: raised in the main thread so that every ``with`` block
+    (the worker pool, open links, temp files) cleans up; the CLI exits 143.
+
+    A BaseException, like KeyboardInterrupt: no ``except Exception`` swallows it.
+    """
+
+    exit_code = 143

@@ -224,3 +224,60 @@ def test_a_closed_stdout_exits_141_quietly(tmp_path):
     finally:
         os.close(write_fd)
     assert (proc.returncode, proc.stderr) == (141, "")
+
+
+def _children(pid: int) -> set[int]:
+    """Live processes whose parent is `pid` (from /proc)."""
+    kids = set()
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            fields = Path(f"/proc/{entry}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            kids.add(int(entry))
+    return kids
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("how", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
+def test_verify_workers_die_with_their_parent(how):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mavplan", "verify", str(WAYPOINTS), "--scenario", str(SCENARIO), "--runs", "200000",
+         "--workers", "2", "--yes", "-q"],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 90
+        workers: set[int] = set()
+        while time.monotonic() < deadline and proc.poll() is None:
+            # the pool's workers run `multiprocessing.spawn` (the resource tracker is another child)
+            workers = {p for p in _children(proc.pid)
+                       if b"spawn_main" in Path(f"/proc/{p}/cmdline").read_bytes()}
+            if len(workers) == 2:
+                break
+            time.sleep(0.2)
+        assert len(workers) == 2, "the pool did not start"
+        time.sleep(1.0)  # the workers are flying their chunks now
+        proc.send_signal(how)
+        err = proc.communicate(timeout=30)[1]
+        if how == signal.SIGTERM:
+            assert (proc.returncode, err) == (143, "mavplan: terminated\n")
+        gone_by = time.monotonic() + 5.0
+        while time.monotonic() < gone_by and any(_alive(p) for p in workers):
+            time.sleep(0.1)
+        assert not any(_alive(p) for p in workers), "worker processes outlived mavplan verify"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)

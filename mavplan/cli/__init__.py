@@ -11,10 +11,12 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
+import threading
 import warnings
 
-from ..errors import MavplanError, MissionFileWarning
+from ..errors import MavplanError, MissionFileWarning, TerminatedError
 from ..textfile import one_line
 from .options import add_common_options  # noqa: F401  (the subcommands' shared options, re-exported)
 
@@ -46,7 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
             "5 file error, 6 worker pool / cluster error, 10 no heartbeat (or link not opened),\n"
             "11 link timeout, 12 mission rejected by the vehicle, 13 read-back mismatch,\n"
             "14 verification failed, 15 command refused by the vehicle, 16 flight timed out,\n"
-            "130 interrupted (Ctrl-C), 141 stdout closed early (piped into head; no message) (see README.md)"
+            "130 interrupted (Ctrl-C), 141 stdout closed early (piped into head; no message),\n"
+            "143 terminated (SIGTERM; worker processes stopped first) (see README.md)"
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -66,9 +69,12 @@ def main(argv: list[str] | None = None) -> int:
     Ctrl-C at any point (parsing and imports included) exits 130 with
     ``mavplan: interrupted``.  A closed stdout (``mavplan plan ... | head
     -1``) exits 141 (128 + SIGPIPE, what a shell reports for a command a
-    pipe killed) without a message: the reader wanted no more.
+    pipe killed) without a message: the reader wanted no more.  SIGTERM
+    raises `TerminatedError` where the program is, so the worker pool and
+    links shut down on the way out, and exits 143 (``mavplan: terminated``).
     """
     args = None
+    previous_sigterm = _on_sigterm_raise()
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("always", MissionFileWarning)
@@ -83,6 +89,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         _print_error("mavplan: interrupted")
         return 130
+    except TerminatedError as exc:
+        _print_error("mavplan: terminated")
+        return exc.exit_code
     except BrokenPipeError:
         _silence_stdout()
         return EXIT_BROKEN_PIPE
@@ -91,9 +100,27 @@ def main(argv: list[str] | None = None) -> int:
             raise
         _print_error(f"mavplan: internal error: {type(exc).__name__}: {one_line(str(exc))} (run with -vv for the traceback)")
         return 1
+    finally:
+        if previous_sigterm is not None:
+            signal.signal(signal.SIGTERM, previous_sigterm)
 
 
 EXIT_BROKEN_PIPE = 141
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise TerminatedError()
+
+
+def _on_sigterm_raise():
+    """SIGTERM -> TerminatedError in the main thread (its ``with`` blocks shut the worker pool
+    down); the previous handler, or None where handlers cannot be set (not the main thread)."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    try:
+        return signal.signal(signal.SIGTERM, _raise_terminated)
+    except (ValueError, OSError):
+        return None
 
 
 def _print_warning(message, category, filename, lineno, file=None, line=None) -> None:
