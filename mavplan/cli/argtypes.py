@@ -11,6 +11,8 @@ import argparse
 import math
 from collections.abc import Callable
 
+from ..textfile import quote_untrusted
+
 
 def whole(lo: int, hi: int) -> Callable[[str], int]:
     """A whole number in lo..hi (both included)."""
@@ -19,7 +21,7 @@ def whole(lo: int, hi: int) -> Callable[[str], int]:
         try:
             value = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {quote_untrusted(text, 40)}") from None
         if not lo <= value <= hi:
             raise argparse.ArgumentTypeError(f"must be {lo}..{hi}, got {value}")
         return value
@@ -36,10 +38,11 @@ def number(lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = False
         try:
             value = float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+            raise argparse.ArgumentTypeError(f"expected a number, got {quote_untrusted(text, 40)}") from None
         inside = (lo < value if lo_open else lo <= value) and value <= hi
         if not (math.isfinite(value) and inside):
-            raise argparse.ArgumentTypeError(f"must be {where}, got {text}")
+            shown = text if len(text) <= 40 and text.isprintable() else quote_untrusted(text, 40)
+            raise argparse.ArgumentTypeError(f"must be {where}, got {shown}")
         return value
 
     return parse
