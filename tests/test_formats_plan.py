@@ -166,14 +166,12 @@ def test_corpus_waypoints_plan_waypoints_like_mavwp(tmp_path, mission_corpus):
             assert (it.x, it.y) == tuple(round(v * scale) for v in (w.x, w.y)), (path, it.seq)
 
 
-def test_corpus_keeps_every_item_through_convert(tmp_path, capsys):
+def test_corpus_keeps_every_item_through_convert(tmp_path, capsys, mission_corpus):
     """All 131 files, as `mavplan convert` runs: .waypoints -> .plan -> .waypoints gives the
     file's items back, every one (fence files and missions without a home row included;
     the two with seq gaps are read in file order, as MAVProxy does, with a warning), and
     the maps draw every item that has a position."""
-    if not CORPUS.is_dir():
-        pytest.skip(f"ArduPilot mission corpus not found at {CORPUS} (it lives beside the project, not in it)")
-    files = sorted(p for p in CORPUS.iterdir() if p.suffix in (".txt", ".waypoints"))
+    files = mission_corpus
     assert len(files) == 131
     plan, again = tmp_path / "m.plan", tmp_path / "m.waypoints"
     geojson, kml = tmp_path / "m.geojson", tmp_path / "m.kml"
