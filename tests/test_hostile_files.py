@@ -281,3 +281,33 @@ def test_verify_workers_die_with_their_parent(how):
         if proc.poll() is None:
             proc.kill()
             proc.wait(timeout=10)
+
+
+@pytest.mark.parametrize("command", ["upload", "convert", "verify"])
+def test_a_latitude_beyond_90_is_refused_before_anything_is_sent(tmp_path, capsys, command):
+    import socket
+
+    lines = WAYPOINTS.read_text().splitlines()
+    cols = lines[3].split("\t")
+    cols[8] = "95.0000000"  # item 2's latitude (its frame is global)
+    lines[3] = "\t".join(cols)
+    bad = tmp_path / "bad.waypoints"
+    bad.write_text("\n".join(lines) + "\n")
+    vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    vehicle.bind(("127.0.0.1", 0))
+    vehicle.settimeout(0.5)
+    try:
+        args = {
+            "upload": ["upload", str(bad), "--connect", f"udpout:127.0.0.1:{vehicle.getsockname()[1]}",
+                       "--timeout-s", "2"],
+            "convert": ["convert", str(bad), str(tmp_path / "o.plan")],
+            "verify": ["verify", str(bad), "--scenario", str(SCENARIO), "--runs", "10"],
+        }[command]
+        assert main(args) == 3
+        with pytest.raises(socket.timeout):
+            vehicle.recv(4096)  # not one byte reached the vehicle
+    finally:
+        vehicle.close()
+    assert capsys.readouterr().err == (f"mavplan: error: {bad}:4: latitude 95.0000000 is beyond +-90 deg "
+                                       "(frame 3 is global: x is latitude)\n")
+    assert not (tmp_path / "o.plan").exists()
