@@ -146,10 +146,16 @@ def die_with_parent(parent_pid: int) -> None:
     thread that calls `map`, which outlives it.)  Everywhere, and as a
     fallback: a daemon thread that checks every `WATCHDOG_INTERVAL_S` whether
     the parent is still this process's parent, and exits at once if not.
+    Ctrl-C is left to the parent (SIGINT ignored here): a terminal sends it to
+    the whole process group, and workers dying of it on their own race the
+    parent's shutdown of the pool (once seen to hang it); the parent's
+    KeyboardInterrupt stops the workers on its way out, as SIGTERM does.
     """
     import signal
     import sys
     import threading
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     if sys.platform.startswith("linux"):
         try:

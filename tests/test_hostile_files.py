@@ -34,7 +34,7 @@ WAYPOINTS = DATA / "two_towns.waypoints"
 
 def run_mavplan(*args, timeout=60, **kwargs) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "mavplan", *args], env=env, capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "mavplan", *args], env=env, cwd=ROOT, capture_output=True, text=True,
                           timeout=timeout, **kwargs)
 
 
@@ -197,7 +197,8 @@ def test_ctrl_c_in_the_first_moments_exits_130_without_a_traceback(tmp_path):
     for delay_s in (0.15, 0.35, 0.6, 1.0):
         env = {**os.environ, "PYTHONPATH": str(ROOT)}
         proc = subprocess.Popen([sys.executable, "-m", "mavplan", "plan", str(SCENARIO), "-q"], env=env,
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
         time.sleep(delay_s)
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=60)
@@ -219,7 +220,7 @@ def test_a_closed_stdout_exits_141_quietly(tmp_path):
     os.close(read_fd)
     try:
         env = {**os.environ, "PYTHONPATH": str(ROOT)}
-        proc = subprocess.run([sys.executable, "-m", "mavplan", *args], env=env, stdout=write_fd,
+        proc = subprocess.run([sys.executable, "-m", "mavplan", *args], env=env, cwd=ROOT, stdout=write_fd,
                               stderr=subprocess.PIPE, text=True, timeout=60)
     finally:
         os.close(write_fd)
@@ -250,13 +251,16 @@ def _alive(pid: int) -> bool:
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-@pytest.mark.parametrize("how", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
+@pytest.mark.parametrize("how", [signal.SIGTERM, signal.SIGKILL, signal.SIGINT], ids=["SIGTERM", "SIGKILL", "Ctrl-C"])
 def test_verify_workers_die_with_their_parent(how):
+    """SIGTERM to verify, SIGKILL to verify, Ctrl-C to its whole process group (as a terminal
+    sends it): within seconds no worker process is left."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen(
         [sys.executable, "-m", "mavplan", "verify", str(WAYPOINTS), "--scenario", str(SCENARIO), "--runs", "200000",
          "--workers", "2", "--yes", "-q"],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # a background runner may ignore it
     try:
         deadline = time.monotonic() + 90
         workers: set[int] = set()
@@ -269,10 +273,15 @@ def test_verify_workers_die_with_their_parent(how):
             time.sleep(0.2)
         assert len(workers) == 2, "the pool did not start"
         time.sleep(1.0)  # the workers are flying their chunks now
-        proc.send_signal(how)
+        if how == signal.SIGINT:
+            os.killpg(proc.pid, how)
+        else:
+            proc.send_signal(how)
         err = proc.communicate(timeout=30)[1]
         if how == signal.SIGTERM:
             assert (proc.returncode, err) == (143, "mavplan: terminated\n")
+        if how == signal.SIGINT:
+            assert (proc.returncode, err) == (130, "mavplan: interrupted\n")
         gone_by = time.monotonic() + 5.0
         while time.monotonic() < gone_by and any(_alive(p) for p in workers):
             time.sleep(0.1)

@@ -150,7 +150,7 @@ def test_verify_refuses_a_job_of_hours_before_flying_it():
     args = [sys.executable, "-m", "mavplan", "verify", str(root / "tests" / "data" / "formats" / "two_towns.waypoints"),
             "--scenario", str(root / "missions" / "two_towns.yaml"), "--runs", "10000000", "--workers", "2"]
     started = time.monotonic()
-    done = subprocess.run(args, env={**os.environ, "PYTHONPATH": str(root)}, capture_output=True, text=True,
+    done = subprocess.run(args, env={**os.environ, "PYTHONPATH": str(root)}, cwd=root, capture_output=True, text=True,
                           timeout=120)  # the old verify flew for hours here
     assert time.monotonic() - started < 120
     assert done.returncode == 2, done.stderr
