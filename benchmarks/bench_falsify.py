@@ -13,7 +13,6 @@ infeasible, the mean gap of the best flight found to the lower bound, and the ru
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 import time

@@ -8,10 +8,9 @@ benchmarks/bench_falsify.py runs hundreds."""
 
 from __future__ import annotations
 
+from falsify_cases import contradictions, scenario_data  # tests/falsify_cases.py
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from falsify_cases import contradictions, scenario_data  # tests/falsify_cases.py
 
 
 class HypothesisDraw:

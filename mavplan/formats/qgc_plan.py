@@ -65,8 +65,10 @@ from ..mission_item import (
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL,
     MissionItem,
+    latlon_problem,
     xy_scale,
 )
+from ..textfile import quote_untrusted
 from .waypoints import MAX_ITEMS, MAX_TEXT_CHARS, check_items, format_xy, to_float32
 
 MAV_AUTOPILOT_GENERIC = 0
@@ -205,7 +207,7 @@ def loads_plan_file(text: str, source: str = "<text>") -> PlanFile:
     doc = _parse_json(text, source)
     top = _Obj(doc, source, "")
     if top.get("fileType", str) != "Plan":
-        raise MissionFormatError(f"{source}: fileType must be \"Plan\", got {top.data.get('fileType')!r}")
+        raise MissionFormatError(f"{source}: fileType must be \"Plan\", got {quote_untrusted(top.data.get('fileType'), 30)}")
     version = top.get("version", int)
     if version != 1:
         raise MissionFormatError(f"{source}: version must be 1 (QGroundControl plan file), got {version}")
@@ -238,6 +240,7 @@ def loads_plan_file(text: str, source: str = "<text>") -> PlanFile:
         y=_scaled(lon, MAV_FRAME_GLOBAL, source, f"{where}[1]"),
         z=_float32(alt, source, f"{where}[2]"),
     )
+    _check_latlon(home, source, where)
 
     items = [home] if ardupilot else []
     for i, raw in enumerate(raw_items):
@@ -264,13 +267,13 @@ def _item(raw: Any, seq: int, source: str, where: str) -> MissionItem:
     obj = _Obj(raw, source, where)
     kind = obj.get("type", str)
     if kind == "ComplexItem":
-        pattern = raw.get("complexItemType", "?")
+        pattern = quote_untrusted(raw.get("complexItemType", "?"), 30)
         raise MissionFormatError(
             f"{source}: {where} is a ComplexItem ({pattern}); mavplan reads SimpleItems only "
             "(QGroundControl can export the flattened mission as .waypoints)"
         )
     if kind != "SimpleItem":
-        raise MissionFormatError(f"{source}: {where}.type must be \"SimpleItem\", got {kind!r}")
+        raise MissionFormatError(f"{source}: {where}.type must be \"SimpleItem\", got {quote_untrusted(kind, 30)}")
     command = obj.get("command", int)
     if not 0 <= command <= 65535:
         raise MissionFormatError(f"{source}: {where}.command {command} is out of range: command is uint16 (0..65535)")
@@ -283,7 +286,7 @@ def _item(raw: Any, seq: int, source: str, where: str) -> MissionItem:
     if len(params) != 7:
         raise MissionFormatError(f"{source}: {where}.params must hold 7 values, got {len(params)}")
     p = [_number(v, source, f"{where}.params[{k}]", allow_null=k < 4) for k, v in enumerate(params)]
-    return MissionItem(
+    return _check_latlon(MissionItem(
         seq=seq,
         frame=frame,
         command=command,
@@ -296,7 +299,14 @@ def _item(raw: Any, seq: int, source: str, where: str) -> MissionItem:
         x=_scaled(p[4], frame, source, f"{where}.params[4]"),
         y=_scaled(p[5], frame, source, f"{where}.params[5]"),
         z=_float32(p[6], source, f"{where}.params[6]"),
-    )
+    ), source, f"{where}.params[4:6]")
+
+
+def _check_latlon(item: MissionItem, source: str, where: str) -> MissionItem:
+    problem = latlon_problem(item.frame, item.x, item.y)
+    if problem:
+        raise MissionFormatError(f"{source}: {where}: {problem}")
+    return item
 
 
 def _parse_json(text: str, source: str) -> Any:
@@ -357,7 +367,7 @@ def _kind(value: Any) -> str:
     if isinstance(value, (int, Decimal)):
         return f"the number {value}"
     if isinstance(value, str):
-        return f"the text {value[:30]!r}"
+        return f"the text {quote_untrusted(value, 30)}"
     return {list: "a list", dict: "an object"}.get(type(value), type(value).__name__)
 
 

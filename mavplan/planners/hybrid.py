@@ -89,11 +89,11 @@ def plan_hybrid(
         evaluations += 2
     traj = rollout_trajectory(params, best_wp)
     t_ref = max(scenario.straight_line_time_s, params.dt_s)
-    return PlanResult.from_rollout(
+    return dataclasses.replace(PlanResult.from_rollout(
         scenario, params, best_wp, traj, method="hybrid", seed=seed, cost=traj.arrival_time_s / t_ref,
         evaluations=evaluations, wall_s=time.perf_counter() - t0, iterations=pso.iterations + len(routes),
         particles=planner.particles, history=pso.history,
-    )
+    ), time_budget_hit=pso.time_budget_hit)
 
 
 def _better(params: ModelParams, scenario, a: np.ndarray, b: np.ndarray) -> np.ndarray:

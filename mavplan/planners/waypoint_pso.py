@@ -43,6 +43,7 @@ objective is flat between whole steps, so local polishing finds little.)
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -284,6 +285,7 @@ def plan_pso(
             max_time_s=max_time, sigma_weight=planner.sigma_weight,
         )
 
+    budget_hit = False
     if k == 0:
         best_wp = np.zeros((0, 2))
         best_cost = float(cost_of_paths(best_wp[None])[0])
@@ -312,7 +314,9 @@ def plan_pso(
         res = minimise(
             cost, lower, upper, particles=planner.particles, iterations=planner.iterations,
             rng=rng, initial=base, options=PSO_OPTIONS, progress=progress,
+            time_budget_s=planner.time_budget_s - (time.perf_counter() - t0),
         )
+        budget_hit = res.budget_exhausted
         if progress is not None and res.iterations < planner.iterations:
             progress(planner.iterations, planner.iterations)  # stopped early: the work is done
         best_x, best_cost = res.best_x, res.best_cost
@@ -322,7 +326,7 @@ def plan_pso(
         best_wp, best_cost = prune_waypoints(cost_of_paths, best_wp, best_cost)
 
     traj = rollout_trajectory(params, best_wp)
-    return PlanResult.from_rollout(
+    return dataclasses.replace(PlanResult.from_rollout(
         scenario, params, best_wp, traj, method="pso", seed=seed, cost=best_cost, evaluations=evaluations,
         wall_s=time.perf_counter() - t0, iterations=iterations, particles=planner.particles, history=history,
-    )
+    ), time_budget_hit=budget_hit)
