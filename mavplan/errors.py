@@ -19,6 +19,9 @@ prints ``mavplan: error: <message>`` on one line and exits with
     14  verification failed: Monte Carlo or live flight broke the promise
     15  the vehicle refused a command (COMMAND_ACK not ACCEPTED, e.g. ARM refused)
     16  the flight did not end within its time limit
+    130 interrupted (Ctrl-C), printed as ``mavplan: interrupted``
+    141 stdout closed early (a pipe reader gone): no message (the CLI, not an exception)
+    143 terminated (SIGTERM): worker processes are shut down first (`TerminatedError`)
 """
 
 from __future__ import annotations
@@ -132,3 +135,29 @@ class FlightTimeoutError(LinkError):
 
 class StubKeyError(ValueError):
     """The SITL stub's signing key file is malformed (the stub exits 2 with its message)."""
+
+
+class NonFiniteCovarianceError(ScenarioError):
+    """The model's covariance went NaN or infinite (inputs beyond its numeric range).
+
+    The scenario's bounds keep every input physical, so this is reached only
+    with hand-made `ModelParams`; a rollout in that state is never feasible
+    and a trajectory is refused rather than carrying NaN into a verdict.
+    """
+
+
+class MissionFileWarning(UserWarning):
+    """A mission file was read, but not as written (e.g. its seq column was renumbered).
+
+    The CLI prints it as one ``mavplan: warning: ...`` line on stderr.
+    """
+
+
+class TerminatedError(BaseException):
+    """SIGTERM reached the CLI: raised in the main thread so that every ``with`` block
+    (the worker pool, open links, temp files) cleans up; the CLI exits 143.
+
+    A BaseException, like KeyboardInterrupt: no ``except Exception`` swallows it.
+    """
+
+    exit_code = 143

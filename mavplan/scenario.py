@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -21,11 +22,26 @@ import yaml
 
 from .errors import ScenarioError
 from .geo import LocalFrame
-from .textfile import read_text_limited
+from .textfile import quote_untrusted, read_text_limited
 
 MAX_FILE_BYTES = 2_000_000
 MAX_TOWERS = 10_000
 MAX_PLANNER_WAYPOINTS = 200
+
+# Physical ranges of the noise model's inputs.  Beyond them the covariance
+# under- or overflows float64 (1e100 m squared is 1e200; a 1e-300 m sigma
+# squared is 0 and a fix divides by it): refused here, named by key.
+MIN_SIGMA_M = 1e-3  # initial_sigma_m, max_position_sigma_m, range_sigma_m [m]
+MAX_SIGMA_M = 1_000_000.0
+MIN_ANGLE_SIGMA_DEG = 1e-3  # initial_heading_sigma_deg, bearing_sigma_deg
+MAX_SPEED_NOISE = 100.0  # speed_noise_m_per_sqrt_s [m/s/sqrt(s)]
+MAX_GYRO_NOISE = 100.0  # gyro_noise_deg_per_sqrt_s [deg/sqrt(s)]
+MIN_DT_S = 1e-3
+MIN_SPEED_MPS = 0.1
+# wall time the planner's swarm may take (planner.time_budget_s) [s]
+DEFAULT_TIME_BUDGET_S = 120.0
+# steps one rollout may take: ceil(max_time_s / dt_s) (mavplan.model.params uses this too)
+MAX_STEPS = 10_000_000
 
 OBJECTIVES = ("time", "covariance", "weighted")
 PLANNER_METHODS = ("pso", "graph", "hybrid")
@@ -120,6 +136,7 @@ class Planner:
     sigma_weight: float = 0.5  # objective "weighted": 0 = pure time, 1 = pure sigma
     max_time_s: float | None = None  # None: 4 x straight-line time
     coverage_margin_m: float = 0.0  # plan on fixes only this far inside each tower's range
+    time_budget_s: float = DEFAULT_TIME_BUDGET_S  # the swarm stops after this much wall time, best so far
 
 
 @dataclass(frozen=True)
@@ -211,7 +228,7 @@ class _UniqueKeyLoader(yaml.SafeLoader):
                     continue
                 if duplicate:
                     raise yaml.constructor.ConstructorError(
-                        None, None, f"duplicate key {key!r}", key_node.start_mark
+                        None, None, f"duplicate key {quote_untrusted(key, 40)}", key_node.start_mark
                     )
         return super().construct_mapping(node, deep=deep)
 
@@ -240,7 +257,7 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
 
     v = top.section("vehicle")
     vehicle = Vehicle(
-        speed_mps=v.number("speed_mps", gt=0.0, le=400.0),
+        speed_mps=v.number("speed_mps", ge=MIN_SPEED_MPS, le=400.0),
         min_turn_radius_m=v.number("min_turn_radius_m", gt=0.0, le=100_000.0),
         altitude_m=v.number("altitude_m", default=120.0, gt=0.0, le=20_000.0),
         eas2tas=v.number("eas2tas", default=None, ge=0.5, le=3.0),
@@ -250,13 +267,13 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
 
     n = top.section("navigation", optional=True)
     navigation = Navigation(
-        dt_s=n.number("dt_s", default=1.0, gt=0.0, le=60.0),
-        initial_sigma_m=n.number("initial_sigma_m", default=5.0, gt=0.0),
-        initial_heading_sigma_deg=n.number("initial_heading_sigma_deg", default=2.0, gt=0.0, le=180.0),
-        speed_noise_m_per_sqrt_s=n.number("speed_noise_m_per_sqrt_s", default=0.5, ge=0.0),
-        gyro_noise_deg_per_sqrt_s=n.number("gyro_noise_deg_per_sqrt_s", default=0.05, ge=0.0),
-        max_position_sigma_m=n.number("max_position_sigma_m", default=60.0, gt=0.0),
-        fix_interval_s=n.number("fix_interval_s", default=None, gt=0.0),
+        dt_s=n.number("dt_s", default=1.0, ge=MIN_DT_S, le=60.0),
+        initial_sigma_m=n.number("initial_sigma_m", default=5.0, ge=MIN_SIGMA_M, le=MAX_SIGMA_M),
+        initial_heading_sigma_deg=n.number("initial_heading_sigma_deg", default=2.0, ge=MIN_ANGLE_SIGMA_DEG, le=180.0),
+        speed_noise_m_per_sqrt_s=n.number("speed_noise_m_per_sqrt_s", default=0.5, ge=0.0, le=MAX_SPEED_NOISE),
+        gyro_noise_deg_per_sqrt_s=n.number("gyro_noise_deg_per_sqrt_s", default=0.05, ge=0.0, le=MAX_GYRO_NOISE),
+        max_position_sigma_m=n.number("max_position_sigma_m", default=60.0, ge=MIN_SIGMA_M, le=MAX_SIGMA_M),
+        fix_interval_s=n.number("fix_interval_s", default=None, gt=0.0, le=86_400.0),
     )
     n.finish()
     if navigation.fix_interval_s is not None and navigation.fix_interval_s < navigation.dt_s:
@@ -270,9 +287,9 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
     gd = top.section("guidance", optional=True)
     r_min = vehicle.min_turn_radius_m
     guidance = Guidance(
-        carrot_distance_m=gd.number("carrot_distance_m", default=2.0 * r_min, gt=0.0),
+        carrot_distance_m=gd.number("carrot_distance_m", default=2.0 * r_min, gt=0.0, le=1_000_000.0),
         heading_gain_per_s=gd.number("heading_gain_per_s", default=1.0, gt=0.0, le=100.0),
-        switch_radius_m=gd.number("switch_radius_m", default=r_min, gt=0.0),
+        switch_radius_m=gd.number("switch_radius_m", default=r_min, gt=0.0, le=1_000_000.0),
         law=gd.choice("law", GUIDANCE_LAWS, default="carrot"),
         navl1_period_s=gd.number("navl1_period_s", default=15.0, ge=1.0, le=60.0),
         navl1_damping=gd.number("navl1_damping", default=0.75, ge=0.6, le=1.0),
@@ -293,6 +310,7 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
         sigma_weight=p.number("sigma_weight", default=0.5, ge=0.0, le=1.0),
         max_time_s=p.number("max_time_s", default=None, gt=0.0, le=10 * 86_400.0),
         coverage_margin_m=p.number("coverage_margin_m", default=0.0, ge=0.0, le=1_000_000.0),
+        time_budget_s=p.number("time_budget_s", default=DEFAULT_TIME_BUDGET_S, gt=0.0, le=86_400.0),
     )
     p.finish()
 
@@ -308,6 +326,12 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
     )
     m.finish()
     top.finish()
+
+    from .model.wind import ground_speed_mps
+
+    ground_mps = float(ground_speed_mps(vehicle.speed_mps, wind.east_mps, wind.north_mps, goal_e - start_e,
+                                        goal_n - start_n))
+    _check_steps(source, navigation, planner, math.hypot(goal_e - start_e, goal_n - start_n), goal_radius, ground_mps)
 
     if start_heading is None:
         start_heading = math.degrees(math.atan2(goal_e - start_e, goal_n - start_n)) % 360.0
@@ -357,6 +381,23 @@ def _ground_speed_to_goal(scenario: Scenario) -> float:
     return float(ground_speed_mps(scenario.vehicle.speed_mps, scenario.wind.east_mps, scenario.wind.north_mps, de, dn))
 
 
+def _check_steps(source: str, nav: Navigation, planner: Planner, line_m: float, goal_radius_m: float,
+                 ground_mps: float) -> None:
+    """The flight the model simulates, max_time_s / dt_s steps, within MAX_STEPS (names the keys)."""
+    if planner.max_time_s is not None:
+        max_time_s = planner.max_time_s
+        why = f"planner.max_time_s {max_time_s:g} s"
+    else:
+        max_time_s = 4.0 * max(max(0.0, line_m - goal_radius_m) / ground_mps, nav.dt_s)
+        why = f"4 x the straight line {line_m:.0f} m at {ground_mps:g} m/s over the ground (vehicle.speed_mps, wind)"
+    steps = max_time_s / nav.dt_s
+    if not steps <= MAX_STEPS:
+        raise ScenarioError(
+            f"{source}: the model would simulate {steps:.3g} steps ({why} / navigation.dt_s {nav.dt_s:g}), "
+            f"more than the {MAX_STEPS} allowed; raise navigation.dt_s or vehicle.speed_mps, or lower planner.max_time_s"
+        )
+
+
 def _towers(top: _Section, origin: LocalFrame, source: str) -> tuple[Tower, ...]:
     raw = top.raw("towers", default=[])
     if raw is None:
@@ -376,12 +417,12 @@ def _towers(top: _Section, origin: LocalFrame, source: str) -> tuple[Tower, ...]
             east_m=east,
             north_m=north,
             range_m=t.number("range_m", gt=0.0, le=1_000_000.0),
-            range_sigma_m=t.number("range_sigma_m", default=15.0, gt=0.0),
-            bearing_sigma_deg=t.number("bearing_sigma_deg", default=3.0, gt=0.0, le=180.0),
+            range_sigma_m=t.number("range_sigma_m", default=15.0, ge=MIN_SIGMA_M, le=MAX_SIGMA_M),
+            bearing_sigma_deg=t.number("bearing_sigma_deg", default=3.0, ge=MIN_ANGLE_SIGMA_DEG, le=180.0),
         )
         t.finish()
         if tower_id in seen:
-            raise ScenarioError(f"{source}: towers[{i}].id {tower_id!r} repeats towers[{seen[tower_id]}].id")
+            raise ScenarioError(f"{source}: towers[{i}].id {quote_untrusted(tower_id, 40)} repeats towers[{seen[tower_id]}].id")
         seen[tower_id] = i
         towers.append(tower)
     return tuple(towers)
@@ -400,8 +441,11 @@ def _kind(value: Any) -> str:
     if isinstance(value, list):
         return "a list"
     if isinstance(value, str):
-        return f"text {value!r}"
-    return f"{type(value).__name__} {value!r}"
+        return f"text {quote_untrusted(value, 40)}"
+    return f"{type(value).__name__} {quote_untrusted(value, 40)}"
+
+
+_PLAIN_KEY = re.compile(r"[A-Za-z0-9_]{1,40}\Z")
 
 
 class _Section:
@@ -422,6 +466,8 @@ class _Section:
         self.used: set[str] = set()
 
     def _name(self, key: str) -> str:
+        if not _PLAIN_KEY.match(key):  # a key from the file, not one of ours: escaped and cut
+            key = quote_untrusted(key, 40)
         return f"{self.prefix}.{key}" if self.prefix else key
 
     def _fail(self, key: str, message: str) -> ScenarioError:

@@ -10,9 +10,14 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import signal
 import sys
+import threading
+import warnings
 
-from ..errors import MavplanError
+from ..errors import MavplanError, MissionFileWarning, TerminatedError
+from ..textfile import one_line
 from .options import add_common_options  # noqa: F401  (the subcommands' shared options, re-exported)
 
 # subcommand modules, in the order `mavplan --help` lists them
@@ -26,6 +31,7 @@ COMMAND_MODULES = (
     "fly_cmd",
     "verify_cmd",
     "batch_cmd",
+    "scenario_cmd",
 )
 
 
@@ -41,7 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
             "\nexit codes: 0 ok, 1 internal error, 2 bad input, 3 malformed mission file, 4 infeasible,\n"
             "5 file error, 6 worker pool / cluster error, 10 no heartbeat (or link not opened),\n"
             "11 link timeout, 12 mission rejected by the vehicle, 13 read-back mismatch,\n"
-            "14 verification failed, 15 command refused by the vehicle, 16 flight timed out (see README.md)"
+            "14 verification failed, 15 command refused by the vehicle, 16 flight timed out,\n"
+            "130 interrupted (Ctrl-C), 141 stdout closed early (piped into head; no message),\n"
+            "143 terminated (SIGTERM; worker processes stopped first) (see README.md)"
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -56,18 +64,81 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run one command; every outcome is an exit code and at most one line per message on stderr.
+
+    Ctrl-C at any point (parsing and imports included) exits 130 with
+    ``mavplan: interrupted``.  A closed stdout (``mavplan plan ... | head
+    -1``) exits 141 (128 + SIGPIPE, what a shell reports for a command a
+    pipe killed) without a message: the reader wanted no more.  SIGTERM
+    raises `TerminatedError` where the program is, so the worker pool and
+    links shut down on the way out, and exits 143 (``mavplan: terminated``).
+    """
+    args = None
+    previous_sigterm = _on_sigterm_raise()
     try:
-        return int(args.func(args) or 0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", MissionFileWarning)
+            warnings.showwarning = _print_warning
+            args = build_parser().parse_args(argv)
+            code = int(args.func(args) or 0)
+            sys.stdout.flush()
+            return code
     except MavplanError as exc:
-        print(f"mavplan: error: {exc}", file=sys.stderr)
+        _print_error(f"mavplan: error: {one_line(str(exc))}")
         return exc.exit_code
     except KeyboardInterrupt:
-        print("mavplan: interrupted", file=sys.stderr)
+        _print_error("mavplan: interrupted")
         return 130
+    except TerminatedError as exc:
+        _print_error("mavplan: terminated")
+        return exc.exit_code
+    except BrokenPipeError:
+        _silence_stdout()
+        return EXIT_BROKEN_PIPE
     except Exception as exc:  # a bug: one line, traceback only with -vv
         if getattr(args, "verbose", 0) >= 2:
             raise
-        print(f"mavplan: internal error: {type(exc).__name__}: {exc} (run with -vv for the traceback)", file=sys.stderr)
+        _print_error(f"mavplan: internal error: {type(exc).__name__}: {one_line(str(exc))} (run with -vv for the traceback)")
         return 1
+    finally:
+        if previous_sigterm is not None:
+            signal.signal(signal.SIGTERM, previous_sigterm)
+
+
+EXIT_BROKEN_PIPE = 141
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise TerminatedError()
+
+
+def _on_sigterm_raise():
+    """SIGTERM -> TerminatedError in the main thread (its ``with`` blocks shut the worker pool
+    down); the previous handler, or None where handlers cannot be set (not the main thread)."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    try:
+        return signal.signal(signal.SIGTERM, _raise_terminated)
+    except (ValueError, OSError):
+        return None
+
+
+def _print_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    _print_error(f"mavplan: warning: {one_line(str(message))}")
+
+
+def _print_error(text: str) -> None:
+    try:
+        print(text, file=sys.stderr, flush=True)
+    except (OSError, ValueError):  # stderr closed too: the exit code is all there is
+        pass
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so the interpreter's last flush cannot fail again (the Python docs' recipe)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):
+        pass

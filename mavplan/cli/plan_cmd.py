@@ -21,6 +21,10 @@ The mission format follows each output's extension (.waypoints, .plan,
 .geojson, .kml).  When no path meets the scenario's covariance bound the
 command says so, with the best sigma reached, writes no file and exits 4;
 --allow-infeasible writes the best path found anyway (still exit 4).
+Every output is checked before planning starts (extension, folder exists
+and is writable, not a device, FIFO or directory; a symbolic link is
+written through to its file) and all of them are written all or nothing:
+if one cannot be written, none is replaced.
 """
 
 
@@ -73,6 +77,8 @@ def summary_dict(scenario, result, outputs: list[str], trajectory_path: str | No
         "iterations": result.iterations,
         "particles": result.particles,
         "wall_s": result.wall_s,
+        "time_budget_hit": bool(getattr(result, "time_budget_hit", False)),
+        "time_budget_s": scenario.planner.time_budget_s,
         "waypoints": [
             {"east_m": float(e), "north_m": float(n), "lat_deg": float(la), "lon_deg": float(lo)}
             for (e, n), la, lo in zip(wp, lat, lon)
@@ -94,6 +100,7 @@ def certificate_dict(result) -> dict:
         "min_feasible_bound_m": getattr(result, "min_feasible_bound_m", None),
         "certified_min_bound_m": getattr(result, "certified_min_bound_m", None),
         "bottleneck": None if bn is None else {"from": bn[0], "to": bn[1], "uncovered_m": bn[2]},
+        "certificate_note": getattr(result, "certificate_note", None),
     }
 
 
@@ -112,7 +119,12 @@ def format_summary(d: dict, verbose: int = 0) -> str:
     lines.append(f"  feasible            {'yes' if d['feasible'] else 'no'}")
     lines.append(f"  evaluations         {d['evaluations']} ({d['iterations']} iterations, {d['particles']} particles)")
     lines.append(f"  wall time           {d['wall_s']:.3f} s")
-    if d.get("certified_infeasible"):
+    if d.get("time_budget_hit"):
+        lines.append(f"  time budget         reached: the swarm stopped at planner.time_budget_s {d['time_budget_s']:g} s "
+                     f"after {d['iterations']} iterations (best path so far)")
+    if d.get("certificate_note"):
+        lines.append(f"  lower bound         none: {d['certificate_note']}")
+    elif d.get("certified_infeasible"):
         lines.append("  lower bound         none: no flight of any shape meets the bound (certified)")
     elif d.get("lower_bound_s") is not None:
         gap = f" (optimality gap {d['optimality_gap'] * 100.0:.1f}%)" if d.get("optimality_gap") is not None else ""
@@ -136,15 +148,20 @@ def format_summary(d: dict, verbose: int = 0) -> str:
 
 
 def run(args) -> int:
-    from ..formats import format_of, write_mission
+    from ..atomic import check_writable, write_atomic_all
+    from ..formats import dumps_mission, format_of
     from ..mission import mission_items
     from ..planners import plan_scenario
     from ..progress import progress_for
     from ..scenario import load_scenario
-    from ..trajectory_csv import write_trajectory_csv
+    from ..trajectory_csv import trajectory_csv_text
 
-    for path in args.output:  # refuse an unknown extension before planning, not after
+    # every output is checked before planning (extension, folder, not a device or FIFO) ...
+    outputs = list(args.output) + ([args.trajectory] if args.trajectory else [])
+    for path in args.output:
         format_of(path)
+    for path in outputs:
+        check_writable(path)
     scenario = load_scenario(args.scenario)
     with progress_for(args, "plan") as bar:
         result = plan_scenario(scenario, seed=args.seed, progress=bar.update)
@@ -152,14 +169,15 @@ def run(args) -> int:
     write = result.feasible or args.allow_infeasible
     written: list[str] = []
     trajectory_path = None
-    if write:
+    if write:  # ... and written all or nothing: no file is replaced unless every one can be
         items = mission_items(scenario, result.waypoints_en)
-        for path in args.output:
-            write_mission(path, items, scenario=scenario, trajectory=result.trajectory)
-            written.append(path)
+        files = [(path, dumps_mission(path, items, scenario=scenario, trajectory=result.trajectory))
+                 for path in args.output]
         if args.trajectory:
-            write_trajectory_csv(args.trajectory, result.trajectory, scenario.origin)
-            trajectory_path = args.trajectory
+            files.append((args.trajectory, trajectory_csv_text(result.trajectory, scenario.origin)))
+        write_atomic_all(files)
+        written = list(args.output)
+        trajectory_path = args.trajectory
 
     d = summary_dict(scenario, result, written, trajectory_path)
     if args.json:
