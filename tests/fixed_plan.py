@@ -5,7 +5,9 @@ They were planned without a coverage margin, so the scenario they belong to is
 missions/two_towns.yaml with ``planner.coverage_margin_m = 0``: the planner's
 model and the flight's world are then the same (towers at full range).  They
 were also planned for an airborne start at S (before the climb-out leg S -> T
-was part of the model), so the scenario has ``mission.takeoff: false``.
+was part of the model), so the scenario has ``mission.takeoff: false``, and
+with the rabbit-carrot law (the bundled scenario flies ArduPlane's L1 law now),
+so the scenario has ``guidance.law: carrot``.
 """
 
 from __future__ import annotations
@@ -26,4 +28,5 @@ def fixed_plan_scenario(takeoff: bool = False) -> Scenario:
     """The scenario of the fixed plan; `takeoff` True for tests about missions with a takeoff item."""
     sc = load_scenario(SCENARIO)
     return dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, coverage_margin_m=0.0),
-                               mission=dataclasses.replace(sc.mission, takeoff=takeoff))
+                               mission=dataclasses.replace(sc.mission, takeoff=takeoff),
+                               guidance=dataclasses.replace(sc.guidance, law="carrot"))

@@ -297,9 +297,10 @@ def test_a_latitude_beyond_90_is_refused_before_anything_is_sent(tmp_path, capsy
     import socket
 
     lines = WAYPOINTS.read_text().splitlines()
-    cols = lines[3].split("\t")
-    cols[8] = "95.0000000"  # item 2's latitude (its frame is global)
-    lines[3] = "\t".join(cols)
+    row = next(i for i, line in enumerate(lines) if i >= 2 and line.split("\t")[3] == "16")  # the first waypoint
+    cols = lines[row].split("\t")
+    cols[8] = "95.0000000"  # its latitude (its frame is global)
+    lines[row] = "\t".join(cols)
     bad = tmp_path / "bad.waypoints"
     bad.write_text("\n".join(lines) + "\n")
     vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -317,6 +318,6 @@ def test_a_latitude_beyond_90_is_refused_before_anything_is_sent(tmp_path, capsy
             vehicle.recv(4096)  # not one byte reached the vehicle
     finally:
         vehicle.close()
-    assert capsys.readouterr().err == (f"mavplan: error: {bad}:4: latitude 95.0000000 is beyond +-90 deg "
+    assert capsys.readouterr().err == (f"mavplan: error: {bad}:{row + 1}: latitude 95.0000000 is beyond +-90 deg "
                                        "(frame 3 is global: x is latitude)\n")
     assert not (tmp_path / "o.plan").exists()

@@ -69,7 +69,7 @@ def test_compiled_rollout_equals_the_reference_with_wind_l1_and_climb_out(two_to
 
 def test_the_laws_and_the_wind_change_the_flight(two_towns_takeoff):
     """Not one flight under four names: the L1 law and the wind each move the trajectory."""
-    p = ModelParams.from_scenario(two_towns_takeoff)
+    p = dataclasses.replace(ModelParams.from_scenario(two_towns_takeoff), guidance_law=LAW_CARROT)
     carrot = rollout_trajectory(p, WAYPOINTS)
     l1 = rollout_trajectory(dataclasses.replace(p, guidance_law=LAW_L1), WAYPOINTS)
     windy = rollout_trajectory(dataclasses.replace(p, wind_e_mps=4.0), WAYPOINTS)

@@ -88,7 +88,9 @@ def test_flies_to_the_end_and_reports(scenario):
             break
     assert v.complete
     reached = [m.seq for m in sent if m.get_type() == "MISSION_ITEM_REACHED"]
-    assert reached == list(range(1, len(items)))  # takeoff (at launch), W1..W6, the loiter at G
+    # every item after home but the speed item (a DO_ item is done, not reached): W1..W6, the loiter at G
+    assert items[1].command == M.MAV_CMD_DO_CHANGE_SPEED
+    assert reached == [it.seq for it in items[1:] if it.command != M.MAV_CMD_DO_CHANGE_SPEED]
     texts = [m.text for m in sent if m.get_type() == "STATUSTEXT"]
     assert any(t.startswith("Mission complete (loiter)") for t in texts)
     t = _telemetry(v)
