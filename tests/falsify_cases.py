@@ -4,8 +4,8 @@
 a seeded numpy generator in benchmarks/bench_falsify.py), drawn to include what the argument of
 `mavplan.planners.bounds` must survive: S or G inside one or several discs, overlapping discs,
 towers at S or G, P0 above or below the bound (with fixes at S that bring it back under),
-coverage margins, thinned fixes, coarse steps, no gyro noise, bounds around the edge of
-feasibility.
+coverage margins, thinned fixes, coarse steps, no gyro noise, a known wind, either guidance
+law, bounds around the edge of feasibility.
 
 `contradictions(scenario)` searches hard for feasible flights - every planner method, and an
 optimiser of its own (scipy's differential evolution over K waypoints on the same rollout,
@@ -121,6 +121,13 @@ def scenario_data(draw) -> dict:
         "planner": {"waypoints": 3, "particles": 16, "iterations": 12, "seed": draw.integer(0, 1000),
                     "coverage_margin_m": draw.choice((0.0, 0.0, round(draw.uniform(0.0, 1500.0), 3)))},
     }
+    if draw.choice((False, False, True)):  # a known wind, up to 0.6 of the airspeed
+        data["wind"] = {"speed_mps": round(draw.uniform(0.5, 0.6 * speed), 3),
+                        "from_deg": round(draw.uniform(0.0, 360.0), 2)}
+    if draw.choice((False, False, True)):
+        data["guidance"] = {"law": "l1"}
+    if draw.choice((False, True)):  # airborne at S: no climb-out leg
+        data["mission"] = {"takeoff": False}
     sc = scenario_from_dict(data, "falsify.yaml")
     params = ModelParams.from_scenario(sc)
     straight = float(rollout_batch(params, np.zeros((1, 0, 2))).max_sigma_m[0])
