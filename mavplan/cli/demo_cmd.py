@@ -50,14 +50,15 @@ def format_demo(r) -> str:
     p, u, f, v = r.plan, r.upload, r.flight, r.verify
     ratio = (p["arrival_time_s"] / p["straight_line_time_s"] - 1.0) * 100.0
     lo, hi = v["nees_interval_95"]
-    items = max(f["total_items"] - 1, 0)
+    expected = f.get("expected_reached") or list(range(1, f["total_items"]))
+    got = sum(1 for seq in expected if seq in f["reached"])
     lines = [
         f"mavplan demo: {p['name']} in {r.wall_s:.1f} s",
         f"  plan     feasible, {p['waypoints']} waypoint{'' if p['waypoints'] == 1 else 's'}, arrival {p['arrival_time_s']:.0f} s ({ratio:+.1f}% vs "
         f"straight line), max sigma {p['max_sigma_m']:.1f} m <= bound {p['bound_m']:g} m",
         f"  upload   {u['items']} items to the SITL stub on udp 127.0.0.1:{r.port}, "
         f"{'verified by read-back' if u['verified'] else 'NOT verified'}",
-        f"  flight   {len(f['reached'])}/{items} items reached{' in order' if f['all_reached_in_order'] else ''}, "
+        f"  flight   {got}/{len(expected)} navigation items reached{' in order' if f['all_reached_in_order'] else ''}, "
         f"{f['flight_time_s'] or 0:.0f} s flown in {f['wall_s']:.1f} s; true error on arrival {_m(f['final_true_error_m'])}, "
         f"goal miss {_m(f['goal_miss_m'])}",
         f"  verify   {v['runs']} flights: success {v['success_rate']:.1%}, max true error p50/p99/max "

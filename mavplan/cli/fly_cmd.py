@@ -89,9 +89,10 @@ class LiveLine:
 
 
 def format_outcome(o) -> str:
-    items = max(o.total_items - 1, 0)
+    expected = o.expected_reached or tuple(range(1, o.total_items))
+    got = sum(1 for seq in expected if seq in o.reached)
     lines = [
-        f"mission {'complete' if o.completed else 'NOT complete'}: {len(o.reached)} of {items} items reached"
+        f"mission {'complete' if o.completed else 'NOT complete'}: {got} of {len(expected)} navigation items reached"
         f"{' in order' if o.all_reached_in_order else ' (NOT every item in order)'}",
         f"  flight time         {o.flight_time_s:.0f} s simulated in {o.wall_s:.1f} s",
         f"  final true error    {o.final_true_error_m:.1f} m (max {o.max_true_error_m:.1f} m); "
