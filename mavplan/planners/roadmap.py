@@ -562,7 +562,7 @@ def near_discs(params: ModelParams, max_gap_m: float, max_neighbour_discs: int |
             reach = np.minimum(reach, dk + r_max - r_min)
         reach = reach * (1.0 + 1e-12) + 1e-6
         finite = np.isfinite(reach)
-        cand = [None] * n_t
+        cand: list | np.ndarray
         if np.all(finite):
             cand = tree.query_ball_point(centres[2:], reach, return_sorted=True)
         else:
