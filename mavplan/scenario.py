@@ -136,7 +136,7 @@ class Planner:
     sigma_weight: float = 0.5  # objective "weighted": 0 = pure time, 1 = pure sigma
     max_time_s: float | None = None  # None: 4 x straight-line time
     coverage_margin_m: float = 0.0  # plan on fixes only this far inside each tower's range
-    time_budget_s: float = DEFAULT_TIME_BUDGET_S  # the swarm stops after this much wall time, best so far
+    time_budget_s: float = DEFAULT_TIME_BUDGET_S  # the swarm stops after this much wall time (best so far); so does the certificate's bisection
 
 
 @dataclass(frozen=True)

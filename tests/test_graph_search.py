@@ -315,6 +315,26 @@ def test_minimal_bound_is_feasible_and_a_smaller_one_is_not():
     assert math.isinf(res.lower_bound_s)  # certified: no flight meets 40 m
 
 
+def test_minimal_bound_stops_at_its_time_budget_with_a_bound_a_path_meets():
+    sc = scenario("infeasible", method="graph")
+    params = ModelParams.from_scenario(sc)
+    full = minimal_feasible_bound(params, sc)
+    ticks = iter(range(10_000))
+    calls = []
+
+    def clock():  # one "second" per look at the clock
+        calls.append(1)
+        return float(next(ticks))
+
+    mb = minimal_feasible_bound(params, sc, time_budget_s=3.0, clock=clock)
+    assert mb is not None and len(calls) <= 6  # started, then at most a few rounds
+    assert mb.bound_m >= full.bound_m and mb.bound_m - mb.infeasible_below_m > 0.01 * mb.bound_m  # stopped early
+    assert mb.trajectory.max_sigma_m <= mb.bound_m and mb.trajectory.arrived  # still met by its path
+    # no time at all: one attempt, at hi = 2 x the certified minimum, which a path meets here
+    once = minimal_feasible_bound(params, sc, time_budget_s=0.0)
+    assert once.evaluations == 1 and once.bound_m == pytest.approx(2.0 * once.infeasible_below_m)
+
+
 def test_plan_command_reports_the_certificate(capsys):
     import json
 

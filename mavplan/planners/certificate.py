@@ -22,7 +22,8 @@ from .result import PlanResult
 def certify(scenario, result: PlanResult) -> PlanResult:
     """`result` with its quality certificate (see `PlanResult`): lower bound and gap, and
     for an infeasible plan the smallest bound a path meets (the graph planner's bisection,
-    or the plan's own max sigma when lower) and the bottleneck gap of that path."""
+    within ``planner.time_budget_s``, or the plan's own max sigma when lower) and the bottleneck
+    gap of that path."""
     params = ModelParams.from_scenario(scenario)
     lb = lower_bound(params)
     cmin = certified_min_bound_m(params)
@@ -36,7 +37,8 @@ def certify(scenario, result: PlanResult) -> PlanResult:
         fields.update(lower_bound_s=None, gap=None, certified_min_bound_m=None,
                       certificate_note=f"certificate dropped: {note}")
     if not result.feasible:
-        mb = minimal_feasible_bound(params, scenario)
+        # bounded like the swarm: a 10 000-tower search takes minutes per bound tried
+        mb = minimal_feasible_bound(params, scenario, time_budget_s=scenario.planner.time_budget_s)
         ids = [t.id for t in scenario.towers]
         # the plan's own path is feasible under a bound of its own max sigma, if it arrives
         own = result.max_sigma_m if result.trajectory.arrived else math.inf

@@ -371,11 +371,21 @@ class MinimalBound:
 
 
 def minimal_feasible_bound(
-    params: ModelParams, scenario, *, rel_tol: float = 0.01, max_rounds: int = 40
+    params: ModelParams, scenario, *, rel_tol: float = 0.01, max_rounds: int = 40,
+    time_budget_s: float | None = None, clock=time.monotonic,
 ) -> MinimalBound | None:
-    """Bisection on the bound with the graph planner as the feasibility test (None: nothing arrives)."""
+    """Bisection on the bound with the graph planner as the feasibility test (None: nothing arrives).
+
+    `time_budget_s`: no new attempt starts after it (an attempt is itself bounded by the search's
+    pops).  The bisection then stops early: `bound_m` is still a bound the returned path meets,
+    only not the smallest to `rel_tol`; None if no attempt had met one yet.
+    """
     legs: dict = {}
     evaluations = 0
+    started = clock()
+
+    def out_of_time() -> bool:
+        return time_budget_s is not None and clock() - started >= time_budget_s
 
     def attempt(bound_m: float):
         nonlocal evaluations
@@ -388,7 +398,9 @@ def minimal_feasible_bound(
     lo = max(certified_min_bound_m(params), 1e-6)
     hi = max(2.0 * params.sigma_bound_m, 2.0 * lo)
     best = None
-    for _ in range(max_rounds):  # grow hi until the planner meets it
+    for round_ in range(max_rounds):  # grow hi until the planner meets it
+        if round_ and out_of_time():
+            return None
         gp = attempt(hi)
         if gp.trajectory.feasible:
             best = gp
@@ -398,7 +410,7 @@ def minimal_feasible_bound(
     if best is None:
         return None
     for _ in range(max_rounds):
-        if hi - lo <= rel_tol * hi:
+        if hi - lo <= rel_tol * hi or out_of_time():
             break
         mid = 0.5 * (lo + hi)
         gp = attempt(mid)
