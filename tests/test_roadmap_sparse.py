@@ -117,3 +117,51 @@ def test_near_discs_is_the_thresholded_gap_matrix():
             want = np.flatnonzero((gaps[i] <= thr) & (np.arange(gaps.shape[0]) != i))
             np.testing.assert_array_equal(near.of(i), want)
             np.testing.assert_array_equal(near.gaps_of(i), gaps[i, want])
+
+
+TEN_THOUSAND = r'''
+import json, resource, sys
+import numpy as np
+from mavplan.model import ModelParams
+from mavplan.planners.bounds import certified_min_bound_m, lower_bound
+from mavplan.planners.graph_search import default_roadmap
+from mavplan.scenario import scenario_from_dict
+
+rng = np.random.default_rng(7)
+n = 10_000  # the scenario schema's maximum
+towers = [{"id": f"T{i}", "east_m": float(e), "north_m": float(nn), "range_m": float(r)}
+          for i, (e, nn, r) in enumerate(zip(rng.uniform(-20e3, 320e3, n), rng.uniform(-100e3, 100e3, n),
+                                              rng.uniform(1500.0, 4000.0, n)))]
+data = {"name": "big", "origin": {"lat": 15.0, "lon": 76.0}, "start": {"east_m": 0, "north_m": 0},
+        "goal": {"east_m": 300e3, "north_m": 0, "radius_m": 200},
+        "vehicle": {"speed_mps": 20, "min_turn_radius_m": 130},
+        "navigation": {"gyro_noise_deg_per_sqrt_s": 0.05, "max_position_sigma_m": 60}, "towers": towers}
+sc = scenario_from_dict(data, "big.yaml")
+params = ModelParams.from_scenario(sc)
+rm = default_roadmap(params, sc)
+lb = lower_bound(params)
+print(json.dumps({"nodes": int(rm.nodes_en.shape[0]), "legs": int(sum(len(nb) for nb in rm.neighbours)),
+                  "lower_bound_s": lb.time_s, "straight_s": lb.straight_m / 20.0,
+                  "certified_min_bound_m": certified_min_bound_m(params),
+                  "peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
+'''
+
+
+def test_ten_thousand_towers_give_a_roadmap_and_a_bound_in_bounded_memory():
+    """The schema's maximum, 10 000 towers: the roadmap (90 002 nodes) and the certificate's bound
+    are built in a fresh process whose peak memory stays far below the dense matrices' ~65 GB."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    r = subprocess.run([sys.executable, "-c", TEN_THOUSAND], capture_output=True, text=True, timeout=600, cwd=root,
+                       env={**os.environ, "PYTHONPATH": str(root)})
+    assert r.returncode == 0, r.stderr[-2000:]
+    d = json.loads(r.stdout.strip().splitlines()[-1])
+    assert d["nodes"] == 2 + 10_000 * 9  # S, G, and a centre and 8 ring points per tower
+    assert 0 < d["legs"] < 150 * d["nodes"]  # sparse: about a hundred legs a node, not 90 002
+    assert d["straight_s"] <= d["lower_bound_s"] < math.inf
+    assert d["peak_mib"] < 2048.0
