@@ -1,8 +1,9 @@
 """Batched, compiled rollout of the reference model: `rollout_batch`, `rollout_trajectory`.
 
-Both run the same numba kernel `_simulate_path` (one vehicle, one path);
-`rollout_batch` runs it over a `prange` of particles without recording,
-`rollout_trajectory` runs it once and records every row.
+Both run the same numba kernel (one vehicle per path, a `prange` over the
+paths), compiled once per guidance law (`_make_kernels`): `rollout_batch`
+over the particles without recording, `rollout_trajectory` on one path,
+recording every row.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from ..errors import NonFiniteCovarianceError, ScenarioError
 from ..geo import heading_deg_from_psi
 from .angles import wrap_pi_scalar
 from .estimation import position_sigma_sym, predict_sym_cs, tower_fix_sym
-from .guidance import l1_config, path_turn_rate, planner_path
+from .guidance import GUIDANCE_LAWS, l1_config, path_turn_rate, planner_path
 from .params import ModelParams
 
 MAX_WAYPOINTS = 10_000
@@ -102,129 +103,115 @@ def _sigma_or_inf(max_sigma, p00, p01, p02, p11, p12, p22):
     return math.inf
 
 
-@njit(**_JIT)
-def _simulate_path(
-    path_e, path_n, seg_len, accept_m,
-    start_e, start_n, start_psi, goal_e, goal_n, goal_r,
-    v, u_max, dt, gain, carrot_m, qv, qw, sigma0, heading_sigma0,
-    towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
-    fix_interval, max_steps, law, climb_pt, wind_e, wind_n, q_wind, l1_cfg, last_fix, record, rec_f, rec_i,
-):
-    """One rollout (docs/model.md "One simulation step"); returns (arrival_step or -1, max_sigma, steps).
+def _make_kernels(law_id: int):
+    """The rollout kernel for guidance law `law_id` (a ``LAW_*`` id), compiled for it alone.
 
-    law: guidance LAW_* id; climb_pt: index of the climb-out point or -1;
-    wind_e, wind_n [m/s]: the known wind; q_wind [m^2/s]: its noise on the
-    position; l1_cfg (4,): the L1 law's parameters.  last_fix: (T,) int64
-    scratch.  When `record`, rows go to rec_f (N, 10) and rec_i (N, 2), N >=
-    rows simulated; otherwise they are not touched.
+    `law_id` is a constant of the compiled code (a closure variable): the
+    step loop of each law holds only that law's steering, so the carrot
+    law's loop pays nothing for the L1 law (about 15% a step with a few
+    towers when both were in one loop, benchmarks/bench_rollout.py).
+    Only ints and module-level functions are captured, so numba's cache
+    keeps each law's compiled kernel.  Returns the kernel.
     """
-    for j in range(towers.shape[0]):
-        last_fix[j] = -fix_interval
-    e = start_e
-    n = start_n
-    psi = start_psi
-    p00 = sigma0 * sigma0
-    p01 = 0.0
-    p02 = 0.0
-    p11 = sigma0 * sigma0
-    p12 = 0.0
-    p22 = heading_sigma0 * heading_sigma0
-    goal_r2 = goal_r * goal_r
-    seg = 0
-    xtrack_i = 0.0
-    last_nu = 0.0
-    q_wind_dt = q_wind * dt
-    max_sigma = 0.0
-    t = 0
-    while True:
-        # fixes available at this step's position
-        n_fix = 0
-        fx = (e - grid_e0) * grid_inv_cell  # grid coordinates; outside the grid no tower is in range
-        fy = (n - grid_n0) * grid_inv_cell
-        if 0.0 <= fx < grid_nx and 0.0 <= fy < grid_ny:
-            cell = int(fy) * grid_nx + int(fx)
-            for q in range(cell_start[cell], cell_start[cell + 1]):
-                p00, p01, p02, p11, p12, p22, applied = tower_fix_sym(
-                    p00, p01, p02, p11, p12, p22, e, n, t, cell_towers[q], towers, last_fix, fix_interval
-                )
-                n_fix += applied
-        sigma = position_sigma_sym(p00, p01, p11)
-        if sigma > max_sigma:
-            max_sigma = sigma
-        u, seg, xtrack_i, last_nu = path_turn_rate(law, e, n, psi, wind_e, wind_n, path_e, path_n, seg_len, accept_m,
-                                                   seg, climb_pt, carrot_m, gain, u_max, v, dt, l1_cfg, xtrack_i,
-                                                   last_nu)
-        if record:
-            rec_f[t, 0] = e
-            rec_f[t, 1] = n
-            rec_f[t, 2] = psi
-            rec_f[t, 3] = sigma
-            rec_f[t, 4] = p00
-            rec_f[t, 5] = p01
-            rec_f[t, 6] = p02
-            rec_f[t, 7] = p11
-            rec_f[t, 8] = p12
-            rec_f[t, 9] = p22
-            rec_i[t, 0] = n_fix
-            rec_i[t, 1] = seg
-        if (e - goal_e) * (e - goal_e) + (n - goal_n) * (n - goal_n) <= goal_r2:
-            return t, _sigma_or_inf(max_sigma, p00, p01, p02, p11, p12, p22), t
-        if t >= max_steps:
-            return -1, _sigma_or_inf(max_sigma, p00, p01, p02, p11, p12, p22), t
-        # t -> t+1: predict with F, Q at the state at t, then move
-        c = math.cos(psi)
-        s = math.sin(psi)
-        p00, p01, p02, p11, p12, p22 = predict_sym_cs(p00, p01, p02, p11, p12, p22, c, s, v, dt, qv, qw)
-        p00 += q_wind_dt
-        p11 += q_wind_dt
-        e += v * dt * c + wind_e * dt
-        n += v * dt * s + wind_n * dt
-        psi = wrap_pi_scalar(psi + u * dt)
-        t += 1
 
-
-@njit(parallel=True, **_JIT)
-def _rollout_batch_kernel(
-    path_e, path_n, seg_len, accept_m,
-    start_e, start_n, start_psi, goal_e, goal_n, goal_r,
-    v, u_max, dt, gain, carrot_m, qv, qw, sigma0, heading_sigma0,
-    towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
-    fix_interval, max_steps, law, climb_pt, wind_e, wind_n, q_wind, l1_cfg, out_arrival_step, out_max_sigma,
-    out_steps,
-):
-    n_particles = path_e.shape[0]
-    rec_f = np.empty((0, _REC_FLOAT_COLS))
-    rec_i = np.empty((0, _REC_INT_COLS), dtype=np.int64)
-    for p in prange(n_particles):
-        last_fix = np.empty(towers.shape[0], dtype=np.int64)
-        arrival, max_sigma, steps = _simulate_path(
-            path_e[p], path_n[p], seg_len[p], accept_m,
-            start_e, start_n, start_psi, goal_e, goal_n, goal_r,
-            v, u_max, dt, gain, carrot_m, qv, qw, sigma0, heading_sigma0,
-            towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
-            fix_interval, max_steps, law, climb_pt, wind_e, wind_n, q_wind, l1_cfg, last_fix, False, rec_f, rec_i,
-        )
-        out_arrival_step[p] = arrival
-        out_max_sigma[p] = max_sigma
-        out_steps[p] = steps
-
-
-@njit(**_JIT)
-def _trajectory_kernel(
-    path_e, path_n, seg_len, accept_m,
-    start_e, start_n, start_psi, goal_e, goal_n, goal_r,
-    v, u_max, dt, gain, carrot_m, qv, qw, sigma0, heading_sigma0,
-    towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
-    fix_interval, max_steps, law, climb_pt, wind_e, wind_n, q_wind, l1_cfg, rec_f, rec_i,
-):
-    last_fix = np.empty(towers.shape[0], dtype=np.int64)
-    return _simulate_path(
+    @njit(parallel=True, **_JIT)
+    def _kernel(
         path_e, path_n, seg_len, accept_m,
         start_e, start_n, start_psi, goal_e, goal_n, goal_r,
         v, u_max, dt, gain, carrot_m, qv, qw, sigma0, heading_sigma0,
         towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
-        fix_interval, max_steps, law, climb_pt, wind_e, wind_n, q_wind, l1_cfg, last_fix, True, rec_f, rec_i,
-    )
+        fix_interval, max_steps, climb_pt, wind_e, wind_n, q_wind, l1_cfg, record, rec_f, rec_i,
+        out_arrival_step, out_max_sigma, out_steps,
+    ):
+        """P rollouts (docs/model.md "One simulation step"), one per row of path_e, path_n, seg_len.
+
+        out_arrival_step (P,): arrival step or -1; out_max_sigma (P,); out_steps (P,): steps simulated.
+        climb_pt: index of the climb-out point or -1; wind_e, wind_n [m/s]: the known wind;
+        q_wind [m^2/s]: its noise on the position; l1_cfg (4,): the L1 law's parameters.  When
+        `record` (P = 1), rows go to rec_f (N, 10) and rec_i (N, 2), N >= rows simulated;
+        otherwise they are not touched.
+        """
+        for p in prange(path_e.shape[0]):
+            pe = path_e[p]
+            pn = path_n[p]
+            sl = seg_len[p]
+            last_fix = np.empty(towers.shape[0], dtype=np.int64)
+            for j in range(towers.shape[0]):
+                last_fix[j] = -fix_interval
+            e = start_e
+            n = start_n
+            psi = start_psi
+            p00 = sigma0 * sigma0
+            p01 = 0.0
+            p02 = 0.0
+            p11 = sigma0 * sigma0
+            p12 = 0.0
+            p22 = heading_sigma0 * heading_sigma0
+            goal_r2 = goal_r * goal_r
+            seg = 0
+            xtrack_i = 0.0
+            last_nu = 0.0
+            q_wind_dt = q_wind * dt
+            max_sigma = 0.0
+            t = 0
+            while True:
+                # fixes available at this step's position
+                n_fix = 0
+                fx = (e - grid_e0) * grid_inv_cell  # grid coordinates; outside the grid no tower is in range
+                fy = (n - grid_n0) * grid_inv_cell
+                if 0.0 <= fx < grid_nx and 0.0 <= fy < grid_ny:
+                    cell = int(fy) * grid_nx + int(fx)
+                    for q in range(cell_start[cell], cell_start[cell + 1]):
+                        p00, p01, p02, p11, p12, p22, applied = tower_fix_sym(
+                            p00, p01, p02, p11, p12, p22, e, n, t, cell_towers[q], towers, last_fix, fix_interval
+                        )
+                        n_fix += applied
+                sigma = position_sigma_sym(p00, p01, p11)
+                if sigma > max_sigma:
+                    max_sigma = sigma
+                u, seg, xtrack_i, last_nu = path_turn_rate(law_id, e, n, psi, wind_e, wind_n, pe, pn, sl, accept_m,
+                                                           seg, climb_pt, carrot_m, gain, u_max, v, dt, l1_cfg, xtrack_i,
+                                                           last_nu)
+                if record:
+                    rec_f[t, 0] = e
+                    rec_f[t, 1] = n
+                    rec_f[t, 2] = psi
+                    rec_f[t, 3] = sigma
+                    rec_f[t, 4] = p00
+                    rec_f[t, 5] = p01
+                    rec_f[t, 6] = p02
+                    rec_f[t, 7] = p11
+                    rec_f[t, 8] = p12
+                    rec_f[t, 9] = p22
+                    rec_i[t, 0] = n_fix
+                    rec_i[t, 1] = seg
+                if (e - goal_e) * (e - goal_e) + (n - goal_n) * (n - goal_n) <= goal_r2:
+                    out_arrival_step[p] = t
+                    out_max_sigma[p] = _sigma_or_inf(max_sigma, p00, p01, p02, p11, p12, p22)
+                    out_steps[p] = t
+                    break
+                if t >= max_steps:
+                    out_arrival_step[p] = -1
+                    out_max_sigma[p] = _sigma_or_inf(max_sigma, p00, p01, p02, p11, p12, p22)
+                    out_steps[p] = t
+                    break
+                # t -> t+1: predict with F, Q at the state at t, then move
+                c = math.cos(psi)
+                s = math.sin(psi)
+                p00, p01, p02, p11, p12, p22 = predict_sym_cs(p00, p01, p02, p11, p12, p22, c, s, v, dt, qv, qw)
+                p00 += q_wind_dt
+                p11 += q_wind_dt
+                e += v * dt * c + wind_e * dt
+                n += v * dt * s + wind_n * dt
+                psi = wrap_pi_scalar(psi + u * dt)
+                t += 1
+
+    return _kernel
+
+
+_KERNELS = {law_id: _make_kernels(law_id) for law_id in GUIDANCE_LAWS.values()}
+_NO_REC_F = np.empty((0, _REC_FLOAT_COLS))
+_NO_REC_I = np.empty((0, _REC_INT_COLS), dtype=np.int64)
 
 
 # ------------------------------------------------------------- public API
@@ -243,7 +230,7 @@ def _model_args(params: ModelParams, climb_pt: int) -> tuple:
         params.towers, grid.e0_m, grid.n0_m, 1.0 / grid.cell_m, np.int64(grid.nx), np.int64(grid.ny),
         grid.cell_start, grid.cell_towers,
         np.int64(params.fix_interval_steps), np.int64(params.max_steps),
-        np.int64(params.guidance_law), np.int64(climb_pt), params.wind_e_mps, params.wind_n_mps,
+        np.int64(climb_pt), params.wind_e_mps, params.wind_n_mps,
         params.wind_psd_m2_per_s, l1_config(params),
     )
 
@@ -282,8 +269,8 @@ def rollout_batch(params: ModelParams, waypoints_en: np.ndarray) -> BatchResult:
     max_sigma = np.empty(n_particles, dtype=np.float64)
     steps = np.empty(n_particles, dtype=np.int64)
     if n_particles:
-        _rollout_batch_kernel(path_e, path_n, seg_len, accept, *_model_args(params, climb_pt),
-                              arrival_step, max_sigma, steps)
+        _KERNELS[params.guidance_law](path_e, path_n, seg_len, accept, *_model_args(params, climb_pt), False,
+                                      _NO_REC_F, _NO_REC_I, arrival_step, max_sigma, steps)
     arrived = arrival_step >= 0
     arrival_time = np.where(arrived, arrival_step * params.dt_s, np.inf)
     feasible = arrived & (max_sigma <= params.sigma_bound_m)
@@ -304,14 +291,17 @@ def rollout_trajectory(params: ModelParams, waypoints_en: np.ndarray) -> Traject
     margs = _model_args(params, climb_pt)
     # a first, non-recording pass finds the length, so memory is rows used, not max_steps
     steps = np.empty(1, dtype=np.int64)
-    _rollout_batch_kernel(
-        path_e[None], path_n[None], seg_len[None], accept, *margs,
-        np.empty(1, dtype=np.int64), np.empty(1), steps,
-    )
+    kernel = _KERNELS[params.guidance_law]
+    kernel(path_e[None], path_n[None], seg_len[None], accept, *margs, False, _NO_REC_F, _NO_REC_I,
+           np.empty(1, dtype=np.int64), np.empty(1), steps)
     rows = int(steps[0]) + 1
     rec_f = np.empty((rows, _REC_FLOAT_COLS))
     rec_i = np.empty((rows, _REC_INT_COLS), dtype=np.int64)
-    arrival, max_sigma, last = _trajectory_kernel(path_e, path_n, seg_len, accept, *margs, rec_f, rec_i)
+    arrival_a = np.empty(1, dtype=np.int64)
+    max_sigma_a = np.empty(1)
+    last_a = np.empty(1, dtype=np.int64)
+    kernel(path_e[None], path_n[None], seg_len[None], accept, *margs, True, rec_f, rec_i, arrival_a, max_sigma_a, last_a)
+    arrival, max_sigma, last = int(arrival_a[0]), float(max_sigma_a[0]), int(last_a[0])
     assert last + 1 == rows  # same kernel, same inputs
     if not math.isfinite(max_sigma):
         raise NonFiniteCovarianceError(_non_finite_message(params, rec_f))
