@@ -23,6 +23,7 @@ import yaml
 from .errors import ScenarioError
 from .geo import LocalFrame
 from .textfile import quote_untrusted, read_text_limited
+from .wind import ground_speed_mps
 
 MAX_FILE_BYTES = 2_000_000
 MAX_TOWERS = 10_000
@@ -327,8 +328,6 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
     m.finish()
     top.finish()
 
-    from .model.wind import ground_speed_mps
-
     ground_mps = float(ground_speed_mps(vehicle.speed_mps, wind.east_mps, wind.north_mps, goal_e - start_e,
                                         goal_n - start_n))
     _check_steps(source, navigation, planner, math.hypot(goal_e - start_e, goal_n - start_n), goal_radius, ground_mps)
@@ -374,8 +373,6 @@ def _wind(top: _Section, vehicle: Vehicle, source: str) -> Wind:
 
 def _ground_speed_to_goal(scenario: Scenario) -> float:
     """Ground speed [m/s] along S -> G in the scenario's wind (the airspeed in calm air)."""
-    from .model.wind import ground_speed_mps
-
     de = scenario.goal_east_m - scenario.start_east_m
     dn = scenario.goal_north_m - scenario.start_north_m
     return float(ground_speed_mps(scenario.vehicle.speed_mps, scenario.wind.east_mps, scenario.wind.north_mps, de, dn))

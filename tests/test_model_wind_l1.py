@@ -15,9 +15,9 @@ from mavplan.mission import climb_out_point_en, mission_items
 from mavplan.model import ModelParams, rollout_batch, rollout_trajectory
 from mavplan.model.guidance import LAW_CARROT, LAW_L1, l1_config, path_arrays, path_turn_rate
 from mavplan.model.reference import reference_rollout
-from mavplan.model.wind import ground_speed_mps, min_steps_to_ball, straight_leg_time_s
 from mavplan.planners.bounds import certified_min_bound_m, lower_bound
 from mavplan.scenario import scenario_from_dict
+from mavplan.wind import ground_speed_mps, min_steps_to_ball, straight_leg_time_s
 
 from fixed_plan import PLAN_WAYPOINTS, fixed_plan_scenario  # tests/fixed_plan.py
 

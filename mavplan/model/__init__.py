@@ -40,11 +40,10 @@ Kernel layout
                    steering law picked by its id (LAW_CARROT, LAW_L1); the
                    simulated vehicle (`mavplan.sim`) calls it on its estimate.
                    `planner_path` (S, [T], W1..WK, G arrays for the rollout).
-``l1_guidance.py`` ArduPlane's L1 law (`l1_law`, inlined by guidance.py) and
-                   its waypoint switching, as kernels.
-``wind.py``        ground speed in a known wind, least straight-leg times.
                    `circle_turn_rate` (loiter), `path_arrays` (S, W1..WK, G
                    polyline), `accept_radii` (acceptance radius per point).
+``l1_guidance.py`` ArduPlane's L1 law (`l1_law`, inlined by guidance.py) and
+                   its waypoint switching, as kernels.
 ``estimation.py``  scalar kernels on the 6 unique entries of the symmetric
                    covariance (`predict_sym`, `fix_update_sym` = joint 2-D
                    Joseph update, `position_sigma_sym`) and (3, 3) matrix
