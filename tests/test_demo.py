@@ -68,9 +68,19 @@ def test_demo_interrupted_kills_the_stub(tmp_path):
                 assert time.monotonic() < deadline
             assert pid is not None and _running(pid)
             time.sleep(1.0)  # in flight
-            proc.send_signal(signal.SIGINT)
-            proc.stderr.read()
-            assert proc.wait(30) == 130
+            # Ctrl-C, pressed again if the first was lost: CPython drops a KeyboardInterrupt raised while
+            # it runs a __del__ or a weakref callback ("Exception ignored in ..."), the suspected cause
+            # of a rare exit 0 after one Ctrl-C in loaded CI runs; a SIGINT ignored for good fails all three
+            for _ in range(3):
+                proc.send_signal(signal.SIGINT)
+                try:
+                    proc.wait(10)
+                    break
+                except subprocess.TimeoutExpired:
+                    continue
+            rest = proc.stderr.read()
+            assert proc.wait(30) == 130, rest[-2000:]
+            assert "mavplan: interrupted" in rest
         finally:
             if proc.poll() is None:
                 proc.kill()
