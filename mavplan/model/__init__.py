@@ -51,11 +51,12 @@ Kernel layout
 ``towergrid.py``   uniform grid over the towers' coverage discs (CSR lists in
                    tower order): a step tests only the towers of its cell, with
                    the exact range check, so results equal a full scan.
-``rollout.py``     `_simulate_path`: one vehicle, state and covariance in
-                   scalars, no allocation in the step loop; `rollout_batch`
-                   runs it over ``prange(P)`` (numba threads), and
-                   `rollout_trajectory` runs the same kernel once, recording
-                   every row into preallocated arrays.
+``rollout.py``     one kernel per guidance law (`_make_kernels`): a vehicle
+                   per path over ``prange(P)`` (numba threads), state and
+                   covariance in scalars, no allocation in the step loop;
+                   `rollout_batch` runs it without recording,
+                   `rollout_trajectory` on one path, recording every row
+                   into preallocated arrays.
 ``covariance.py``  `covariance_along_states`: the estimator alone along states
                    a planner computed itself (chainable edge by edge).
 ``reference.py``   `reference_rollout`: the same model in plain Python, from
