@@ -57,7 +57,8 @@ def test_demo_interrupted_kills_the_stub(tmp_path):
     pid = None
     with subprocess.Popen([sys.executable, "-m", "mavplan", "demo", "--out", str(tmp_path), "--speedup", "20",
                            "--runs", "10", "-v"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                          text=True) as proc:
+                          text=True,  # Ctrl-C as a terminal delivers it: a background runner ignores SIGINT
+                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL)) as proc:
         try:
             deadline = time.monotonic() + 90
             for line in proc.stderr:
@@ -68,16 +69,7 @@ def test_demo_interrupted_kills_the_stub(tmp_path):
                 assert time.monotonic() < deadline
             assert pid is not None and _running(pid)
             time.sleep(1.0)  # in flight
-            # Ctrl-C, pressed again if the first was lost: CPython drops a KeyboardInterrupt raised while
-            # it runs a __del__ or a weakref callback ("Exception ignored in ..."), the suspected cause
-            # of a rare exit 0 after one Ctrl-C in loaded CI runs; a SIGINT ignored for good fails all three
-            for _ in range(3):
-                proc.send_signal(signal.SIGINT)
-                try:
-                    proc.wait(10)
-                    break
-                except subprocess.TimeoutExpired:
-                    continue
+            proc.send_signal(signal.SIGINT)
             rest = proc.stderr.read()
             assert proc.wait(30) == 130, rest[-2000:]
             assert "mavplan: interrupted" in rest
