@@ -9,7 +9,7 @@ Cases (seeded):
   about 8.6 km^2 per site at N = 10 000, as a dense cell network), gaps of a few km
   between towns; a 0.05 deg/sqrt(s) gyro and a 60 m bound (dead reckoning ~6.6 km at
   most), so the route must hop from town to town;
-* ``corridor-N`` (N = 500, 2000): N sites in a 45 km x 12 km corridor (a cell database
+* ``corridor-N`` (N = 500, 2000, 10000): N sites in a 45 km x 12 km corridor (a cell database
   along a road: heavily overlapping coverage), ranges 1-5 km, a 30 m bound.
 
 Each case runs in its own process (so that its peak memory is its own) and plans
@@ -35,7 +35,7 @@ if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
 REGION_BOUND_M = 60.0
-CASES = ("region-500", "region-2000", "region-10000", "corridor-500", "corridor-2000")
+CASES = ("region-500", "region-2000", "region-10000", "corridor-500", "corridor-2000", "corridor-10000")
 
 
 def region(n_towers: int, seed: int = 1) -> dict:

@@ -395,6 +395,11 @@ def _lower_bound(params: ModelParams, bound: float, max_samples: int, max_edges:
         keep = ln >= 0
         adm_lists.append(np.concatenate([[local[d]], ln[keep]]))
         over_lists.append(np.concatenate([[local[d]], ln[keep & (g[ok] <= 0.0)]]))
+    # adm+(a) contains adm(a): when even those sets would make too many edges at the coarsest sampling,
+    # the disc-distance bound decides below anyway; deciding it here skips building the unions, which
+    # costs sum |adm(c)| over the discs c overlapping each a (cubic in the overlap on dense maps)
+    if sum(x.shape[0] for x in adm_lists) * LOWEST_PER_DISC * LOWEST_PER_DISC > max_edges:
+        return result(max(l_disc, straight), 0, "straight" if straight >= l_disc else "discs")
     plus = []
     total = 0
     for a in range(n_d):
