@@ -321,3 +321,38 @@ def test_a_latitude_beyond_90_is_refused_before_anything_is_sent(tmp_path, capsy
     assert capsys.readouterr().err == (f"mavplan: error: {bad}:{row + 1}: latitude 95.0000000 is beyond +-90 deg "
                                        "(frame 3 is global: x is latitude)\n")
     assert not (tmp_path / "o.plan").exists()
+
+
+LOST_INTERRUPT = r'''
+import ctypes, signal, sys, time
+from mavplan import cli
+
+def body():
+    try:
+        previous = cli._catch_lost_interrupts() if sys.argv[1] == "hook" else None
+
+        @ctypes.CFUNCTYPE(None)
+        def callback():  # as llvmlite's object-cache callback, when Ctrl-C lands in it
+            raise KeyboardInterrupt
+
+        callback()  # CPython cannot raise out of it: "unraisable"
+        time.sleep(2.0)
+        print("ran on")
+    except KeyboardInterrupt:
+        print("interrupted")
+
+signal.signal(signal.SIGINT, signal.default_int_handler)
+body()
+'''
+
+
+@pytest.mark.parametrize("hook", ["hook", "none"])
+def test_ctrl_c_dropped_by_a_callback_is_sent_again(hook):
+    """A KeyboardInterrupt raised in a ctypes callback (where numba's LLVM cache calls Python) is
+    printed with a traceback and lost by CPython; the CLI's hook sends it again, quietly."""
+    r = subprocess.run([sys.executable, "-c", LOST_INTERRUPT, hook], capture_output=True, text=True, timeout=60,
+                       cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    if hook == "hook":
+        assert r.stdout == "interrupted\n" and "Traceback" not in r.stderr, r.stderr
+    else:  # what happens without it: the reason for the hook
+        assert r.stdout == "ran on\n" and "KeyboardInterrupt" in r.stderr

@@ -14,6 +14,7 @@ import os
 import signal
 import sys
 import threading
+import time
 import warnings
 
 from ..errors import MavplanError, MissionFileWarning, TerminatedError
@@ -75,6 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     """
     args = None
     previous_sigterm = _on_sigterm_raise()
+    previous_unraisable = _catch_lost_interrupts()
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("always", MissionFileWarning)
@@ -103,9 +105,53 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if previous_sigterm is not None:
             signal.signal(signal.SIGTERM, previous_sigterm)
+        if previous_unraisable is not None:
+            sys.unraisablehook = previous_unraisable
 
 
 EXIT_BROKEN_PIPE = 141
+LOST_INTERRUPT_RESENDS = 20  # Ctrl-Cs dropped by callbacks in a row before one is given up
+LOST_INTERRUPT_DELAY_S = 0.05
+
+
+def _catch_lost_interrupts():
+    """Ctrl-C that lands in a callback is sent again instead of being lost with a traceback.
+
+    CPython cannot raise out of some callbacks (a ctypes callback, such as
+    the one llvmlite calls while numba loads or writes its cache; a
+    ``__del__``): a KeyboardInterrupt raised there is "unraisable", printed
+    as ``Exception ignored ... Traceback ... KeyboardInterrupt`` and
+    dropped, and the command runs on.  This hook prints nothing for it and
+    sends SIGINT again a moment later, from a thread, so that it lands in
+    the main flow and exits 130 like any Ctrl-C.  Other unraisable
+    exceptions go to the previous hook.  Only where Ctrl-C raises at all
+    (the main thread, SIGINT not ignored).  Returns the previous hook to put
+    back, or None where nothing was installed.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        return None
+    previous = sys.unraisablehook
+    if getattr(previous, "mavplan_lost_interrupts", False):
+        return None
+    resends = [0]
+
+    def resend() -> None:
+        time.sleep(LOST_INTERRUPT_DELAY_S)  # after the callback returns
+        os.kill(os.getpid(), signal.SIGINT)
+
+    def hook(unraisable) -> None:
+        if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+            if resends[0] < LOST_INTERRUPT_RESENDS:
+                resends[0] += 1
+                threading.Thread(target=resend, name="mavplan-ctrl-c", daemon=True).start()
+            return
+        previous(unraisable)
+
+    hook.mavplan_lost_interrupts = True  # type: ignore[attr-defined]
+    sys.unraisablehook = hook
+    return previous
 
 
 def _raise_terminated(signum, frame) -> None:
