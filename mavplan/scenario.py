@@ -328,16 +328,9 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
     m.finish()
     top.finish()
 
-    ground_mps = float(ground_speed_mps(vehicle.speed_mps, wind.east_mps, wind.north_mps, goal_e - start_e,
-                                        goal_n - start_n))
-    _check_steps(source, navigation, planner, math.hypot(goal_e - start_e, goal_n - start_n), goal_radius, ground_mps)
-
     if start_heading is None:
         start_heading = math.degrees(math.atan2(goal_e - start_e, goal_n - start_n)) % 360.0
-    if math.hypot(goal_e - start_e, goal_n - start_n) <= goal_radius:
-        raise ScenarioError(f"{source}: goal must lie outside goal.radius_m of start (start is inside the goal ball)")
-
-    return Scenario(
+    scenario = Scenario(
         name=name,
         origin=origin,
         start_east_m=start_e,
@@ -355,6 +348,10 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
         source=source,
         wind=wind,
     )
+    _check_steps(scenario)
+    if scenario.straight_line_m <= goal_radius:
+        raise ScenarioError(f"{source}: goal must lie outside goal.radius_m of start (start is inside the goal ball)")
+    return scenario
 
 
 def _wind(top: _Section, vehicle: Vehicle, source: str) -> Wind:
@@ -378,21 +375,21 @@ def _ground_speed_to_goal(scenario: Scenario) -> float:
     return float(ground_speed_mps(scenario.vehicle.speed_mps, scenario.wind.east_mps, scenario.wind.north_mps, de, dn))
 
 
-def _check_steps(source: str, nav: Navigation, planner: Planner, line_m: float, goal_radius_m: float,
-                 ground_mps: float) -> None:
-    """The flight the model simulates, max_time_s / dt_s steps, within MAX_STEPS (names the keys)."""
-    if planner.max_time_s is not None:
-        max_time_s = planner.max_time_s
-        why = f"planner.max_time_s {max_time_s:g} s"
+def _check_steps(scenario: Scenario) -> None:
+    """The flight the model simulates, ``max_time_s / dt_s`` steps, within MAX_STEPS (names the keys)."""
+    nav = scenario.navigation
+    steps = scenario.max_time_s / nav.dt_s
+    if steps <= MAX_STEPS:
+        return
+    if scenario.planner.max_time_s is not None:
+        why = f"planner.max_time_s {scenario.planner.max_time_s:g} s"
     else:
-        max_time_s = 4.0 * max(max(0.0, line_m - goal_radius_m) / ground_mps, nav.dt_s)
-        why = f"4 x the straight line {line_m:.0f} m at {ground_mps:g} m/s over the ground (vehicle.speed_mps, wind)"
-    steps = max_time_s / nav.dt_s
-    if not steps <= MAX_STEPS:
-        raise ScenarioError(
-            f"{source}: the model would simulate {steps:.3g} steps ({why} / navigation.dt_s {nav.dt_s:g}), "
-            f"more than the {MAX_STEPS} allowed; raise navigation.dt_s or vehicle.speed_mps, or lower planner.max_time_s"
-        )
+        why = (f"4 x the straight line {scenario.straight_line_m:.0f} m at {_ground_speed_to_goal(scenario):g} m/s "
+               "over the ground (vehicle.speed_mps, wind)")
+    raise ScenarioError(
+        f"{scenario.source}: the model would simulate {steps:.3g} steps ({why} / navigation.dt_s {nav.dt_s:g}), "
+        f"more than the {MAX_STEPS} allowed; raise navigation.dt_s or vehicle.speed_mps, or lower planner.max_time_s"
+    )
 
 
 def _towers(top: _Section, origin: LocalFrame, source: str) -> tuple[Tower, ...]:
