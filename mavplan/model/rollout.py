@@ -185,13 +185,9 @@ def _make_kernels(law_id: int):
                     rec_f[t, 9] = p22
                     rec_i[t, 0] = n_fix
                     rec_i[t, 1] = seg
-                if (e - goal_e) * (e - goal_e) + (n - goal_n) * (n - goal_n) <= goal_r2:
-                    out_arrival_step[p] = t
-                    out_max_sigma[p] = _sigma_or_inf(max_sigma, p00, p01, p02, p11, p12, p22)
-                    out_steps[p] = t
-                    break
-                if t >= max_steps:
-                    out_arrival_step[p] = -1
+                arrived = (e - goal_e) * (e - goal_e) + (n - goal_n) * (n - goal_n) <= goal_r2
+                if arrived or t >= max_steps:
+                    out_arrival_step[p] = t if arrived else -1
                     out_max_sigma[p] = _sigma_or_inf(max_sigma, p00, p01, p02, p11, p12, p22)
                     out_steps[p] = t
                     break
