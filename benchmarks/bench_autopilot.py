@@ -39,8 +39,6 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-import yaml
-
 HERE = Path(__file__).resolve()
 REPO = HERE.parents[1]
 sys.path.insert(0, str(REPO / "tests"))
@@ -59,21 +57,17 @@ def sitl_eas2tas(scenario) -> float:
 
 
 def scenario_copy(src: Path, out_dir: Path, case: str, bound_m: float | None) -> Path:
+    """tests/test_arduplane.py's copy of `src`, with ArduPlane SITL's EAS2TAS and the case's wind."""
     import dataclasses
+
+    import test_arduplane as T
 
     from mavplan.scenario import load_scenario
 
-    data = yaml.safe_load(src.read_text())
     sc = load_scenario(src)
-    sc = dataclasses.replace(sc, vehicle=dataclasses.replace(sc.vehicle, eas2tas=None))
-    data["vehicle"]["eas2tas"] = sitl_eas2tas(sc)
-    if case == "wind":
-        data["wind"] = dict(WIND)
-    if bound_m is not None:
-        data["navigation"]["max_position_sigma_m"] = bound_m
-    out = out_dir / f"{src.stem}_{case}.yaml"
-    out.write_text(yaml.safe_dump(data, sort_keys=False))
-    return out
+    standard = sitl_eas2tas(dataclasses.replace(sc, vehicle=dataclasses.replace(sc.vehicle, eas2tas=None)))
+    return T._scenario_copy(out_dir, f"{src.stem}_{case}", WIND if case == "wind" else None, bound_m, src=src,
+                            eas2tas=standard)
 
 
 def plan(scenario_path: Path) -> tuple[int, Path, dict]:

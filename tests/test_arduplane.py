@@ -103,12 +103,15 @@ MAX_P95_PATH_M = 40.0
 FLIGHT_WALL_S = 600.0
 
 
-def _scenario_copy(tmp_path, name: str, wind: dict | None, bound_m: float | None) -> Path:
+def _scenario_copy(tmp_path, name: str, wind: dict | None, bound_m: float | None, *,
+                   src: Path = arduplane.REPO / "missions" / "two_towns.yaml",
+                   eas2tas: float = SITL_EAS2TAS) -> Path:
+    """`src` (default two_towns) written to tmp_path/NAME.yaml with vehicle.eas2tas, the wind and the bound
+    (None: the scenario's own); benchmarks/bench_autopilot.py uses it for every bundled scenario."""
     import yaml
 
-    src = arduplane.REPO / "missions" / "two_towns.yaml"
     data = yaml.safe_load(src.read_text())
-    data["vehicle"]["eas2tas"] = SITL_EAS2TAS
+    data["vehicle"]["eas2tas"] = eas2tas
     if wind is not None:
         data["wind"] = dict(wind)
     if bound_m is not None:
