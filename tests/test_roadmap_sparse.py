@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from mavplan.model import ModelParams
-from mavplan.planners.roadmap import G_NODE, S_NODE, Roadmap, build_roadmap, coverage_gaps, leg_steps, near_discs
+from mavplan.planners.roadmap import G_NODE, S_NODE, Roadmap, build_roadmap, disc_geometry, leg_steps, near_discs
 from mavplan.scenario import scenario_from_dict
 
 MAX_NODES = 200_000
@@ -27,6 +27,13 @@ def random_params(rng, n_towers, spread=30000.0):
             "goal": {"east_m": spread, "north_m": float(rng.uniform(-3000, 3000)), "radius_m": 150},
             "vehicle": {"speed_mps": 20, "min_turn_radius_m": 120}, "towers": towers}
     return ModelParams.from_scenario(scenario_from_dict(data, "r.yaml"))
+
+
+def coverage_gaps(params: ModelParams) -> np.ndarray:
+    """(T+2, T+2) coverage gaps [m] between S (0), G (1, the goal ball) and the tower discs (2..): dense."""
+    centres, radii = disc_geometry(params)
+    d = np.hypot(centres[:, None, 0] - centres[None, :, 0], centres[:, None, 1] - centres[None, :, 1])
+    return d - radii[:, None] - radii[None, :]
 
 
 def dense_roadmap(

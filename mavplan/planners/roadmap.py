@@ -481,18 +481,6 @@ def _tower_tree(towers: np.ndarray):
     return got[1], got[2]
 
 
-def coverage_gaps(params: ModelParams) -> np.ndarray:
-    """(T+2, T+2) coverage gaps [m] between S (0), G (1, the goal ball) and the tower discs (2..).
-
-    Dense: for a few hundred towers at most (`near_discs` is the sparse form).
-    """
-    t = params.towers
-    centres = np.vstack([params.start[:2], params.goal, t[:, :2]])
-    radii = np.concatenate([[0.0, params.goal_radius_m], t[:, 2]])
-    d = np.hypot(centres[:, None, 0] - centres[None, :, 0], centres[:, None, 1] - centres[None, :, 1])
-    return d - radii[:, None] - radii[None, :]
-
-
 def disc_geometry(params: ModelParams) -> tuple[np.ndarray, np.ndarray]:
     """Centres (T+2, 2) and radii (T+2,) of the discs S (0, radius 0), G (1, the goal ball), towers (2..)."""
     t = params.towers
@@ -520,7 +508,8 @@ class NearDiscs:
 
 
 def _gaps_to(centres: np.ndarray, radii: np.ndarray, i: int, js: np.ndarray) -> np.ndarray:
-    """Gaps from disc i to discs js, computed as `coverage_gaps` does (bit for bit)."""
+    """Gaps [m] from disc i to discs js: centre distance minus both radii (the dense reference in
+    tests/test_roadmap_sparse.py computes the same, bit for bit)."""
     d = np.hypot(centres[i, 0] - centres[js, 0], centres[i, 1] - centres[js, 1])
     return d - radii[i] - radii[js]
 
