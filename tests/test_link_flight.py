@@ -221,7 +221,7 @@ def test_policy_rejects_bad_values(field, value):
 def test_arduplane_counts_total_without_home_and_reports_the_do_item():
     """ArduPlane 4.7, mission home, takeoff, speed item, W1, loiter (seq 0..4): MISSION_CURRENT total 4
     (home left out), MISSION_ITEM_REACHED 2 (the DO_ item) and 3 (W1), nothing for the loiter.  Reaching
-    W1 (seq total - 1) is not the end; being at the loiter within the arrival radius is."""
+    W1 (seq total - 1) is not the end; being at the loiter inside the arrival radius, on its circle, is."""
     from mavplan.link.fly import reached_in_order
 
     last = MissionItem(seq=4, frame=3, command=17, param3=120.0, x=130000000, y=777000000, z=120.0)
@@ -234,7 +234,9 @@ def test_arduplane_counts_total_without_home_and_reports_the_do_item():
     f.on_message(MissionCurrent(4, 4, 0), t + 1)
     f.on_message(GlobalPositionInt(1000, last.x + int(0.0015e7), last.y), t + 2)  # ~167 m: outside 150 m
     assert not f.status.reached_last and not f.done
-    f.on_message(GlobalPositionInt(2000, last.x + int(0.0012e7), last.y), t + 3)  # ~133 m
+    f.on_message(GlobalPositionInt(2000, last.x + int(0.0012e7), last.y), t + 3)  # ~133 m: inside, not on it yet
+    assert not f.status.reached_last and not f.done
+    f.on_message(GlobalPositionInt(2400, last.x + int(0.00118e7), last.y), t + 3)  # ~131 m: on the circle
     assert f.status.reached_last and f.ended_by == "reached last item"
     assert reached_in_order([2, 3], 4, expected=(3, 4), arrived_at_last=True)
     assert not reached_in_order([2, 3], 4, expected=(3, 4), arrived_at_last=False)  # the loiter never came
@@ -343,3 +345,50 @@ def test_a_final_loiter_circling_outside_the_arrival_ball_ends_the_flight_on_its
     f.on_message(GlobalPositionInt(120_000, 14_300, 0), t + 3)  # 159 m: on the circle
     f.on_message(MissionCurrent(4, 5, 3), t + 3)
     assert f.status.reached_last and f.ended_by == "reached last item"
+
+
+def _at_loiter(radius_m: float, goal_m: float = 150.0):
+    loiter = MissionItem(seq=4, frame=3, command=17, param3=radius_m, x=0, y=0, z=100.0)
+    policy = FlightPolicy(command_timeout_s=1.0, flight_timeout_s=100.0, telemetry_grace_s=1.0,
+                          arrival_radius_m=goal_m)
+    f = Flight(policy, last_item=loiter)
+    t = to_follow(f)
+    f.on_message(GlobalPositionInt(100_000, 90_000, 0), t)  # 1 km out: under way
+    f.on_message(MissionCurrent(4, 5, 3), t)
+    return f, t
+
+
+def test_the_goal_ball_edge_is_not_arrival_at_a_loiter_inside_it():
+    """Loiter 120 m inside a 150 m goal: crossing the ball's edge is not the end (the truth is then outside
+    half of the time); the circle is, at 1.1 x its radius."""
+    f, t = _at_loiter(120.0)
+    for i, lat_e7 in enumerate((13_400, 12_800, 12_200)):  # 149, 142, 136 m: inside the ball, closing in
+        f.on_message(GlobalPositionInt(110_000 + 200 * i, lat_e7, 0), t + 1 + 0.2 * i)
+        assert not f.status.reached_last, lat_e7
+    f.on_message(GlobalPositionInt(110_800, 11_800, 0), t + 2)  # 131 m: on the circle
+    assert f.status.reached_last and f.status.end_time_s == pytest.approx(110.8)
+
+
+def test_a_loiter_flown_wider_than_asked_ends_once_the_distance_stops_falling():
+    """ArduPlane scales a loiter's radius by EAS2TAS squared: asked 120 m, it may circle at 140 m, never within
+    132 m.  Inside the goal ball, the distance to the centre falling by less than 1 m in 3 s is arrival."""
+    f, t = _at_loiter(120.0)
+    boot_ms, dist = 110_000, [148.0, 144.0, 141.0, 140.2, 140.0, 140.1, 139.9, 140.0, 140.0, 140.1, 140.0]
+    ended_at = None
+    for i, d_m in enumerate(dist):
+        f.on_message(GlobalPositionInt(boot_ms + 500 * i, round(d_m / 111_195 * 1e7), 0),
+                     t + 1 + 0.5 * i)
+        if f.status.reached_last and ended_at is None:
+            ended_at = i
+    # 144 m at 0.5 s .. 140.0 m at 3.5 s: 4 m, closing; 141 m at 1 s .. 140.0 m at 4 s: 1 m, still closing;
+    # 140.2 m at 1.5 s .. 140.1 m at 4.5 s: settled
+    assert ended_at == 9, ended_at
+    assert f.status.end_time_s == pytest.approx(114.5)
+
+
+def test_a_loiter_left_to_the_autopilots_radius_ends_when_settled():
+    f, t = _at_loiter(0.0)
+    for i in range(12):  # on an 80 m circle (WP_LOITER_RAD) from 2 s on
+        d_m = max(80.0, 148.0 - 40.0 * i)
+        f.on_message(GlobalPositionInt(110_000 + 500 * i, round(d_m / 111_195 * 1e7), 0), t + 1 + 0.5 * i)
+    assert f.status.reached_last

@@ -39,10 +39,11 @@ Every command is COMMAND_LONG, sent at most ``command_retries`` times
 The flight is over when the mission is complete (MISSION_CURRENT state
 COMPLETE, or a STATUSTEXT "Mission complete"), when the vehicle reached the
 last item (MISSION_ITEM_REACHED of seq total-1; or, given ``last_item``,
-MISSION_CURRENT at it and the vehicle within its acceptance radius, or the
-arrival radius given (a final loiter circling on or outside that: on its circle):
-ArduPlane loiters for ever at a final NAV_LOITER_UNLIM and never reports
-the mission complete), or when the vehicle disarmed after it was armed.
+MISSION_CURRENT at it and the vehicle within its acceptance radius; given
+an arrival radius (the goal's), a final loiter is reached inside it and on
+the loiter's circle, not at the ball's edge: ArduPlane loiters for ever at
+a final NAV_LOITER_UNLIM and never reports the mission complete), or when
+the vehicle disarmed after it was armed.
 After that the machine waits up to ``telemetry_grace_s`` for the arrival
 values a simulator sends (GOAL_MISS, ARR_ERR, ARR_TIME).
 """
@@ -200,6 +201,11 @@ _NAMED_VALUES = {"EST_SIG": "est_sigma_m", "TRUE_ERR": "true_error_m", "GOAL_MIS
 
 
 LOITER_CIRCLE_SLACK = 1.1  # on a loiter's circle: within this times its radius of its centre
+# or settled on whatever circle the autopilot flies (ArduPlane widens a loiter by EAS2TAS squared): inside
+# the arrival ball, the distance to the centre fell by less than ARRIVAL_SETTLE_M in ARRIVAL_SETTLE_S
+ARRIVAL_SETTLE_S = 3.0
+ARRIVAL_SETTLE_M = 1.0
+MAX_APPROACH_SAMPLES = 4096  # the approach's (time, distance) kept: ARRIVAL_SETTLE_S at 5 Hz is 15
 
 
 def distance_m(lat1_e7: int, lon1_e7: int, lat2_e7: int, lon2_e7: int) -> float:
@@ -273,6 +279,7 @@ class Flight:
         self._launched = False  # AUTO accepted while armed: this flight started
         self._time_seen = False  # a time-stamped message (GLOBAL_POSITION_INT, NAMED_VALUE_FLOAT) arrived
         self._auto_pending = False  # launched before that: the launch time is the first such message's
+        self._approach: list[tuple[float, float]] = []  # (time_boot_s, m to a final loiter's centre) inside the ball
 
     # -- the driver's three calls -----------------------------------------------------------------
     def start(self, now_s: float) -> list[LinkMessage]:
@@ -494,10 +501,17 @@ class Flight:
     def _recording(self) -> bool:
         return math.isfinite(self.status.auto_time_s) and self.phase not in (PHASE_ENDING, PHASE_DONE)
 
-    def _near_last_item(self) -> bool:
-        """The vehicle's position is within the arrival radius of the last item (False: unknown)."""
+    def _last_item_distance_m(self) -> float:
+        """The vehicle's distance from the last item (nan: unknown)."""
         s, item = self.status, self.last_item
         if item is None or item.frame not in GLOBAL_FRAMES or s.lat_e7 is None or s.lon_e7 is None:
+            return math.nan
+        return distance_m(s.lat_e7, s.lon_e7, item.x, item.y)
+
+    def _near_last_item(self) -> bool:
+        """The vehicle's position is within the arrival radius of the last item (False: unknown)."""
+        item = self.last_item
+        if item is None:
             return False
         radius = self.policy.arrival_radius_m
         if radius is None:
@@ -506,7 +520,32 @@ class Flight:
             # a final loiter whose circle lies on or outside the arrival ball never enters it: on its circle
             # (joined from outside, with ArduPlane's L1 overshoot) is as near as the vehicle will come
             radius = max(radius, LOITER_CIRCLE_SLACK * abs(item.param3))
-        return distance_m(s.lat_e7, s.lon_e7, item.x, item.y) <= radius
+        return self._last_item_distance_m() <= radius
+
+    def _on_final_circle(self) -> bool:
+        """Inside the arrival ball of a final loiter, the vehicle is on its circle (True for any other end).
+
+        Given an arrival radius (the scenario's goal), the goal is reached where the autopilot takes it:
+        on the loiter's circle (within `LOITER_CIRCLE_SLACK` x its radius), or, on a wider circle than the
+        item's (ArduPlane scales it by EAS2TAS squared) or a radius left to the autopilot, once the
+        distance to the centre stopped falling (`ARRIVAL_SETTLE_M` in `ARRIVAL_SETTLE_S`).  Not at the
+        ball's edge: there the truth is the radius plus the error along the approach away, which is
+        outside half of the time however small the error.
+        """
+        item = self.last_item
+        if item is None or self.policy.arrival_radius_m is None or item.command not in LOITER_COMMANDS:
+            return True
+        d_m, t_s = self._last_item_distance_m(), self.status.time_boot_s
+        if d_m <= LOITER_CIRCLE_SLACK * abs(item.param3):
+            return True
+        a = self._approach
+        if not a or t_s > a[-1][0]:
+            a.append((t_s, d_m))
+        old = [i for i, (t, _) in enumerate(a) if t <= t_s - ARRIVAL_SETTLE_S]
+        if old:  # keep the newest sample at least ARRIVAL_SETTLE_S old and what came after it
+            del a[:old[-1]]
+        del a[1:-MAX_APPROACH_SAMPLES]
+        return bool(old) and a[0][1] - d_m < ARRIVAL_SETTLE_M
 
     def _at_last_item(self) -> bool:
         """Reached the last item: its MISSION_ITEM_REACHED, or MISSION_CURRENT at it and within its radius.
@@ -522,11 +561,12 @@ class Flight:
         last = item.seq if item is not None else s.total_items - 1
         if last >= 1 and s.reached and s.reached[-1] == last:
             return True
-        if item is None or s.current_seq != item.seq:
-            return False
         # at the last item and near it, in THIS flight: a vehicle still circling the end of the
         # mission it flew before is there too, before it starts again
-        return self._seen_under_way and self._near_last_item()
+        if item is None or s.current_seq != item.seq or not (self._seen_under_way and self._near_last_item()):
+            self._approach.clear()
+            return False
+        return self._on_final_circle()
 
     def _check_end(self, now_s: float) -> None:
         s = self.status
