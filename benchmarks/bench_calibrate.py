@@ -40,15 +40,14 @@ REPO = HERE.parents[1]
 sys.path.insert(0, str(REPO / "tests"))
 sys.path.insert(0, str(REPO))
 
+from test_arduplane_calibrate import HEADING_INJECTED_DEG, HEADING_PARAMS  # noqa: E402
+
 CRUISE_AMSL_M = 1040.0  # the zig-zag's home 920 m + 120 m
-HOME_DECLINATION_RAD = -0.020547  # COMPASS_DEC ArduPlane SITL sets itself at the zig-zag's home (its log)
-HEADING_INJECTED_DEG = 5.0
 CASES = {
     "calm": {"params": {}, "wind": None},
     "wind": {"params": {"SIM_WIND_SPD": 6.0, "SIM_WIND_DIR": 300.0}, "wind": None},
     "airspeed": {"params": {"ARSPD_RATIO": 1.81}, "wind": None},
-    "heading": {"params": {"COMPASS_AUTODEC": 0.0,
-                           "COMPASS_DEC": HOME_DECLINATION_RAD + math.radians(HEADING_INJECTED_DEG)}, "wind": None},
+    "heading": {"params": HEADING_PARAMS, "wind": None},
 }
 TOLERANCE_SE = 3.0
 
@@ -76,14 +75,20 @@ def run_case(case: str, out: Path) -> dict:
     (out / f"{case}_nav.yaml").write_text(navigation_yaml(cal))
     d = cal.as_dict()
     e = expected(case)
+    # b's truth is the heading error the autopilot dead-reckons with: its own yaw against the simulator's on
+    # the legs (EKF3 corrects part of an injected declination error while it has fixes)
+    logged = cal.logged_heading_bias_deg
+    b_truth = logged if math.isfinite(logged) else e["b_deg"]
     rows = [("k (airspeed scale)", e["k"], cal.airspeed_scale.value, cal.airspeed_scale.se),
-            ("b (heading bias, deg)", e["b_deg"], cal.heading_bias_deg.value, cal.heading_bias_deg.se),
+            ("b (heading bias, deg)", b_truth, cal.heading_bias_deg.value, cal.heading_bias_deg.se),
             ("wind east (m/s)", e["wind_en"][0], cal.wind_en_mps[0], cal.wind_se_mps),
             ("wind north (m/s)", e["wind_en"][1], cal.wind_en_mps[1], cal.wind_se_mps)]
     print(f"\n{case}: flight exit {result['exit']}, {wall:.0f} s wall; {len(cal.windows)} windows, "
           f"{len(cal.legs)} legs (headings {', '.join(str(round(g['heading_deg'])) for g in d['legs'])} deg), "
           f"residual {cal.residual_rms_mps:.3f} m/s")
-    print(f"  {'quantity':<24}{'injected':>10}{'recovered':>11}{'SE':>9}{'|err|/SE':>10}  within {TOLERANCE_SE:g} SE")
+    print(f"  b injected {e['b_deg']:+.2f} deg; the autopilot's own heading error on the legs (SIM yaw less "
+          f"XKF1 yaw), b's truth: {logged:+.2f} deg")
+    print(f"  {'quantity':<24}{'truth':>10}{'recovered':>11}{'SE':>9}{'|err|/SE':>10}  within {TOLERANCE_SE:g} SE")
     ok = True
     for name, want, got, se in rows:
         z = abs(got - want) / se if se > 0 else math.inf

@@ -85,6 +85,14 @@ def fly(tmp: Path, name: str, params: dict[str, float], wind: dict | None = None
     return result, log
 
 
+# the heading case: COMPASS_DEC 5 deg more than the simulator's field's declination at the zig-zag's home (the
+# value ArduPlane SITL sets itself there, its log), COMPASS_AUTODEC 0: the autopilot's heading is 5 deg clockwise
+# of the truth, b = -5 deg, until EKF3 corrects part of it from the fixes
+HOME_DECLINATION_RAD = -0.020547
+HEADING_INJECTED_DEG = 5.0
+HEADING_PARAMS = {"COMPASS_AUTODEC": 0.0, "COMPASS_DEC": HOME_DECLINATION_RAD + math.radians(HEADING_INJECTED_DEG)}
+
+
 def expected_scale_error(params: dict[str, float], cruise_alt_amsl_m: float) -> float:
     """ArduPlane SITL's airspeed scale error k (true TAS / the autopilot's TAS - 1) for these parameters.
 
@@ -137,6 +145,10 @@ def test_calibrate_finds_arduplane_sitl_built_in_airspeed_error(calm_flight, tmp
     assert len(fit["legs"]) == 5 and fit["seconds_without_aiding"] > 250.0, fit["legs"]
     block = yaml.safe_load(nav.read_text())["navigation"]
     assert block["airspeed_scale_sigma"] >= abs(k_true)
+    # the heading the autopilot dead-reckons with: the fit (velocities) against its own yaw (the log's XKF1
+    # against SIM), within 3 SE of the fit and no tighter than 0.3 deg
+    b = fit["heading_bias_deg"]
+    assert abs(b["estimate"] - fit["logged_heading_bias_deg"]) <= max(3.0 * b["se"], 0.3), fit
 
 
 WIND_INJECTED = {"SIM_WIND_SPD": 6.0, "SIM_WIND_DIR": 300.0}  # the simulator's steady wind, not in the plan
@@ -170,3 +182,32 @@ def test_calibrate_finds_an_injected_wind(wind_flight, tmp_path):
     assert all(abs(got - w) <= 3.0 * se for got, w in zip(cal.wind_en_mps, want)), (cal.wind_en_mps, want, se)
     k_true = expected_scale_error({}, 1040.0)
     assert abs(cal.airspeed_scale.value - k_true) <= 3.0 * cal.airspeed_scale.se, (cal.airspeed_scale, k_true)
+
+
+def _heading_calibration_flight() -> dict:
+    result, log = fly(arduplane.session_dir("ardu_zigzag_heading"), "zigzag_heading", dict(HEADING_PARAMS))
+    return dict(result, log=str(log))
+
+
+BACKGROUND["heading_flight"] = (_heading_calibration_flight,)
+
+
+@pytest.fixture(scope="module")
+def heading_flight():
+    return arduplane.flown(_heading_calibration_flight)
+
+
+def test_calibrate_finds_the_heading_error_the_autopilot_flies_with(heading_flight):
+    """A compass declination 5 deg wrong.  EKF3 corrects part of it while it has fixes (in the bench's flight
+    it kept 2.7 deg): what the dead reckoning turns by, and what the fit must find, is the heading error
+    the autopilot has on the legs, its own yaw (XKF1) against the simulator's (SIM), independent of the
+    velocities the fit uses.  Tolerance: 3 SE of the fit (SE ~0.8 deg), no tighter than 0.3 deg; and the
+    injected error shows: more than 1 deg left, clockwise (b < 0)."""
+    from mavplan.jobs.calibrate import calibrate, read_flight_log
+
+    assert heading_flight["exit"] in (0, 14) and heading_flight["flight_time_s"], heading_flight
+    cal = calibrate(read_flight_log(heading_flight["log"]))
+    b, logged = cal.heading_bias_deg, cal.logged_heading_bias_deg
+    assert math.isfinite(logged) and logged < -1.0, (b, logged)
+    assert abs(b.value - logged) <= max(3.0 * b.se, 0.3), (b, logged)
+    assert b.value < 0 and cal.heading_bias_deg.sigma >= abs(logged), b

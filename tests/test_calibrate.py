@@ -189,6 +189,9 @@ def test_the_fit_recovers_the_injected_scale_heading_and_wind(tmp_path, k, b_deg
     assert abs(cal.heading_bias_deg.value - b_deg) <= 4 * cal.heading_bias_deg.se + 0.01, cal.heading_bias_deg
     assert np.allclose(cal.wind_en_mps, wind, atol=4 * cal.wind_se_mps + 0.01), cal.wind_en_mps
     assert 0 < cal.airspeed_scale.se < 0.005 and 0 < cal.heading_bias_deg.se < 0.2
+    # the log's own heading error (SIM yaw less XKF1 yaw on the legs), apart from the velocities' fit
+    assert cal.logged_heading_bias_deg == pytest.approx(b_deg, abs=0.02)
+    assert cal.as_dict()["logged_heading_bias_deg"] == pytest.approx(b_deg, abs=0.02)
     assert len(cal.windows) == len(ZIGZAG_DEG) and len(cal.legs) == len(ZIGZAG_DEG)
     # the wind-estimate error carried into each window: what the estimator's wind absorbed on that heading
     for w, h in zip(cal.windows, ZIGZAG_DEG):

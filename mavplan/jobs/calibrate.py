@@ -73,6 +73,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -162,6 +163,9 @@ class Calibration:
     gyro_noise: Estimate  # [deg/sqrt(s)]
     residual_rms_mps: float
     airspeed_mps: float  # mean of the estimator's air speed over the fit's samples
+    # b's check, where the reference has a heading (a simulator's): the reference's yaw less the estimator's,
+    # mean over the legs (each leg's mean, as the fit weighs them) [deg]; NaN without one
+    logged_heading_bias_deg: float = math.nan
 
     def navigation(self) -> dict[str, float]:
         """The scenario's ``navigation:`` keys this fit sets (the model's key names), sigmas rounded up."""
@@ -194,6 +198,7 @@ class Calibration:
                      "speed_mps": _round(math.hypot(we, wn), 3), "from_deg": _round(wind_from_deg(we, wn), 1)},
             "airspeed_scale": self.airspeed_scale.as_dict(),
             "heading_bias_deg": self.heading_bias_deg.as_dict(3),
+            "logged_heading_bias_deg": _round(self.logged_heading_bias_deg, 3),
             "wind_error_mps": self.wind_error.as_dict(3),
             "wind_error_noise_mps_per_sqrt_s": self.wind_error_noise.as_dict(4),
             "speed_noise_m_per_sqrt_s": self.speed_noise.as_dict(4),
@@ -226,6 +231,9 @@ def navigation_yaml(cal: Calibration) -> str:
         "sigma = |b| + 2 SE",
         f"# wind-estimate error {we.value:.3f} m/s rms per axis at the windows: sigma = rms + 2 SE of the wind",
     ]
+    if math.isfinite(cal.logged_heading_bias_deg):
+        lines.insert(-1, f"# the log's own heading error on the legs (reference yaw less the estimator's): "
+                         f"{cal.logged_heading_bias_deg:+.2f} deg")
     for key, e in (("wind_error_noise_mps_per_sqrt_s", cal.wind_error_noise),
                    ("speed_noise_m_per_sqrt_s", cal.speed_noise), ("gyro_noise_deg_per_sqrt_s", cal.gyro_noise)):
         if not e.determined:
@@ -322,7 +330,23 @@ def calibrate(log: FlightLog, min_window_s: float = MIN_WINDOW_S) -> Calibration
         airspeed_scale=Estimate(k, k_se, sigma_rule(k, k_se)),
         heading_bias_deg=Estimate(b_deg, b_se, sigma_rule(b_deg, b_se)),
         wind_error=wind_error, wind_error_noise=walk, speed_noise=speed_noise, gyro_noise=gyro,
-        residual_rms_mps=math.sqrt(float(np.mean(resid ** 2))), airspeed_mps=speed)
+        residual_rms_mps=math.sqrt(float(np.mean(resid ** 2))), airspeed_mps=speed,
+        logged_heading_bias_deg=logged_heading_bias_deg(log, samples.legs))
+
+
+def logged_heading_bias_deg(log: FlightLog, legs: Sequence[Leg]) -> float:
+    """The heading bias the log itself shows: its reference's yaw less the estimator's (true minus believed,
+    clockwise, wrapped to +-180), the mean of each leg's mean; NaN where no leg has a reference yaw.
+
+    Independent of the fit's ``b`` (which comes from the velocities alone): the two agree when the
+    estimator's heading error is what turns its dead reckoning, which is what `calibrate` assumes."""
+    diff = (log.ref_yaw_deg - log.ekf_yaw_deg + 180.0) % 360.0 - 180.0
+    means = []
+    for g in legs:
+        on = (log.time_s >= g.start_s) & (log.time_s <= g.end_s) & np.isfinite(diff)
+        if on.any():
+            means.append(float(np.mean(diff[on])))
+    return float(np.mean(means)) if means else math.nan
 
 
 def airborne_mask(airspeed_mps: np.ndarray) -> np.ndarray:
