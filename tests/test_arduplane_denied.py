@@ -109,23 +109,25 @@ def flight():
 
 
 def test_arduplane_flies_two_towns_without_gps(flight):
-    """The whole mission flown GPS-denied, arrival by the autopilot's own estimate, every figure reported.
+    """The whole mission flown GPS-denied, arrival by the autopilot's own estimate, the truth then inside the
+    goal ball, every figure reported.
 
-    Whether the TRUE position arrives inside the goal ball is the model's promise, and on this firmware it
-    does not hold reliably (BENCHMARKS.md "GPS-denied": misses of 140-153 m against a 150 m ball, the true
-    error over 3 x the plan's sigma most of the flight; issue "A model true to the airframe").  What is
-    asserted of it is that `mavplan fly` says which: exit 0 inside, 14 outside.  The flight time: the
+    Arrival is the autopilot on its final loiter's circle (120 m, inside the 150 m ball), where its estimate
+    takes it, not where the estimate first crosses the ball's edge (there the truth is 150 m plus the error
+    along the approach: outside half of the time; misses of 140-153 m in earlier flights).  Near G the
+    autopilot has town B's fixes: measured true misses 129 and 135 m.  The true error along the flight
+    against the plan's sigma is reported, not asserted: on this firmware it is over 3 sigma for much of the
+    flight (BENCHMARKS.md "GPS-denied"; issue "A model true to the airframe").  The flight time: the
     autopilot steers by its estimate, which wanders up to ~200 m from the truth, so the flown path is not
     the planned one; 10 % (the 2 % of the GPS flights plus a 2 km loop back to a waypoint missed by the
     estimate) is what the product must hold."""
     r = flight["report"]
     assert r is not None, flight
-    inside = r["true_miss_m"] <= r["goal_radius_m"]
-    assert flight["exit"] == (0 if inside else 14), (flight["exit"], r["true_miss_m"])
+    assert r["true_miss_m"] <= r["goal_radius_m"], (r["true_miss_m"], r["goal_radius_m"])
+    assert flight["exit"] == 0, (flight["exit"], r["true_miss_m"])
     o = r["outcome"]
     assert o["completed"] and o["ended_by"] == "reached last item" and o["all_reached_in_order"], o
     assert r["arrived_by_estimate"]
-    assert r["true_miss_m"] <= 3.0 * r["goal_radius_m"], r  # arrived near the goal, not lost
     assert abs(r["flight_time_s"] - r["planned_time_s"]) / r["planned_time_s"] < 0.10, r
     assert r["fixes"]["sent_in_flight"] > 100 and r["fixes"]["no_fix_in_flight"] > 100
     assert r["autopilot"]["rows"] > 1000  # its own variances, from its DataFlash log
