@@ -115,7 +115,7 @@ def test_arduplane_flies_two_towns_without_gps(flight):
     Arrival is the autopilot on its final loiter's circle (120 m, inside the 150 m ball), where its estimate
     takes it, not where the estimate first crosses the ball's edge (there the truth is 150 m plus the error
     along the approach: outside half of the time; misses of 140-153 m in earlier flights).  Near G the
-    autopilot has town B's fixes: measured true misses 129 and 135 m.  The true error along the flight
+    autopilot has town B's fixes: measured true misses 129-135 m.  The true error along the flight
     against the plan's sigma is reported, not asserted: on this firmware it is over 3 sigma for much of the
     flight (BENCHMARKS.md "GPS-denied"; issue "A model true to the airframe").  The flight time: the
     autopilot steers by its estimate, which wanders up to ~200 m from the truth, so the flown path is not
