@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .estimation import fix_in_range, gps_input_accuracy2, heading_terms, initial_sym
 from .params import ModelParams
 
 _JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
@@ -108,11 +109,17 @@ class Workspace:
 @njit(**_JIT)
 def initial_covariance(P, sigma0_m, heading_sigma0_rad, wind_error_sigma_mps, scale_sigma, bias_sigma_rad,
                        i_wind, i_scale, i_bias):
-    """P0 in place: diag(s0^2, s0^2, sh^2, [sigma_b^2, sigma_b^2], [sigma_k^2], [sigma_beta^2])."""
+    """P0 in place: diag(s0^2, s0^2, sh^2, [sigma_b^2, sigma_b^2], [sigma_k^2], [sigma_beta^2]); the first
+    three are the 3-state model's P0 (`mavplan.model.estimation.initial_sym`); a (3, 3) P with the indices
+    -1 is that P0 alone."""
     P[:, :] = 0.0
-    P[X_E, X_E] = sigma0_m * sigma0_m
-    P[X_N, X_N] = sigma0_m * sigma0_m
-    P[X_PSI, X_PSI] = heading_sigma0_rad * heading_sigma0_rad
+    p00, p01, p02, p11, p12, p22 = initial_sym(sigma0_m, heading_sigma0_rad)
+    P[X_E, X_E] = p00
+    P[X_E, X_N] = P[X_N, X_E] = p01
+    P[X_E, X_PSI] = P[X_PSI, X_E] = p02
+    P[X_N, X_N] = p11
+    P[X_N, X_PSI] = P[X_PSI, X_N] = p12
+    P[X_PSI, X_PSI] = p22
     if i_wind >= 0:
         P[i_wind, i_wind] = wind_error_sigma_mps * wind_error_sigma_mps
         P[i_wind + 1, i_wind + 1] = wind_error_sigma_mps * wind_error_sigma_mps
@@ -122,56 +129,70 @@ def initial_covariance(P, sigma0_m, heading_sigma0_rad, wind_error_sigma_mps, sc
         P[i_bias, i_bias] = bias_sigma_rad * bias_sigma_rad
 
 
+@njit(inline="always", **_JIT)
+def _heading_columns(F, a, b, i_scale, i_bias):
+    """F's entries that change with the heading, from ``a = -v dt sin(psi)``, ``b = v dt cos(psi)``
+    (`mavplan.model.estimation.heading_terms`): d(e, n)/d(psi), d(e, n)/dk, d(e, n)/d(beta)."""
+    F[X_E, X_PSI] = a
+    F[X_N, X_PSI] = b
+    if i_scale >= 0:
+        F[X_E, i_scale] = b
+        F[X_N, i_scale] = -a
+    if i_bias >= 0:
+        F[X_E, i_bias] = a
+        F[X_N, i_bias] = b
+
+
+@njit(inline="always", **_JIT)
+def _position_noise(Q, q00, q01, q11, q_wind_dt):
+    """Q's position block: the speed noise's (`mavplan.model.estimation.heading_terms`) plus the known
+    wind's ``q_wind dt`` on each axis."""
+    Q[X_E, X_E] = q00 + q_wind_dt
+    Q[X_E, X_N] = q01
+    Q[X_N, X_E] = q01
+    Q[X_N, X_N] = q11 + q_wind_dt
+
+
 @njit(**_JIT)
 def process_jacobian(F, c, s, v, dt, i_wind, i_scale, i_bias):
     """F (n, n) in place at heading cos/sin (c, s), airspeed v [m/s], step dt [s]."""
     F[:, :] = 0.0
     for i in range(F.shape[0]):
         F[i, i] = 1.0
-    F[X_E, X_PSI] = -v * dt * s
-    F[X_N, X_PSI] = v * dt * c
     if i_wind >= 0:
         F[X_E, i_wind] = dt
         F[X_N, i_wind + 1] = dt
-    if i_scale >= 0:
-        F[X_E, i_scale] = v * dt * c
-        F[X_N, i_scale] = v * dt * s
-    if i_bias >= 0:
-        F[X_E, i_bias] = -v * dt * s
-        F[X_N, i_bias] = v * dt * c
-
-
-@njit(inline="always", **_JIT)
-def process_heading_terms(F, Q, c, s, v, dt, qv, q_wind, i_scale, i_bias):
-    """Rewrite only the entries of F and Q that change with the heading (cos/sin (c, s)), in place:
-    F and Q must hold `process_jacobian` / `process_noise` of the same layout, v, dt and noise (the
-    rollout builds them once per vehicle, then calls this every step)."""
-    F[X_E, X_PSI] = -v * dt * s
-    F[X_N, X_PSI] = v * dt * c
-    if i_scale >= 0:
-        F[X_E, i_scale] = v * dt * c
-        F[X_N, i_scale] = v * dt * s
-    if i_bias >= 0:
-        F[X_E, i_bias] = -v * dt * s
-        F[X_N, i_bias] = v * dt * c
-    Q[X_E, X_E] = qv * dt * c * c + q_wind * dt
-    Q[X_E, X_N] = qv * dt * c * s
-    Q[X_N, X_E] = qv * dt * c * s
-    Q[X_N, X_N] = qv * dt * s * s + q_wind * dt
+    a, b, _, _, _ = heading_terms(c, s, v, dt, 0.0)
+    _heading_columns(F, a, b, i_scale, i_bias)
 
 
 @njit(**_JIT)
 def process_noise(Q, c, s, dt, qv, qw, q_wind, q_b, i_wind):
     """Q (n, n) in place: G diag(q_v, q_w) G^T dt + q_wind dt on the position + q_b dt on b_e, b_n."""
     Q[:, :] = 0.0
-    Q[X_E, X_E] = qv * dt * c * c + q_wind * dt
-    Q[X_E, X_N] = qv * dt * c * s
-    Q[X_N, X_E] = qv * dt * c * s
-    Q[X_N, X_N] = qv * dt * s * s + q_wind * dt
+    _, _, q00, q01, q11 = heading_terms(c, s, 0.0, dt, qv)
+    _position_noise(Q, q00, q01, q11, q_wind * dt)
     Q[X_PSI, X_PSI] = qw * dt
     if i_wind >= 0:
         Q[i_wind, i_wind] = q_b * dt
         Q[i_wind + 1, i_wind + 1] = q_b * dt
+
+
+@njit(inline="always", **_JIT)
+def process_model(F, Q, c, s, v, dt, qv, qw, q_wind, q_b, i_wind, i_scale, i_bias):
+    """F and Q (n, n) in place at heading cos/sin (c, s): `process_jacobian` and `process_noise`."""
+    process_jacobian(F, c, s, v, dt, i_wind, i_scale, i_bias)
+    process_noise(Q, c, s, dt, qv, qw, q_wind, q_b, i_wind)
+
+
+@njit(inline="always", **_JIT)
+def process_heading_terms(F, Q, c, s, v, dt, qv, q_wind, i_scale, i_bias):
+    """Rewrite only the entries of F and Q that change with the heading (cos/sin (c, s)), in place:
+    F and Q must hold `process_model` of the same layout, v, dt and noise (the rollout builds them once
+    per vehicle, then calls this every step)."""
+    a, b, q00, q01, q11 = heading_terms(c, s, v, dt, qv)
+    _heading_columns(F, a, b, i_scale, i_bias)
+    _position_noise(Q, q00, q01, q11, q_wind * dt)
 
 
 @njit(**_JIT)
@@ -217,6 +238,19 @@ def predict_cov(P, F, Q, fp):
             P[j, i] = acc
 
 
+@njit(inline="always", **_JIT)
+def _times_ht(A, H, out):
+    """out (n, m) = A H^T for A (n, n), H (m, n); H's zero entries skipped."""
+    for i in range(A.shape[0]):
+        for a in range(H.shape[0]):
+            acc = 0.0
+            for j in range(A.shape[0]):
+                h = H[a, j]
+                if h != 0.0:
+                    acc += A[i, j] * h
+            out[i, a] = acc
+
+
 @njit(**_JIT)
 def joseph_update(P, H, R, estimated, g, k, w, s):
     """Joseph update in place: P <- (I - K H) P (I - K H)^T + K R K^T with K = P H^T S^-1, S = H P H^T + R,
@@ -227,14 +261,7 @@ def joseph_update(P, H, R, estimated, g, k, w, s):
     ``(I - K H) P``, the second ``M (I - K H)^T``, for any K.  S^-1 by an in-place Cholesky factor."""
     n = P.shape[0]
     m = H.shape[0]
-    for i in range(n):  # G = P H^T
-        for a in range(m):
-            acc = 0.0
-            for j in range(n):
-                h = H[a, j]
-                if h != 0.0:
-                    acc += P[i, j] * h
-            g[i, a] = acc
+    _times_ht(P, H, g)  # G = P H^T
     for a in range(m):  # S = H G + R
         for b in range(m):
             acc = R[a, b]
@@ -270,14 +297,7 @@ def joseph_update(P, H, R, estimated, g, k, w, s):
             for a in range(m):
                 acc += k[i, a] * g[j, a]
             P[i, j] -= acc
-    for i in range(n):  # W = M H^T
-        for a in range(m):
-            acc = 0.0
-            for j in range(n):
-                h = H[a, j]
-                if h != 0.0:
-                    acc += P[i, j] * h
-            w[i, a] = acc
+    _times_ht(P, H, w)  # W = M H^T
     for i in range(n):  # K R - W, in g (G is not needed any more)
         for a in range(m):
             acc = -w[i, a]
@@ -327,6 +347,36 @@ def predict_cov_lead(P, F, Q, lead, fp, col):
         for j in range(lead):
             P[i, j] = col[i, j]
             P[j, i] = col[i, j]
+
+
+@njit(inline="always", **_JIT)
+def augmented_fixes(P, e, n, step, q_start, q_end, cell_towers, towers, last_fix, fix_interval, gps_input,
+                    max_fix_accuracy_m, i_bias, estimated, H, R, H_pos, R_pos, g, kg, w, s_work):
+    """The fixes of one step at (e, n) on the augmented P, in place, from the candidate towers
+    ``cell_towers[q_start:q_end]``: each tower's range and bearing in turn, or with `gps_input` the step's
+    one position fix (``H_pos``, ``R_pos = a^2 I_2`` of `position_fix_arrays`, withheld when
+    ``a > max_fix_accuracy_m``).  ``last_fix[j]`` records each tower's step (as
+    `mavplan.model.estimation.fixes_sym`, the 3-state model's); scratch of `work_arrays`.  Returns
+    the towers fused."""
+    if gps_input:
+        a2, count = gps_input_accuracy2(e, n, step, q_start, q_end, cell_towers, towers, last_fix, fix_interval)
+        if count > 0 and math.sqrt(a2) <= max_fix_accuracy_m:
+            R_pos[0, 0] = a2
+            R_pos[1, 1] = a2
+            joseph_update(P, H_pos, R_pos, estimated, g, kg, w, s_work)
+            return count
+        return 0
+    n_fix = 0
+    for q in range(q_start, q_end):
+        j = cell_towers[q]
+        if step - last_fix[j] >= fix_interval and fix_in_range(e, n, towers[j, 0], towers[j, 1], towers[j, 2]):
+            fix_jacobian(H, e, n, towers[j, 0], towers[j, 1], i_bias)
+            R[0, 0] = towers[j, 3] * towers[j, 3]
+            R[1, 1] = towers[j, 4] * towers[j, 4]
+            joseph_update(P, H, R, estimated, g, kg, w, s_work)
+            last_fix[j] = step
+            n_fix += 1
+    return n_fix
 
 
 @njit(inline="always", **_JIT)

@@ -25,25 +25,16 @@ from ..common.errors import ScenarioError
 from .augmented import (
     N_MOVING_ROWS,
     AugmentedLayout,
-    fix_jacobian,
+    augmented_fixes,
     initial_covariance,
-    joseph_update,
     position_fix_arrays,
     position_sigma,
     predict_cov_lead,
     process_heading_terms,
-    process_jacobian,
-    process_noise,
+    process_model,
     work_arrays,
 )
-from .estimation import (
-    fix_in_range,
-    gps_input_accuracy2,
-    gps_input_fix_sym,
-    position_sigma_sym,
-    predict_sym,
-    tower_fix_sym,
-)
+from .estimation import cov_from_sym, fixes_sym, initial_sym, position_sigma_sym, predict_sym, store_sym
 from .params import FIX_GPS_INPUT, ModelParams
 
 _JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
@@ -89,27 +80,26 @@ def covariance_along_states(
     if params.has_airframe_errors:
         return _augmented_track(params, s, cov0, last, first_step)
     if cov0 is None:
-        s0, h0 = params.initial_sigma_m, params.initial_heading_sigma_rad
-        p0 = np.diag([s0 * s0, s0 * s0, h0 * h0])  # not **: that raises OverflowError where * gives inf
+        p6 = initial_sym(params.initial_sigma_m, params.initial_heading_sigma_rad)
         fix_row0 = True
     else:
         p0 = np.array(cov0, dtype=np.float64)
         if p0.shape != (3, 3) or not np.all(np.isfinite(p0)):
             raise ScenarioError(f"cov0 must be a finite (3, 3) array, got shape {p0.shape}")
+        p6 = (p0[0, 0], p0[0, 1], p0[0, 2], p0[1, 1], p0[1, 2], p0[2, 2])
         fix_row0 = False
     cov6 = np.empty((s.shape[0], 6))
     sigma = np.empty(s.shape[0])
     fixes = np.zeros(s.shape[0], dtype=np.int64)
     _track(
-        s, p0[0, 0], p0[0, 1], p0[0, 2], p0[1, 1], p0[1, 2], p0[2, 2], fix_row0, int(first_step),
+        s, *p6, fix_row0, int(first_step),
         params.speed_mps, params.dt_s, params.speed_psd_m2_per_s, params.gyro_psd_rad2_per_s,
         params.towers, np.int64(params.fix_interval_steps), last, cov6, sigma, fixes, params.wind_psd_m2_per_s,
         params.fix_source == FIX_GPS_INPUT, params.max_fix_accuracy_m, np.arange(n_towers, dtype=np.int64),
     )
     # a row whose covariance went NaN/infinite has sigma +inf: never within a bound (NaN compares False)
     sigma[~np.all(np.isfinite(cov6), axis=1)] = np.inf
-    cov = cov6[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(-1, 3, 3)
-    return CovarianceTrack(covariance=cov, sigma_m=sigma, fixes=fixes, last_fix_step=last)
+    return CovarianceTrack(covariance=cov_from_sym(cov6), sigma_m=sigma, fixes=fixes, last_fix_step=last)
 
 
 def _augmented_track(params: ModelParams, s: np.ndarray, cov0, last: np.ndarray, first_step: int) -> CovarianceTrack:
@@ -144,13 +134,12 @@ def _augmented_track(params: ModelParams, s: np.ndarray, cov0, last: np.ndarray,
 def _track_augmented(states, P, fix_row0, first_step, v, dt, qv, qw, q_wind, q_b, towers, fix_interval, last_fix,
                      i_wind, i_scale, i_bias, estimated, full, sigma, fixes, gps_input, max_fix_accuracy_m,
                      all_towers):
-    """The rollout's augmented covariance steps (mavplan.model.rollout_augmented) along given states;
-    `gps_input`: its gps_input fixes over `all_towers` (arange(T))."""
+    """The rollout's augmented covariance steps (mavplan.model.rollout_augmented) along given states,
+    every tower a candidate (`all_towers`, arange(T))."""
     n_state = P.shape[0]
     F, Q, fp, col, H, R, g, kg, w, s_work = work_arrays(n_state)
     H_pos, R_pos = position_fix_arrays(n_state)
-    process_jacobian(F, 1.0, 0.0, v, dt, i_wind, i_scale, i_bias)
-    process_noise(Q, 1.0, 0.0, dt, qv, qw, q_wind, q_b, i_wind)
+    process_model(F, Q, 1.0, 0.0, v, dt, qv, qw, q_wind, q_b, i_wind, i_scale, i_bias)
     for t in range(states.shape[0]):
         e = states[t, 0]
         n = states[t, 1]
@@ -159,25 +148,9 @@ def _track_augmented(states, P, fix_row0, first_step, v, dt, qv, qw, q_wind, q_b
             process_heading_terms(F, Q, math.cos(psi), math.sin(psi), v, dt, qv, q_wind, i_scale, i_bias)
             predict_cov_lead(P, F, Q, N_MOVING_ROWS, fp, col)
         if t > 0 or fix_row0:
-            step = first_step + t
-            if gps_input:
-                a2, count = gps_input_accuracy2(e, n, step, 0, towers.shape[0], all_towers, towers, last_fix,
-                                                fix_interval)
-                if count > 0 and math.sqrt(a2) <= max_fix_accuracy_m:
-                    R_pos[0, 0] = a2
-                    R_pos[1, 1] = a2
-                    joseph_update(P, H_pos, R_pos, estimated, g, kg, w, s_work)
-                    fixes[t] = count
-            else:
-                for j in range(towers.shape[0]):
-                    if step - last_fix[j] >= fix_interval and fix_in_range(e, n, towers[j, 0], towers[j, 1],
-                                                                           towers[j, 2]):
-                        fix_jacobian(H, e, n, towers[j, 0], towers[j, 1], i_bias)
-                        R[0, 0] = towers[j, 3] * towers[j, 3]
-                        R[1, 1] = towers[j, 4] * towers[j, 4]
-                        joseph_update(P, H, R, estimated, g, kg, w, s_work)
-                        last_fix[j] = step
-                        fixes[t] += 1
+            fixes[t] = augmented_fixes(P, e, n, first_step + t, 0, towers.shape[0], all_towers, towers, last_fix,
+                                       fix_interval, gps_input, max_fix_accuracy_m, i_bias, estimated, H, R, H_pos,
+                                       R_pos, g, kg, w, s_work)
         full[t, :, :] = P
         sigma[t] = position_sigma(P)
 
@@ -185,6 +158,8 @@ def _track_augmented(states, P, fix_row0, first_step, v, dt, qv, qw, q_wind, q_b
 @njit(**_JIT)
 def _track(states, p00, p01, p02, p11, p12, p22, fix_row0, first_step, v, dt, qv, qw,
            towers, fix_interval, last_fix, cov6, sigma, fixes, q_wind, gps_input, max_fix_accuracy_m, all_towers):
+    """The 3-state rollout's covariance steps (mavplan.model.rollout) along given states, every tower a
+    candidate (`all_towers`, arange(T))."""
     for t in range(states.shape[0]):
         e = states[t, 0]
         n = states[t, 1]
@@ -193,22 +168,9 @@ def _track(states, p00, p01, p02, p11, p12, p22, fix_row0, first_step, v, dt, qv
             p00 += q_wind * dt  # the known wind's noise on the position (docs/model.md "Estimator (EKF)")
             p11 += q_wind * dt
         if t > 0 or fix_row0:
-            step = first_step + t
-            if gps_input:
-                p00, p01, p02, p11, p12, p22, fixes[t] = gps_input_fix_sym(
-                    p00, p01, p02, p11, p12, p22, e, n, step, 0, towers.shape[0], all_towers, towers, last_fix,
-                    fix_interval, max_fix_accuracy_m
-                )
-            else:
-                for j in range(towers.shape[0]):
-                    p00, p01, p02, p11, p12, p22, applied = tower_fix_sym(
-                        p00, p01, p02, p11, p12, p22, e, n, step, j, towers, last_fix, fix_interval
-                    )
-                    fixes[t] += applied
-        cov6[t, 0] = p00
-        cov6[t, 1] = p01
-        cov6[t, 2] = p02
-        cov6[t, 3] = p11
-        cov6[t, 4] = p12
-        cov6[t, 5] = p22
+            p00, p01, p02, p11, p12, p22, fixes[t] = fixes_sym(
+                p00, p01, p02, p11, p12, p22, e, n, first_step + t, 0, towers.shape[0], all_towers, towers, last_fix,
+                fix_interval, gps_input, max_fix_accuracy_m
+            )
+        store_sym(cov6, t, 0, p00, p01, p02, p11, p12, p22)
         sigma[t] = position_sigma_sym(p00, p01, p11)

@@ -10,8 +10,12 @@ State ``x = [e, n, psi]`` (metres, metres, radians).  Two layers:
 * Scalar kernels on the six unique entries of the symmetric covariance
   ``(p00, p01, p02, p11, p12, p22)``: `predict_sym` (`predict_sym_cs`),
   `fix_update_sym`, `joseph_scalar_sym` (one scalar measurement),
-  `fix_in_range`, `position_sigma_sym`.  They allocate
-  nothing, return 6-tuples, and are what the batched rollout runs.
+  `fixes_sym` (a step's fixes), `fix_in_range`, `position_sigma_sym`,
+  with `initial_sym` (P0) and `heading_terms` (F's and Q's entries that
+  change with the heading, shared with the augmented EKF).  They allocate
+  nothing, return tuples, and are what the batched rollout runs;
+  `store_sym` and `cov_from_sym` write the six entries to a record and
+  read them back as (3, 3) matrices.
 
 Predict::
 
@@ -63,6 +67,33 @@ _JIT = dict(cache=True, fastmath=False, error_model="numpy")
 
 
 @njit(inline="always", **_JIT)
+def initial_sym(sigma_m, heading_sigma_rad):
+    """P0 on the six unique entries: isotropic position ``sigma_m`` [m], heading ``heading_sigma_rad`` [rad],
+    uncorrelated.  The one start of every covariance (`mavplan.model.augmented.initial_covariance` lays
+    it into the augmented state's first three)."""
+    return sigma_m * sigma_m, 0.0, 0.0, sigma_m * sigma_m, 0.0, heading_sigma_rad * heading_sigma_rad
+
+
+@njit(inline="always", **_JIT)
+def heading_terms(c, s, v, dt, qv):
+    """The entries of F and Q that change with the heading (``c = cos(psi)``, ``s = sin(psi)``):
+    ``(F[0, 2], F[1, 2], Q[0, 0], Q[0, 1], Q[1, 1])`` = ``(-v dt s, v dt c, qv dt c^2, qv dt c s,
+    qv dt s^2)``, the speed noise's part of Q (the known wind's ``q_wind dt`` is the caller's).  The
+    one home of the per-step Jacobian and noise: the 3-state kernels, the augmented EKF's
+    (`mavplan.model.augmented.process_heading_terms`) and the simulated vehicle's."""
+    qvdt = qv * dt
+    return -v * dt * s, v * dt * c, qvdt * c * c, qvdt * c * s, qvdt * s * s
+
+
+@njit(inline="always", **_JIT)
+def predict_state(e, n, psi, c, s, u, v, dt, wind_e, wind_n):
+    """The state's dead-reckoning step: airspeed ``v`` [m/s] along ``psi`` (``c``, ``s`` its cos and sin)
+    plus the known wind (``wind_e``, ``wind_n``) [m/s] for ``dt`` [s], turn rate ``u`` [rad/s].
+    Returns (e, n, psi)."""
+    return e + (v * dt * c + wind_e * dt), n + (v * dt * s + wind_n * dt), wrap_pi_scalar(psi + u * dt)
+
+
+@njit(inline="always", **_JIT)
 def predict_sym(p00, p01, p02, p11, p12, p22, psi, v, dt, qv, qw):
     """P <- F P F^T + Q on the six unique entries; F, Q taken at heading `psi` [rad]."""
     return predict_sym_cs(p00, p01, p02, p11, p12, p22, math.cos(psi), math.sin(psi), v, dt, qv, qw)
@@ -71,13 +102,11 @@ def predict_sym(p00, p01, p02, p11, p12, p22, psi, v, dt, qv, qw):
 @njit(inline="always", **_JIT)
 def predict_sym_cs(p00, p01, p02, p11, p12, p22, c, s, v, dt, qv, qw):
     """`predict_sym` with ``c = cos(psi)``, ``s = sin(psi)`` given (the rollout reuses them)."""
-    a = -v * dt * s  # F[0, 2]
-    b = v * dt * c  # F[1, 2]
-    qvdt = qv * dt
-    n00 = p00 + 2.0 * a * p02 + a * a * p22 + qvdt * c * c
-    n01 = p01 + a * p12 + b * p02 + a * b * p22 + qvdt * c * s
+    a, b, q00, q01, q11 = heading_terms(c, s, v, dt, qv)  # F[0, 2], F[1, 2], Q's position block
+    n00 = p00 + 2.0 * a * p02 + a * a * p22 + q00
+    n01 = p01 + a * p12 + b * p02 + a * b * p22 + q01
     n02 = p02 + a * p22
-    n11 = p11 + 2.0 * b * p12 + b * b * p22 + qvdt * s * s
+    n11 = p11 + 2.0 * b * p12 + b * b * p22 + q11
     n12 = p12 + b * p22
     n22 = p22 + qw * dt
     return n00, n01, n02, n11, n12, n22
@@ -186,6 +215,15 @@ def fix_update_sym(p00, p01, p02, p11, p12, p22, e, n, tower_e, tower_n, range_s
 
 
 @njit(inline="always", **_JIT)
+def first_last_fix(n_towers, fix_interval):
+    """``last_fix`` (n_towers,) int64 at the start of a flight, ``-fix_interval``: every tower is due at step 0."""
+    last_fix = np.empty(n_towers, dtype=np.int64)
+    for j in range(n_towers):
+        last_fix[j] = -fix_interval
+    return last_fix
+
+
+@njit(inline="always", **_JIT)
 def fix_in_range(e, n, tower_e, tower_n, range_m):
     """True when a fix is available: 1 m <= distance <= range_m (squared comparisons)."""
     de = tower_e - e
@@ -289,6 +327,48 @@ def gps_input_fix_sym(p00, p01, p02, p11, p12, p22, e, n, step, q_start, q_end, 
         return p00, p01, p02, p11, p12, p22, 0
     p00, p01, p02, p11, p12, p22 = position_fix_sym(p00, p01, p02, p11, p12, p22, a2)
     return p00, p01, p02, p11, p12, p22, count
+
+
+@njit(inline="always", **_JIT)
+def fixes_sym(p00, p01, p02, p11, p12, p22, e, n, step, q_start, q_end, cell_towers, towers, last_fix, fix_interval,
+              gps_input, max_accuracy_m):
+    """The fixes of one step at (e, n) from the candidate towers ``cell_towers[q_start:q_end]``: each
+    tower's range and bearing in turn (`tower_fix_sym`), or with `gps_input` the step's one position fix
+    (`gps_input_fix_sym`).  Returns the six entries and the towers fused."""
+    if gps_input:
+        return gps_input_fix_sym(p00, p01, p02, p11, p12, p22, e, n, step, q_start, q_end, cell_towers, towers,
+                                 last_fix, fix_interval, max_accuracy_m)
+    n_fix = 0
+    for q in range(q_start, q_end):
+        p00, p01, p02, p11, p12, p22, applied = tower_fix_sym(
+            p00, p01, p02, p11, p12, p22, e, n, step, cell_towers[q], towers, last_fix, fix_interval
+        )
+        n_fix += applied
+    return p00, p01, p02, p11, p12, p22, n_fix
+
+
+@njit(inline="always", **_JIT)
+def store_sym(out, t, col, p00, p01, p02, p11, p12, p22):
+    """The six unique entries into ``out[t, col:col + 6]``, in the order p00, p01, p02, p11, p12, p22
+    (`cov_from_sym` reads them back)."""
+    out[t, col] = p00
+    out[t, col + 1] = p01
+    out[t, col + 2] = p02
+    out[t, col + 3] = p11
+    out[t, col + 4] = p12
+    out[t, col + 5] = p22
+
+
+def cov_from_sym(sym: np.ndarray) -> np.ndarray:
+    """The (..., 3, 3) covariances of (..., 6) rows of unique entries (p00, p01, p02, p11, p12, p22)."""
+    cov = np.empty(sym.shape[:-1] + (3, 3))
+    cov[..., 0, 0] = sym[..., 0]
+    cov[..., 0, 1] = cov[..., 1, 0] = sym[..., 1]
+    cov[..., 0, 2] = cov[..., 2, 0] = sym[..., 2]
+    cov[..., 1, 1] = sym[..., 3]
+    cov[..., 1, 2] = cov[..., 2, 1] = sym[..., 4]
+    cov[..., 2, 2] = sym[..., 5]
+    return cov
 
 
 @njit(inline="always", **_JIT)

@@ -22,22 +22,30 @@ from numba import njit, prange
 
 from ..common.errors import NonFiniteCovarianceError, ScenarioError
 from ..scenario.geo import heading_deg_from_psi
-from .angles import wrap_pi_scalar
 from .augmented import AugmentedLayout
-from .estimation import gps_input_fix_sym, position_sigma_sym, predict_sym_cs, tower_fix_sym
+from .estimation import (
+    cov_from_sym,
+    first_last_fix,
+    fixes_sym,
+    initial_sym,
+    position_sigma_sym,
+    predict_state,
+    predict_sym_cs,
+    store_sym,
+)
 from .guidance import GUIDANCE_LAWS, l1_config, path_turn_rate, planner_path
 from .params import FIX_GPS_INPUT, FIX_SOURCES, ModelParams
 from .rollout_augmented import KERNELS as AUGMENTED_KERNELS
-from .rollout_augmented import REC_COV as AUG_REC_COV
+from .rollout_augmented import N_REC_INT, REC_COV, REC_E, REC_FIXES, REC_N, REC_PSI, REC_SEGMENT, REC_SIGMA
+from .towergrid import grid_cell
 
 MAX_WAYPOINTS = 10_000
 MAX_PARTICLES = 10_000_000
 
-# columns of the float record: east_m, north_m, psi_rad, sigma_m, then the 6 covariance entries
-_REC_E, _REC_N, _REC_PSI, _REC_SIGMA, _REC_COV = 0, 1, 2, 3, 4
-_REC_FLOAT_COLS = 10
-# columns of the int record: fixes, segment
-_REC_INT_COLS = 2
+# the record's columns (REC_*, the same first columns in both kernels' records: mavplan.model.rollout_augmented);
+# the 3-state kernel's float record ends with the covariance's 6 unique entries (`store_sym`)
+_REC_FLOAT_COLS = REC_COV + 6
+_REC_INT_COLS = N_REC_INT
 
 _JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
@@ -152,18 +160,11 @@ def _make_kernels(law_id: int, fix_source: int):
             pe = path_e[p]
             pn = path_n[p]
             sl = seg_len[p]
-            last_fix = np.empty(towers.shape[0], dtype=np.int64)
-            for j in range(towers.shape[0]):
-                last_fix[j] = -fix_interval
+            last_fix = first_last_fix(towers.shape[0], fix_interval)
             e = start_e
             n = start_n
             psi = start_psi
-            p00 = sigma0 * sigma0
-            p01 = 0.0
-            p02 = 0.0
-            p11 = sigma0 * sigma0
-            p12 = 0.0
-            p22 = heading_sigma0 * heading_sigma0
+            p00, p01, p02, p11, p12, p22 = initial_sym(sigma0, heading_sigma0)
             goal_r2 = goal_r * goal_r
             seg = 0
             xtrack_i = 0.0
@@ -172,23 +173,14 @@ def _make_kernels(law_id: int, fix_source: int):
             max_sigma = 0.0
             t = 0
             while True:
-                # fixes available at this step's position
+                # fixes available at this step's position; outside the grid no tower is in range
                 n_fix = 0
-                fx = (e - grid_e0) * grid_inv_cell  # grid coordinates; outside the grid no tower is in range
-                fy = (n - grid_n0) * grid_inv_cell
-                if 0.0 <= fx < grid_nx and 0.0 <= fy < grid_ny:
-                    cell = int(fy) * grid_nx + int(fx)
-                    if gps_input:
-                        p00, p01, p02, p11, p12, p22, n_fix = gps_input_fix_sym(
-                            p00, p01, p02, p11, p12, p22, e, n, t, cell_start[cell], cell_start[cell + 1],
-                            cell_towers, towers, last_fix, fix_interval, max_fix_accuracy_m
-                        )
-                    else:
-                        for q in range(cell_start[cell], cell_start[cell + 1]):
-                            p00, p01, p02, p11, p12, p22, applied = tower_fix_sym(
-                                p00, p01, p02, p11, p12, p22, e, n, t, cell_towers[q], towers, last_fix, fix_interval
-                            )
-                            n_fix += applied
+                cell = grid_cell(e, n, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny)
+                if cell >= 0:
+                    p00, p01, p02, p11, p12, p22, n_fix = fixes_sym(
+                        p00, p01, p02, p11, p12, p22, e, n, t, cell_start[cell], cell_start[cell + 1], cell_towers,
+                        towers, last_fix, fix_interval, gps_input, max_fix_accuracy_m
+                    )
                 sigma = position_sigma_sym(p00, p01, p11)
                 if sigma > max_sigma:
                     max_sigma = sigma
@@ -196,18 +188,13 @@ def _make_kernels(law_id: int, fix_source: int):
                                                            seg, climb_pt, carrot_m, gain, u_max, v, dt, l1_cfg, xtrack_i,
                                                            last_nu)
                 if record:
-                    rec_f[t, 0] = e
-                    rec_f[t, 1] = n
-                    rec_f[t, 2] = psi
-                    rec_f[t, 3] = sigma
-                    rec_f[t, 4] = p00
-                    rec_f[t, 5] = p01
-                    rec_f[t, 6] = p02
-                    rec_f[t, 7] = p11
-                    rec_f[t, 8] = p12
-                    rec_f[t, 9] = p22
-                    rec_i[t, 0] = n_fix
-                    rec_i[t, 1] = seg
+                    rec_f[t, REC_E] = e
+                    rec_f[t, REC_N] = n
+                    rec_f[t, REC_PSI] = psi
+                    rec_f[t, REC_SIGMA] = sigma
+                    store_sym(rec_f, t, REC_COV, p00, p01, p02, p11, p12, p22)
+                    rec_i[t, REC_FIXES] = n_fix
+                    rec_i[t, REC_SEGMENT] = seg
                 arrived = (e - goal_e) * (e - goal_e) + (n - goal_n) * (n - goal_n) <= goal_r2
                 if arrived or t >= max_steps:
                     out_arrival_step[p] = t if arrived else -1
@@ -220,9 +207,7 @@ def _make_kernels(law_id: int, fix_source: int):
                 p00, p01, p02, p11, p12, p22 = predict_sym_cs(p00, p01, p02, p11, p12, p22, c, s, v, dt, qv, qw)
                 p00 += q_wind_dt
                 p11 += q_wind_dt
-                e += v * dt * c + wind_e * dt
-                n += v * dt * s + wind_n * dt
-                psi = wrap_pi_scalar(psi + u * dt)
+                e, n, psi = predict_state(e, n, psi, c, s, u, v, dt, wind_e, wind_n)
                 t += 1
 
     return _kernel
@@ -355,7 +340,7 @@ def _augmented_trajectory(params: ModelParams, path_e, path_n, seg_len, accept, 
     kernel(path_e[None], path_n[None], seg_len[None], accept, *margs, *aargs, False, _NO_REC_F, _NO_REC_I,
            np.empty(1, dtype=np.int64), np.empty(1), steps)
     rows = int(steps[0]) + 1
-    rec_f = np.empty((rows, AUG_REC_COV + n_state * n_state))
+    rec_f = np.empty((rows, REC_COV + n_state * n_state))
     rec_i = np.empty((rows, _REC_INT_COLS), dtype=np.int64)
     arrival_a = np.empty(1, dtype=np.int64)
     max_sigma_a = np.empty(1)
@@ -366,12 +351,12 @@ def _augmented_trajectory(params: ModelParams, path_e, path_n, seg_len, accept, 
     assert int(last_a[0]) + 1 == rows
     if not math.isfinite(max_sigma):
         raise NonFiniteCovarianceError(_non_finite_message(params, rec_f))
-    full = rec_f[:, AUG_REC_COV:].reshape(rows, n_state, n_state).copy()
+    full = rec_f[:, REC_COV:].reshape(rows, n_state, n_state).copy()
     return _trajectory(params, rec_f, rec_i, arrival, max_sigma, full[:, :3, :3].copy(), full)
 
 
 def _non_finite_message(params: ModelParams, rec_f: np.ndarray) -> str:
-    bad = np.flatnonzero(~np.all(np.isfinite(rec_f[:, _REC_SIGMA:]), axis=1))
+    bad = np.flatnonzero(~np.all(np.isfinite(rec_f[:, REC_SIGMA:]), axis=1))
     where = f"at t = {bad[0] * params.dt_s:g} s (step {bad[0]})" if bad.size else "(overflow)"
     return (
         f"the predicted covariance is not a finite number {where}: the noise and sigma values "
@@ -380,15 +365,7 @@ def _non_finite_message(params: ModelParams, rec_f: np.ndarray) -> str:
 
 
 def _trajectory_from_record(params, rec_f, rec_i, arrival: int, max_sigma: float) -> Trajectory:
-    n_rows = rec_f.shape[0]
-    cov = np.empty((n_rows, 3, 3))
-    p00, p01, p02, p11, p12, p22 = (rec_f[:, _REC_COV + k] for k in range(6))
-    cov[:, 0, 0] = p00
-    cov[:, 0, 1] = cov[:, 1, 0] = p01
-    cov[:, 0, 2] = cov[:, 2, 0] = p02
-    cov[:, 1, 1] = p11
-    cov[:, 1, 2] = cov[:, 2, 1] = p12
-    cov[:, 2, 2] = p22
+    cov = cov_from_sym(rec_f[:, REC_COV:REC_COV + 6])
     return _trajectory(params, rec_f, rec_i, arrival, max_sigma, cov)
 
 
@@ -398,12 +375,12 @@ def _trajectory(params, rec_f, rec_i, arrival: int, max_sigma: float, covariance
     arrived = arrival >= 0
     return Trajectory(
         t_s=np.arange(rec_f.shape[0]) * params.dt_s,
-        east_m=rec_f[:, _REC_E].copy(),
-        north_m=rec_f[:, _REC_N].copy(),
-        psi_rad=rec_f[:, _REC_PSI].copy(),
-        sigma_m=rec_f[:, _REC_SIGMA].copy(),
-        fixes=rec_i[:, 0].copy(),
-        segment=rec_i[:, 1].copy(),
+        east_m=rec_f[:, REC_E].copy(),
+        north_m=rec_f[:, REC_N].copy(),
+        psi_rad=rec_f[:, REC_PSI].copy(),
+        sigma_m=rec_f[:, REC_SIGMA].copy(),
+        fixes=rec_i[:, REC_FIXES].copy(),
+        segment=rec_i[:, REC_SEGMENT].copy(),
         covariance=covariance,
         arrived=arrived,
         arrival_time_s=arrival * params.dt_s if arrived else math.inf,

@@ -21,28 +21,30 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .angles import wrap_pi_scalar
 from .augmented import (
     N_MOVING_ROWS,
-    fix_jacobian,
+    augmented_fixes,
     initial_covariance,
-    joseph_update,
     position_fix_arrays,
     position_sigma,
     predict_cov_lead,
     process_heading_terms,
-    process_jacobian,
-    process_noise,
+    process_model,
     work_arrays,
 )
-from .estimation import fix_in_range, gps_input_accuracy2
+from .estimation import first_last_fix, predict_state
 from .guidance import GUIDANCE_LAWS, path_turn_rate
 from .params import FIX_GPS_INPUT, FIX_SOURCES
+from .towergrid import grid_cell
 
 _JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
-# columns of the float record: east_m, north_m, psi_rad, sigma_m, then the n x n covariance, row-major
+# columns of the float record: east_m, north_m, psi_rad, sigma_m, then the n x n covariance, row-major (the
+# 3-state kernel of mavplan.model.rollout: the same first four, then the covariance's 6 unique entries)
 REC_E, REC_N, REC_PSI, REC_SIGMA, REC_COV = 0, 1, 2, 3, 4
+# columns of the int record (both kernels'): fixes applied at that step, segment
+REC_FIXES, REC_SEGMENT = 0, 1
+N_REC_INT = 2
 
 
 def _make_kernel(law_id: int, fix_source: int):
@@ -67,16 +69,13 @@ def _make_kernel(law_id: int, fix_source: int):
             pe = path_e[p]
             pn = path_n[p]
             sl = seg_len[p]
-            last_fix = np.empty(towers.shape[0], dtype=np.int64)
-            for j in range(towers.shape[0]):
-                last_fix[j] = -fix_interval
+            last_fix = first_last_fix(towers.shape[0], fix_interval)
             P = np.zeros((n_state, n_state))
             F, Q, fp, col, H, R, g, kg, w, s_work = work_arrays(n_state)
             H_pos, R_pos = position_fix_arrays(n_state)  # gps_input: the position fix, R = a^2 I_2
             initial_covariance(P, sigma0, heading_sigma0, sigma_b, sigma_k, sigma_beta, i_wind, i_scale, i_bias)
             # F and Q once; every step rewrites only their heading terms
-            process_jacobian(F, 1.0, 0.0, v, dt, i_wind, i_scale, i_bias)
-            process_noise(Q, 1.0, 0.0, dt, qv, qw, q_wind, q_b, i_wind)
+            process_model(F, Q, 1.0, 0.0, v, dt, qv, qw, q_wind, q_b, i_wind, i_scale, i_bias)
             e = start_e
             n = start_n
             psi = start_psi
@@ -88,29 +87,11 @@ def _make_kernel(law_id: int, fix_source: int):
             t = 0
             while True:
                 n_fix = 0
-                fx = (e - grid_e0) * grid_inv_cell
-                fy = (n - grid_n0) * grid_inv_cell
-                if 0.0 <= fx < grid_nx and 0.0 <= fy < grid_ny:
-                    cell = int(fy) * grid_nx + int(fx)
-                    if gps_input:
-                        a2, count = gps_input_accuracy2(e, n, t, cell_start[cell], cell_start[cell + 1],
-                                                        cell_towers, towers, last_fix, fix_interval)
-                        if count > 0 and math.sqrt(a2) <= max_fix_accuracy_m:
-                            R_pos[0, 0] = a2
-                            R_pos[1, 1] = a2
-                            joseph_update(P, H_pos, R_pos, estimated, g, kg, w, s_work)
-                            n_fix = count
-                    else:
-                        for q in range(cell_start[cell], cell_start[cell + 1]):
-                            j = cell_towers[q]
-                            if t - last_fix[j] >= fix_interval and fix_in_range(e, n, towers[j, 0], towers[j, 1],
-                                                                                  towers[j, 2]):
-                                fix_jacobian(H, e, n, towers[j, 0], towers[j, 1], i_bias)
-                                R[0, 0] = towers[j, 3] * towers[j, 3]
-                                R[1, 1] = towers[j, 4] * towers[j, 4]
-                                joseph_update(P, H, R, estimated, g, kg, w, s_work)
-                                last_fix[j] = t
-                                n_fix += 1
+                cell = grid_cell(e, n, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny)
+                if cell >= 0:
+                    n_fix = augmented_fixes(P, e, n, t, cell_start[cell], cell_start[cell + 1], cell_towers, towers,
+                                            last_fix, fix_interval, gps_input, max_fix_accuracy_m, i_bias, estimated,
+                                            H, R, H_pos, R_pos, g, kg, w, s_work)
                 sigma = position_sigma(P)
                 if sigma > max_sigma:
                     max_sigma = sigma
@@ -125,8 +106,8 @@ def _make_kernel(law_id: int, fix_source: int):
                     for a in range(n_state):
                         for b in range(n_state):
                             rec_f[t, REC_COV + a * n_state + b] = P[a, b]
-                    rec_i[t, 0] = n_fix
-                    rec_i[t, 1] = seg
+                    rec_i[t, REC_FIXES] = n_fix
+                    rec_i[t, REC_SEGMENT] = seg
                 arrived = (e - goal_e) * (e - goal_e) + (n - goal_n) * (n - goal_n) <= goal_r2
                 if arrived or t >= max_steps:
                     out_arrival_step[p] = t if arrived else -1
@@ -141,9 +122,7 @@ def _make_kernel(law_id: int, fix_source: int):
                 s = math.sin(psi)
                 process_heading_terms(F, Q, c, s, v, dt, qv, q_wind, i_scale, i_bias)
                 predict_cov_lead(P, F, Q, N_MOVING_ROWS, fp, col)
-                e += v * dt * c + wind_e * dt
-                n += v * dt * s + wind_n * dt
-                psi = wrap_pi_scalar(psi + u * dt)
+                e, n, psi = predict_state(e, n, psi, c, s, u, v, dt, wind_e, wind_n)
                 t += 1
 
     return _kernel

@@ -67,6 +67,17 @@ def build_tower_grid(towers: np.ndarray) -> TowerGrid:
     return TowerGrid(e0, n0, cell, nx, ny, cell_start, cell_towers)
 
 
+@njit(inline="always", cache=True, fastmath=False, error_model="numpy")
+def grid_cell(e, n, e0, n0, inv_cell, nx, ny):
+    """The cell of (e, n) [m] in a grid with corner (e0, n0), 1 / cell size `inv_cell` and nx x ny cells
+    (as `TowerGrid`'s), or -1 outside the grid, where no tower is in range."""
+    fx = (e - e0) * inv_cell
+    fy = (n - n0) * inv_cell
+    if 0.0 <= fx < nx and 0.0 <= fy < ny:
+        return int(fy) * nx + int(fx)
+    return -1
+
+
 @njit(cache=True)
 def _fill(towers, e0, n0, cell, nx, ny, cursor, cell_towers, write):
     """Count (write=False: cursor[k] += 1) or store (cursor[k] is the next slot) candidates per cell."""

@@ -38,8 +38,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from ..model.augmented import initial_covariance as initial_covariance_aug
-from ..model.augmented import work_arrays
+from ..model.augmented import initial_covariance, work_arrays
+from ..model.estimation import cov_from_sym, first_last_fix
 from ..model.params import FIX_GPS_INPUT
 from .autopilot import guidance_command
 from .config import FlightModel
@@ -49,7 +49,6 @@ from .estimator import (
     X_E,
     X_N,
     X_PSI,
-    initial_covariance,
     position_nees,
     position_sigma,
     predict,
@@ -115,6 +114,9 @@ from .layout import (
     R_TRUE_N,
     R_TRUE_PSI,
     R_U,
+    RI_FIXES,
+    RI_PHASE,
+    RI_SEG,
 )
 from .truth import initial_airframe, initial_truth, truth_move, truth_move_airframe
 
@@ -142,9 +144,7 @@ def _fly(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arri
     max_fix_acc = cfg[C_MAX_FIX_ACC]
     xtrack_i = 0.0
     last_nu = 0.0
-    last_fix = np.empty(n_towers, dtype=np.int64)
-    for j in range(n_towers):
-        last_fix[j] = -fix_interval
+    last_fix = first_last_fix(n_towers, fix_interval)
     fix_tower = np.empty(n_towers, dtype=np.int64)
     fix_z = np.empty((n_towers, 2))
     ge = path_e[path_e.shape[0] - 1]
@@ -163,12 +163,9 @@ def _fly(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arri
     x[X_E] = cfg[C_START_E]
     x[X_N] = cfg[C_START_N]
     x[X_PSI] = cfg[C_START_PSI]
-    if aug:
-        P = np.zeros((n_state, n_state))
-        initial_covariance_aug(P, cfg[C_SIG0], cfg[C_HSIG0], cfg[C_WERR_SIG], cfg[C_KSIG], cfg[C_BETA_SIG],
-                               i_wind, i_scale, i_bias)
-    else:
-        P = initial_covariance(cfg[C_SIG0], cfg[C_HSIG0])
+    P = np.zeros((n_state, n_state))  # the layout's indices are -1 without airframe error states
+    initial_covariance(P, cfg[C_SIG0], cfg[C_HSIG0], cfg[C_WERR_SIG], cfg[C_KSIG], cfg[C_BETA_SIG], i_wind, i_scale,
+                       i_bias)
     estimated = np.zeros(n_state, dtype=np.int8)
     for i in range(N_STATE):
         estimated[i] = 1
@@ -248,9 +245,9 @@ def _fly(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arri
             rec_f[t, R_P12] = P[1, 2]
             rec_f[t, R_P22] = P[2, 2]
             rec_f[t, R_U] = u
-            rec_i[t, 0] = seg
-            rec_i[t, 1] = phase
-            rec_i[t, 2] = used
+            rec_i[t, RI_SEG] = seg
+            rec_i[t, RI_PHASE] = phase
+            rec_i[t, RI_FIXES] = used
         if arrived_now:
             arrival = t
             goal_miss = math.sqrt((te - ge) ** 2 + (tn - gn) ** 2)
@@ -351,14 +348,3 @@ def fly_record(model: FlightModel, key: int, stop_at_arrival: bool = True,
                            np.ascontiguousarray(model.params.towers), model.cfg(), model.icfg(steps_cap),
                            stop_at_arrival, out_f, out_i, nees, rec_f, rec_i)
     return FlightRecord(rec_f[: t + 1], rec_i[: t + 1], out_f, out_i)
-
-
-def cov_from_sym(sym: np.ndarray) -> np.ndarray:
-    cov = np.empty(sym.shape[:-1] + (3, 3))
-    cov[..., 0, 0] = sym[..., 0]
-    cov[..., 0, 1] = cov[..., 1, 0] = sym[..., 1]
-    cov[..., 0, 2] = cov[..., 2, 0] = sym[..., 2]
-    cov[..., 1, 1] = sym[..., 3]
-    cov[..., 1, 2] = cov[..., 2, 1] = sym[..., 4]
-    cov[..., 2, 2] = sym[..., 5]
-    return cov

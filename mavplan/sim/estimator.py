@@ -56,12 +56,11 @@ from ..model.augmented import (
     joseph_update,
     position_sigma,
     predict_cov_lead,
+    process_model,
 )
 from ..model.augmented import fix_jacobian as fix_jacobian_aug
 from ..model.augmented import initial_covariance as initial_covariance_aug
-from ..model.augmented import process_jacobian as process_jacobian_aug
-from ..model.augmented import process_noise as process_noise_aug
-from ..model.estimation import MIN_FIX_DISTANCE_M
+from ..model.estimation import MIN_FIX_DISTANCE_M, heading_terms, predict_state
 
 _JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
@@ -71,11 +70,10 @@ WORK_ROWS = 3  # rows of the scratch array `work` (WORK_ROWS, n) the updates nee
 
 @njit(**_JIT)
 def initial_covariance(sigma_m, heading_sigma_rad):
-    """P0 (3, 3): isotropic position ``sigma_m`` [m], heading ``heading_sigma_rad`` [rad], uncorrelated."""
+    """P0 (3, 3): isotropic position ``sigma_m`` [m], heading ``heading_sigma_rad`` [rad], uncorrelated
+    (the model's, `mavplan.model.augmented.initial_covariance` without airframe error states)."""
     P = np.zeros((N_STATE, N_STATE))
-    P[X_E, X_E] = sigma_m * sigma_m
-    P[X_N, X_N] = sigma_m * sigma_m
-    P[X_PSI, X_PSI] = heading_sigma_rad * heading_sigma_rad
+    initial_covariance_aug(P, sigma_m, heading_sigma_rad, 0.0, 0.0, 0.0, -1, -1, -1)
     return P
 
 
@@ -89,9 +87,9 @@ def predict(x, P, u, v, dt, qv, qw, wind_e, wind_n, q_wind, work):
     s = math.sin(x[X_PSI])
     n = P.shape[0]
     # F = I + f e_psi^T, f = (-v dt s, v dt c, 0, ...):  F P F^T = P + f p^T + p f^T + p_psi f f^T,
-    # p = P[:, psi] before the step
-    f0 = -v * dt * s
-    f1 = v * dt * c
+    # p = P[:, psi] before the step; Q = G diag(qv, qw) G^T dt, G = [[c, 0], [s, 0], [0, 1]], and the
+    # known wind's noise on the position
+    f0, f1, q00, q01, q11 = heading_terms(c, s, v, dt, qv)
     p = work[0]
     for i in range(n):
         p[i] = P[i, X_PSI]
@@ -102,16 +100,12 @@ def predict(x, P, u, v, dt, qv, qw, wind_e, wind_n, q_wind, work):
     for i in range(n):
         P[i, X_E] += p[i] * f0
         P[i, X_N] += p[i] * f1
-    # Q = G diag(qv, qw) G^T dt, G = [[c, 0], [s, 0], [0, 1]]; the known wind's noise on the position
-    qvdt = qv * dt
-    P[X_E, X_E] += f0 * f0 * pp + qvdt * c * c + q_wind * dt
-    P[X_E, X_N] += f0 * f1 * pp + qvdt * c * s
-    P[X_N, X_E] += f0 * f1 * pp + qvdt * c * s
-    P[X_N, X_N] += f1 * f1 * pp + qvdt * s * s + q_wind * dt
+    P[X_E, X_E] += f0 * f0 * pp + q00 + q_wind * dt
+    P[X_E, X_N] += f0 * f1 * pp + q01
+    P[X_N, X_E] += f0 * f1 * pp + q01
+    P[X_N, X_N] += f1 * f1 * pp + q11 + q_wind * dt
     P[X_PSI, X_PSI] += qw * dt
-    x[X_E] += v * dt * c + wind_e * dt
-    x[X_N] += v * dt * s + wind_n * dt
-    x[X_PSI] = wrap_pi_scalar(x[X_PSI] + u * dt)
+    x[X_E], x[X_N], x[X_PSI] = predict_state(x[X_E], x[X_N], x[X_PSI], c, s, u, v, dt, wind_e, wind_n)
 
 
 @njit(**_JIT)
@@ -231,8 +225,7 @@ def predict_augmented(x, P, u, v, dt, qv, qw, wind_e, wind_n, q_wind, q_b, i_win
     col (n, 2): scratch."""
     c = math.cos(x[X_PSI])
     s = math.sin(x[X_PSI])
-    process_jacobian_aug(F, c, s, v, dt, i_wind, i_scale, i_bias)
-    process_noise_aug(Q, c, s, dt, qv, qw, q_wind, q_b, i_wind)
+    process_model(F, Q, c, s, v, dt, qv, qw, q_wind, q_b, i_wind, i_scale, i_bias)
     predict_cov_lead(P, F, Q, N_MOVING_ROWS, fp, col)
     k = x[i_scale] if i_scale >= 0 else 0.0
     beta = x[i_bias] if i_bias >= 0 else 0.0

@@ -43,7 +43,8 @@ N_ICFG = 10
 (R_TRUE_E, R_TRUE_N, R_TRUE_PSI, R_EST_E, R_EST_N, R_EST_PSI,
  R_P00, R_P01, R_P02, R_P11, R_P12, R_P22, R_U) = range(13)
 N_REC = 13
-# record int columns: segment, phase, fixes
+# record int columns: segment, phase, fixes applied at that step
+(RI_SEG, RI_PHASE, RI_FIXES) = range(3)
 N_REC_I = 3
 
 # outputs of fly_batch, float columns per flight
