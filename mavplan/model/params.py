@@ -18,6 +18,8 @@ from ..common.errors import ScenarioError
 from ..mission.build import climb_out_point_en
 from ..scenario.geo import psi_from_heading_deg
 from ..scenario.limits import MAX_STEPS
+from .guidance import guidance_law_id
+from .towergrid import build_tower_grid
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..scenario.types import Scenario
@@ -189,8 +191,6 @@ class ModelParams:
         gives no fix in the plan at all (its range becomes 0.5 m, inside the
         1 m no-fix zone; rows stay aligned with ``scenario.towers``).
         """
-        from .guidance import guidance_law_id
-
         nav = scenario.navigation
         margin_m = scenario.planner.coverage_margin_m if coverage_margin_m is None else float(coverage_margin_m)
         if not margin_m >= 0.0:
@@ -258,8 +258,6 @@ class ModelParams:
     @cached_property
     def tower_grid(self):
         """The towers' coverage grid (`mavplan.model.towergrid.TowerGrid`), built on first use."""
-        from .towergrid import build_tower_grid
-
         return build_tower_grid(self.towers)
 
 

@@ -26,31 +26,32 @@ called as the work advances (the CLI draws a bar from it).
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 
 import numpy as np
 
 from ..common.errors import UsageError
+from ..model import ModelParams, rollout_trajectory
+from .bounds import straight_line_bound_s
+from .certificate import certify as add_certificate
+from .graph_search import plan_graph
+from .hybrid import plan_hybrid
 from .result import PlanResult
+from .waypoint_pso import plan_pso
 
 ProgressFn = Callable[[int, int], None]
 
 
 def _plan_pso(scenario, *, rng, seed, progress):
-    from .waypoint_pso import plan_pso
-
     return plan_pso(scenario, rng=rng, seed=seed, progress=progress)
 
 
 def _plan_graph(scenario, *, rng, seed, progress):
-    from .graph_search import plan_graph
-
     return plan_graph(scenario, rng=rng, seed=seed, progress=progress)
 
 
 def _plan_hybrid(scenario, *, rng, seed, progress):
-    from .hybrid import plan_hybrid
-
     return plan_hybrid(scenario, rng=rng, seed=seed, progress=progress)
 
 
@@ -89,8 +90,6 @@ def plan_scenario(
         progress(1, 1)
     if not certify:
         return result
-    from .certificate import certify as add_certificate
-
     return add_certificate(scenario, result)
 
 
@@ -100,11 +99,6 @@ def straight_if_optimal(scenario, *, method: str, seed: int | None) -> PlanResul
     Only under the time objective: the model's rollout of no waypoint must be feasible and
     arrive no later than `bounds.straight_line_bound_s` (a lower bound for every flight).
     """
-    import time
-
-    from ..model import ModelParams, rollout_trajectory
-    from .bounds import straight_line_bound_s
-
     if scenario.planner.objective != "time":
         return None
     t0 = time.perf_counter()

@@ -33,7 +33,7 @@ from .bounds import lower_bound
 from .graph_search import best_by_rollout, default_roadmap, graph_candidates
 from .objectives import objective_cost
 from .result import PlanResult
-from .waypoint_pso import resample_polyline
+from .waypoint_pso import plan_pso, resample_polyline
 
 HYBRID_ITERATIONS = 60
 # when no flight can meet the bound (certified), the best-effort swarm gets this fraction of planner.time_budget_s
@@ -49,8 +49,6 @@ def plan_hybrid(
 
     `pso_iterations` overrides the swarm's iteration cap (the benchmark's long runs).
     """
-    from .waypoint_pso import plan_pso
-
     t0 = time.perf_counter()
     params = ModelParams.from_scenario(scenario)
     planner = scenario.planner

@@ -35,8 +35,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model import ModelParams, rollout_trajectory
+from . import plan_scenario  # the package's entry point, which does not import this module
 from .bounds import lower_bound
 from .graph_search import graph_plan, minimal_feasible_bound
+from .hybrid import plan_hybrid
 
 MAX_POINTS = 200
 METHODS = ("graph", "hybrid")
@@ -73,8 +75,6 @@ def pareto_front(scenario, *, points: int = 10, method: str = "graph", seed: int
     candidates: list[tuple[np.ndarray, float]] = []
     straight = rollout_trajectory(params, np.zeros((0, 2)))
     candidates.append((np.zeros((0, 2)), math.inf))
-    from . import plan_scenario  # the package's entry point (imports this module's neighbours)
-
     candidates.append((plan_scenario(scenario, seed=seed).waypoints_en, float(params.sigma_bound_m)))
     mb = minimal_feasible_bound(params, scenario, time_budget_s=scenario.planner.time_budget_s)
     if mb is not None:
@@ -99,8 +99,6 @@ def pareto_front(scenario, *, points: int = 10, method: str = "graph", seed: int
 def _plan_at(scenario, params: ModelParams, bound_m: float, method: str, seed: int | None) -> np.ndarray:
     if method == "graph":
         return graph_plan(dataclasses.replace(params, sigma_bound_m=bound_m), scenario).waypoints_en
-    from .hybrid import plan_hybrid
-
     nav = dataclasses.replace(scenario.navigation, max_position_sigma_m=bound_m)
     sc = dataclasses.replace(scenario, navigation=nav)
     s = scenario.planner.seed if seed is None else int(seed)

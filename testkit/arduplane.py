@@ -1,4 +1,4 @@
-"""ArduPlane SITL for integration tests: the real autopilot in a private network namespace.
+"""ArduPlane SITL, the real autopilot, in a private network namespace: start it, run a driver beside it.
 
 The SITL binary (``../shared/ardupilot-sitl/arduplane`` next to the repository)
 opens UDP and TCP ports on every interface, so it only ever runs inside a
@@ -6,7 +6,7 @@ private network namespace, where nothing outside this machine can reach it.
 The test code that talks MAVLink to it has to live in that namespace too, so
 a test does not talk to the vehicle itself.  It names a *driver*, a plain
 function ``driver(sitl, **args) -> dict`` in some file, and `run_driver`
-re-executes this module inside ``unshare -n`` (root; the loopback interface
+runs this module (``python -m arduplane_sitl.harness``) inside ``unshare -n`` (root; the loopback interface
 brought up with ``ip link set lo up``) or ``unshare -rn`` (an unprivileged
 user namespace).  There the module starts ArduPlane in a temporary directory,
 calls the driver with a `Sitl` (its ``connect`` string is what
@@ -14,19 +14,21 @@ calls the driver with a `Sitl` (its ``connect`` string is what
 the driver's result as one JSON line on stdout, which `run_driver` returns to
 the test::
 
-    import arduplane
-    pytestmark = [pytest.mark.arduplane, pytest.mark.skipif(arduplane.skip_reason() is not None,
-                                                            reason=arduplane.skip_reason() or "")]
+    from arduplane_sitl import harness
+    pytestmark = [pytest.mark.arduplane, pytest.mark.skipif(harness.skip_reason() is not None,
+                                                            reason=harness.skip_reason() or "")]
 
     def _driver(sitl, n):            # runs in the namespace, next to ArduPlane
         ...                          # MissionClient(MavlinkTransport(sitl.connect)) ...
         return {"items": n}
 
     def test_x():
-        assert arduplane.run_driver(__file__, "_driver", {"n": 3})["items"] == 3
+        assert harness.run_driver(__file__, "_driver", {"n": 3})["items"] == 3
 
 A script can use the same entry point from the command line:
-``python tests/arduplane.py FILE FUNCTION '{"n": 3}'`` run inside a namespace.
+``python -m arduplane_sitl.harness FILE FUNCTION '{"n": 3}'`` run inside a namespace.
+The driver runs with the checkout (`REPO`) as its working folder and first on
+its PYTHONPATH, so it imports the mavplan the caller imported from there.
 
 Timing: ArduPlane runs ``SPEEDUP`` times faster than real time; its own
 timeouts run in simulated time, ours in wall time.  10 holds on a loaded
@@ -51,7 +53,16 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+
+def _checkout() -> Path:
+    """The mavplan checkout the flights are about (its missions/, the shared folder beside it): the folder this
+    package sits in (an editable install, or run from the checkout), else the current folder (an installed
+    copy, run from the checkout as the README's commands are)."""
+    here = Path(__file__).resolve().parents[1]
+    return here if (here / "missions").is_dir() else Path.cwd()
+
+
+REPO = _checkout()
 # ../shared next to the checkout; a worktree one folder deeper finds it one level up
 SITL_DIR = next((d for d in (REPO.parent / "shared" / "ardupilot-sitl", REPO.parents[1] / "shared" / "ardupilot-sitl")
                  if d.is_dir()), REPO.parent / "shared" / "ardupilot-sitl")
@@ -123,11 +134,10 @@ def run_driver(file: str | Path, function: str, args: dict | None = None, timeou
                           "defaults": [str(Path(d).resolve()) for d in defaults]})
     # bring loopback up, then become the driver; "$0" "$@" keep the arguments intact
     argv = [*prefix, "sh", "-c", 'ip link set lo up && exec "$0" "$@"',
-            sys.executable, str(Path(__file__).resolve()), str(Path(file).resolve()), function, payload]
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
+            sys.executable, "-m", "arduplane_sitl.harness", str(Path(file).resolve()), function, payload]
     # its own process group: the driver, its ArduPlane and what it starts end together (`_kill`)
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
-                            text=True, env=env, cwd=REPO, start_new_session=True)
+                            text=True, env=checkout_env(), cwd=REPO, start_new_session=True)
     _running.add(proc)
     try:
         stdout, stderr = proc.communicate(timeout=timeout_s)
@@ -143,6 +153,12 @@ def run_driver(file: str | Path, function: str, args: dict | None = None, timeou
     if proc.returncode != 0 or not lines:
         raise HarnessError(f"driver {function} failed (exit {proc.returncode}): {_tail(stderr)}")
     return json.loads(lines[-1])
+
+
+def checkout_env() -> dict[str, str]:
+    """The environment with the checkout first on PYTHONPATH: a child process (a driver, ``python -m mavplan``)
+    imports mavplan and this package from it."""
+    return dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
 
 
 _running: set[subprocess.Popen] = set()
@@ -286,14 +302,14 @@ def _load(file: str):
 
 
 def main(argv: list[str]) -> int:
-    """``arduplane.py FILE FUNCTION JSON``: start ArduPlane, run the driver, print its dict as JSON."""
+    """``python -m arduplane_sitl.harness FILE FUNCTION JSON``: start ArduPlane, run the driver, print its dict
+    as JSON."""
     if len(argv) != 3:
-        print("usage: arduplane.py FILE FUNCTION '{\"args\": {...}, \"home\": [...], \"speedup\": N}'",
-              file=sys.stderr)
+        print("usage: python -m arduplane_sitl.harness FILE FUNCTION "
+              "'{\"args\": {...}, \"home\": [...], \"speedup\": N}'", file=sys.stderr)
         return 2
     file, function, payload = argv
     spec = json.loads(payload)
-    sys.path.insert(0, str(Path(__file__).resolve().parent))  # drivers may `import arduplane`
     driver = getattr(_load(file), function)
     with tempfile.TemporaryDirectory(prefix="arduplane-") as tmp:
         sitl = start_sitl(Path(tmp), tuple(spec.get("home", HOME)), int(spec.get("speedup", SPEEDUP)),
