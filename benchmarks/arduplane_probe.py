@@ -1,10 +1,10 @@
 """Fly a planned mission on ArduPlane SITL and record what the autopilot really does.
 
-    PYTHONPATH=. python -m mavplan plan missions/two_towns.yaml -o /tmp/x.waypoints
-    PYTHONPATH=. python benchmarks/arduplane_probe.py /tmp/x.waypoints --out track.csv \
+    mavplan plan missions/two_towns.yaml -o /tmp/x.waypoints
+    python benchmarks/arduplane_probe.py /tmp/x.waypoints --out track.csv \
         [--speed-mps 18] [--wind-mps 5 --wind-from-deg 65] [--speedup 10]
 
-Runs ArduPlane in a private network namespace (tests/arduplane.py), reads its
+Runs ArduPlane in a private network namespace (testkit/arduplane.py), reads its
 navigation parameters, optionally sets the simulated wind, uploads the mission
 with mavplan's link client (with ``--speed-mps`` a DO_CHANGE_SPEED airspeed
 item right after NAV_TAKEOFF), arms, switches to AUTO and records at 5 Hz
@@ -24,7 +24,6 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve()
-sys.path.insert(0, str(HERE.parents[1] / "tests"))
 
 PARAMS = ["NAVL1_PERIOD", "NAVL1_DAMPING", "NAVL1_XTRACK_I", "NAVL1_LIM_BANK", "WP_RADIUS", "WP_MAX_RADIUS",
           "WP_LOITER_RAD", "TKOFF_ALT", "TKOFF_DIST", "TKOFF_LVL_ALT", "TKOFF_LVL_PITCH", "TKOFF_ROTATE_SPD",
@@ -104,7 +103,7 @@ def _items(path: str, speed_mps: float | None):
 
 def fly(sitl, waypoints: str, out_csv: str, speed_mps: float | None = None, wind_mps: float | None = None,
         wind_from_deg: float = 0.0, goal_radius_m: float = 150.0, max_sim_s: float = 2400.0) -> dict:
-    """Driver for tests/arduplane.py: runs inside the namespace next to ArduPlane."""
+    """Driver for testkit/arduplane.py: runs inside the namespace next to ArduPlane."""
     from pymavlink import mavutil
     from pymavlink.dialects.v20 import ardupilotmega as M
 
@@ -215,9 +214,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--speedup", type=int, default=None)
     ap.add_argument("--home", default=None, help="LAT,LON,ALT,HDG (default: the mission's item 0, heading 60)")
     a = ap.parse_args(argv)
-    import arduplane
-
     from mavplan.formats import read_mission
+    from testkit import arduplane
 
     if a.home:
         home = tuple(float(v) for v in a.home.split(","))

@@ -15,19 +15,15 @@ import argparse
 import dataclasses
 import math
 import os
-import sys
 import time
 
+import numba
 import numpy as np
 
+from mavplan.model import ModelParams, rollout_batch
+from mavplan.scenario.load import load_scenario
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-if ROOT not in sys.path:
-    sys.path.insert(0, ROOT)
-
-import numba  # noqa: E402
-
-from mavplan.model import ModelParams, rollout_batch  # noqa: E402
-from mavplan.scenario.load import load_scenario  # noqa: E402
 
 LAYOUTS = {
     "3-state": {},

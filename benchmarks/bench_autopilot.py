@@ -1,6 +1,6 @@
 """The plan against the real autopilot: every bundled scenario flown by ArduPlane SITL, calm and windy.
 
-    PYTHONPATH=. python benchmarks/bench_autopilot.py [--only two_towns] [--cases calm,wind] [--jobs 2]
+    python benchmarks/bench_autopilot.py [--only two_towns] [--cases calm,wind] [--jobs 2]
 
 For each feasible scenario in missions/ (infeasible.yaml has no plan: mavplan
 refuses it, exit 4, and there is nothing to fly) and each case:
@@ -13,15 +13,16 @@ refuses it, exit 4, and there is nothing to fly) and each case:
   infeasible: the upwind legs take longer outside coverage);
 
 it plans the scenario (``mavplan plan``), uploads the mission to a fresh
-ArduPlane in a private network namespace (tests/arduplane.py), flies it with
-``mavplan.link.fly.fly_mission`` and prints, per flight, the planned and flown
+ArduPlane in a private network namespace (testkit/arduplane.py), flies it with
+``mavplan.link.fly.fly_mission`` (`testkit.arduplane_flights.fly_plan`, the
+flight of tests/test_arduplane.py) and prints, per flight, the planned and flown
 time, the distance of ArduPlane's TRUE track (SIMSTATE) from the planned
 path (p50/p95/max) and the max sigma recomputed along that track with the
 scenario's towers, against the plan's and the bound.  Targets: time within
 3%, p95 < 40 m, sigma under the bound.
 
 Every scenario gets ``vehicle.eas2tas: 1.107`` (ArduPlane SITL's measured
-TAS/EAS at two_towns' altitude, see tests/test_arduplane.py; the other
+TAS/EAS at two_towns' altitude, see testkit/arduplane_flights.py; the other
 scenarios' altitudes are set to the square of the standard factor, which is
 what the SITL flies: checked per flight as ground speed / airspeed) and
 ArduPlane's home at the scenario's start, heading its start heading.
@@ -31,76 +32,28 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
 import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-HERE = Path(__file__).resolve()
-REPO = HERE.parents[1]
-sys.path.insert(0, str(REPO / "tests"))
-sys.path.insert(0, str(REPO))
+from testkit import arduplane, arduplane_flights
 
-WIND = {"speed_mps": 5.0, "from_deg": 65.0}
-WIND_BOUND_M = 100.0
+REPO = Path(__file__).resolve().parents[1]
 FLIGHT_WALL_S = 1500.0  # tower_chain in wind: ~5000 s simulated
 
 
-def sitl_eas2tas(scenario) -> float:
-    """ArduPlane SITL's TAS/EAS: the standard atmosphere's factor squared (1.107 at 1040 m, measured)."""
-    from mavplan.mission.build import eas2tas
-
-    return round(eas2tas(scenario) ** 2, 4)  # scenario without vehicle.eas2tas: the standard factor
-
-
-def scenario_copy(src: Path, out_dir: Path, case: str, bound_m: float | None) -> Path:
-    """tests/test_arduplane.py's copy of `src`, with ArduPlane SITL's EAS2TAS and the case's wind."""
-    import dataclasses
-
-    import test_arduplane as T
-
-    from mavplan.scenario.load import load_scenario
-
-    sc = load_scenario(src)
-    standard = sitl_eas2tas(dataclasses.replace(sc, vehicle=dataclasses.replace(sc.vehicle, eas2tas=None)))
-    return T._scenario_copy(out_dir, f"{src.stem}_{case}", WIND if case == "wind" else None, bound_m, src=src,
-                            eas2tas=standard)
-
-
-def plan(scenario_path: Path) -> tuple[int, Path, dict]:
-    out = scenario_path.with_suffix(".waypoints")
-    r = subprocess.run([sys.executable, "-m", "mavplan", "plan", str(scenario_path), "-o", str(out), "--json"],
-                       cwd=REPO, capture_output=True, text=True, timeout=1800,
-                       env=dict(os.environ, PYTHONPATH=str(REPO)))
-    try:
-        summary = json.loads(r.stdout)
-    except json.JSONDecodeError:
-        summary = {"stderr": r.stderr[-500:]}
-    return r.returncode, out, summary
-
-
-def fly(sitl, scenario_path: str, waypoints_path: str, wind: dict | None) -> dict:
-    """Driver (runs in the namespace next to ArduPlane): the flight of tests/test_arduplane.py."""
-    import test_arduplane as T
-
-    return T._fly_plan(sitl, scenario_path, waypoints_path, wind, FLIGHT_WALL_S)
-
-
 def run_case(src: Path, case: str, tmp: Path) -> dict:
-    import arduplane
-
     from mavplan.scenario.load import load_scenario
 
     row: dict = {"scenario": src.stem, "case": case}
-    path = scenario_copy(src, tmp, case, None)
-    rc, wps, summary = plan(path)
+    path = arduplane_flights.bundled_copy(src, tmp, case, None)
+    rc, wps, summary = arduplane_flights.plan(path)
     if rc == 4 and case == "wind":  # the scenario's bound cannot be met in this wind: a looser one
-        path = scenario_copy(src, tmp, case, WIND_BOUND_M)
-        rc, wps, summary = plan(path)
-        row["bound_raised_to_m"] = WIND_BOUND_M
+        path = arduplane_flights.bundled_copy(src, tmp, case, arduplane_flights.WIND_BOUND_M)
+        rc, wps, summary = arduplane_flights.plan(path)
+        row["bound_raised_to_m"] = arduplane_flights.WIND_BOUND_M
     row["plan_rc"] = rc
     if rc != 0:
         row["skipped"] = f"mavplan plan exit {rc}"
@@ -110,8 +63,9 @@ def run_case(src: Path, case: str, tmp: Path) -> dict:
     lat, lon = sc.origin.latlon_from_en(sc.start_east_m, sc.start_north_m)
     home = (float(lat), float(lon), sc.origin.alt_m, sc.start_heading_deg)
     t0 = time.monotonic()
-    r = arduplane.run_driver(HERE, "fly", {"scenario_path": str(path), "waypoints_path": str(wps),
-                                           "wind": WIND if case == "wind" else None},
+    r = arduplane.run_driver(arduplane_flights.__file__, "fly_plan",
+                             {"scenario_path": str(path), "waypoints_path": str(wps),
+                              "wind": arduplane_flights.WIND if case == "wind" else None, "flight_wall_s": FLIGHT_WALL_S},
                              timeout_s=FLIGHT_WALL_S + 120, home=home)
     row["wall_s"] = round(time.monotonic() - t0, 1)
     o = r["outcome"]
@@ -127,8 +81,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=2, help="flights at once (one ArduPlane each)")
     ap.add_argument("--json", default=None, help="write the rows here too")
     a = ap.parse_args(argv)
-    import arduplane
-
     why = arduplane.skip_reason()
     if why:
         print(f"bench_autopilot: cannot run ArduPlane SITL: {why}", file=sys.stderr)

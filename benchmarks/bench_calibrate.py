@@ -1,10 +1,11 @@
 """`mavplan calibrate` against ArduPlane SITL flights with known injected errors: injected vs recovered.
 
-    PYTHONPATH=. python benchmarks/bench_calibrate.py [--cases calm,wind,airspeed,heading] [--out DIR]
+    python benchmarks/bench_calibrate.py [--cases calm,wind,airspeed,heading] [--out DIR]
 
 Each case plans missions/calibration_zigzag.yaml, flies it GPS-denied on a
-fresh ArduPlane SITL (tests/test_arduplane_calibrate.py's driver: `mavplan
-fly --tower-fixes`, one flight at a time) with the case's parameters loaded
+fresh ArduPlane SITL (`testkit.arduplane_flights.calibration_flight`, as
+tests/test_arduplane_calibrate.py: `mavplan fly --tower-fixes`, one flight
+at a time) with the case's parameters loaded
 after plane.parm and missions/arduplane-gps-denied.parm, runs `mavplan
 calibrate` on its DataFlash log and prints what was injected beside what
 the fit recovered, with the tolerance (3 standard errors of the fit: with
@@ -35,10 +36,7 @@ import tempfile
 import time
 from pathlib import Path
 
-HERE = Path(__file__).resolve()
-REPO = HERE.parents[1]
-sys.path.insert(0, str(REPO / "tests"))
-sys.path.insert(0, str(REPO))
+from testkit import arduplane, arduplane_flights
 
 CRUISE_AMSL_M = 1040.0  # the zig-zag's home 920 m + 120 m
 HOME_DECLINATION_RAD = -0.020547  # COMPASS_DEC ArduPlane SITL sets itself at the zig-zag's home (its log)
@@ -55,22 +53,18 @@ TOLERANCE_SE = 3.0
 
 def expected(case: str) -> dict:
     """What the case injects, in the fit's terms: k, b [deg], the wind (east, north) [m/s]."""
-    from test_arduplane_calibrate import expected_scale_error
-
     params = CASES[case]["params"]
-    k = expected_scale_error(params, CRUISE_AMSL_M)
+    k = arduplane_flights.expected_scale_error(params, CRUISE_AMSL_M)
     b = -HEADING_INJECTED_DEG if case == "heading" else 0.0
     spd, frm = params.get("SIM_WIND_SPD", 0.0), math.radians(params.get("SIM_WIND_DIR", 0.0))
     return {"k": k, "b_deg": b, "wind_en": (-spd * math.sin(frm), -spd * math.cos(frm))}
 
 
 def run_case(case: str, out: Path) -> dict:
-    from test_arduplane_calibrate import fly
-
     from mavplan.jobs.calibrate import calibrate, navigation_yaml, read_flight_log
 
     t0 = time.monotonic()
-    result, log = fly(out, case, dict(CASES[case]["params"]), CASES[case]["wind"])
+    result, log = arduplane_flights.calibration_flight(out, case, dict(CASES[case]["params"]), CASES[case]["wind"])
     wall = time.monotonic() - t0
     cal = calibrate(read_flight_log(log))
     (out / f"{case}_nav.yaml").write_text(navigation_yaml(cal))
@@ -99,8 +93,6 @@ def main(argv=None) -> int:
     ap.add_argument("--cases", default=",".join(CASES), help="comma-separated: " + ", ".join(CASES))
     ap.add_argument("--out", default=None, help="keep the logs and blocks here (default: a temp folder)")
     args = ap.parse_args(argv)
-    import arduplane
-
     why = arduplane.skip_reason()
     if why is not None:
         print(f"ArduPlane SITL cannot run here: {why}")

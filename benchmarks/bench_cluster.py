@@ -25,15 +25,13 @@ import os
 import sys
 import time
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-if ROOT not in sys.path:
-    sys.path.insert(0, ROOT)
-
 from mavplan.jobs.cluster import DaskBackend, ProcessPoolBackend, SerialBackend, available_cores, verify_on
 from mavplan.jobs.verify import run_verification, spec_from_mission
 from mavplan.mission.build import mission_items
 from mavplan.planners import plan_scenario
 from mavplan.scenario.load import load_scenario
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def _numbers(report) -> dict:

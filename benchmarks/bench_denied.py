@@ -1,6 +1,6 @@
 """The plan without GPS on the real autopilot: every bundled scenario flown GPS-denied by ArduPlane SITL.
 
-    PYTHONPATH=. python benchmarks/bench_denied.py [--only two_towns] [--cases calm,wind] [--jobs 2] \
+    python benchmarks/bench_denied.py [--only two_towns] [--cases calm,wind] [--jobs 2] \
         [--json rows.json] [--figure docs/denied.png]
 
 For each feasible scenario in missions/ and each case (calm; wind 5 m/s from
@@ -8,7 +8,8 @@ For each feasible scenario in missions/ and each case (calm; wind 5 m/s from
 scenario's own cannot be met, as benchmarks/bench_autopilot.py does), it
 plans the scenario, uploads the mission to a fresh ArduPlane loaded with
 missions/arduplane-gps-denied.parm, and flies it with ``mavplan fly
---tower-fixes`` (tests/test_arduplane_denied.py's driver): ArduPlane's only
+--tower-fixes`` (`testkit.arduplane_flights.fly_denied`, the driver of
+tests/test_arduplane_denied.py): ArduPlane's only
 position aiding is the scenario's tower fixes, sent as GPS_INPUT from the
 simulator's truth.  two_towns is also flown on its straight line (no
 waypoint: the mission the planner would have given without the bound),
@@ -34,14 +35,9 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-HERE = Path(__file__).resolve()
-REPO = HERE.parents[1]
-sys.path.insert(0, str(REPO / "tests"))
-sys.path.insert(0, str(REPO / "benchmarks"))
-sys.path.insert(0, str(REPO))
+from testkit import arduplane, arduplane_flights
 
-import bench_autopilot as BA  # noqa: E402  (the scenario copies with SITL's EAS2TAS and the wind)
-
+REPO = Path(__file__).resolve().parents[1]
 FLIGHT_WALL_S = 3600.0  # wall seconds a flight may take: a loaded host slows the SITL down
 
 
@@ -58,25 +54,16 @@ def straight_mission(scenario_path: Path) -> Path:
     return out
 
 
-def fly(sitl, scenario_path: str, waypoints_path: str, wind: dict | None) -> dict:
-    """Driver (runs in the namespace next to ArduPlane)."""
-    import test_arduplane_denied as T
-
-    return T._fly_denied(sitl, scenario_path, waypoints_path, wind, FLIGHT_WALL_S, track=True)
-
-
 def run_case(src: Path, case: str, mission: str, tmp: Path) -> dict:
-    import arduplane
-
     from mavplan.scenario.load import load_scenario
 
     row: dict = {"scenario": src.stem, "case": case, "mission": mission}
-    path = BA.scenario_copy(src, tmp / f"{mission}", case, None)
-    rc, wps, summary = BA.plan(path)
+    path = arduplane_flights.bundled_copy(src, tmp / f"{mission}", case, None)
+    rc, wps, summary = arduplane_flights.plan(path)
     if rc == 4 and case == "wind":
-        path = BA.scenario_copy(src, tmp / f"{mission}", case, BA.WIND_BOUND_M)
-        rc, wps, summary = BA.plan(path)
-        row["bound_raised_to_m"] = BA.WIND_BOUND_M
+        path = arduplane_flights.bundled_copy(src, tmp / f"{mission}", case, arduplane_flights.WIND_BOUND_M)
+        rc, wps, summary = arduplane_flights.plan(path)
+        row["bound_raised_to_m"] = arduplane_flights.WIND_BOUND_M
     if rc != 0:
         row["skipped"] = f"mavplan plan exit {rc}"
         return row
@@ -86,8 +73,10 @@ def run_case(src: Path, case: str, mission: str, tmp: Path) -> dict:
     lat, lon = sc.origin.latlon_from_en(sc.start_east_m, sc.start_north_m)
     home = (float(lat), float(lon), sc.origin.alt_m, sc.start_heading_deg)
     t0 = time.monotonic()
-    r = arduplane.run_driver(HERE, "fly", {"scenario_path": str(path), "waypoints_path": str(wps),
-                                           "wind": BA.WIND if case == "wind" else None},
+    r = arduplane.run_driver(arduplane_flights.__file__, "fly_denied",
+                             {"scenario_path": str(path), "waypoints_path": str(wps),
+                              "wind": arduplane_flights.WIND if case == "wind" else None, "flight_wall_s": FLIGHT_WALL_S,
+                              "track": True},
                              timeout_s=FLIGHT_WALL_S + 240, home=home, defaults=(str(arduplane.GPS_DENIED_PARM),))
     row["wall_s"] = round(time.monotonic() - t0, 1)
     row.update(exit=r["exit"], report=r["report"], gps_fix_rows_outside_coverage=r.get("gps_fix_rows_outside_coverage"),
@@ -170,8 +159,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", default=None, help="write the rows here too")
     ap.add_argument("--figure", default=None, help="draw two_towns' planned and straight flights here (.png)")
     a = ap.parse_args(argv)
-    import arduplane
-
     why = arduplane.skip_reason()
     if why:
         print(f"bench_denied: cannot run ArduPlane SITL: {why}", file=sys.stderr)

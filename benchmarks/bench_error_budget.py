@@ -24,14 +24,12 @@ from pathlib import Path
 
 import yaml
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+from mavplan.model.params import ModelParams
+from mavplan.model.rollout import rollout_trajectory
+from mavplan.planners import plan_scenario
+from mavplan.scenario.load import load_scenario, scenario_from_dict
 
-from mavplan.model.params import ModelParams  # noqa: E402
-from mavplan.model.rollout import rollout_trajectory  # noqa: E402
-from mavplan.planners import plan_scenario  # noqa: E402
-from mavplan.scenario.load import load_scenario, scenario_from_dict  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 # fitted by `mavplan calibrate` from ArduPlane SITL's GPS-denied calibration zig-zag (BENCHMARKS "Calibration")
 SITL_FIT = {"wind_error_sigma_mps": 1.506, "wind_error_noise_mps_per_sqrt_s": 0.0, "airspeed_scale_sigma": 0.0834,

@@ -2,7 +2,7 @@
 
 Run: ``python benchmarks/bench_falsify.py [--scenarios 200] [--seed 1] [--de-iterations 60]``
 
-The scenarios and the search are tests/falsify_cases.py's (the same as tests/test_falsify.py,
+The scenarios and the search are testkit/falsify_cases.py's (the same as tests/test_falsify.py,
 which runs a few dozen of them under hypothesis in CI): S or G inside one or several discs,
 overlapping discs, towers at S or G, P0 above or below the bound, coverage margins, thinned
 fixes; every planner method plus differential evolution over 1 and 2 waypoints.  Prints the
@@ -13,22 +13,14 @@ infeasible, the mean gap of the best flight found to the lower bound, and the ru
 from __future__ import annotations
 
 import argparse
-import os
-import sys
 import time
 
 import numpy as np
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-for p in (ROOT, os.path.join(ROOT, "tests")):
-    if p not in sys.path:
-        sys.path.insert(0, p)
-
-from falsify_cases import RngDraw, contradictions, scenario_data  # noqa: E402
-
-from mavplan.model import ModelParams  # noqa: E402
-from mavplan.planners.bounds import lower_bound  # noqa: E402
-from mavplan.scenario.load import scenario_from_dict  # noqa: E402
+from mavplan.model import ModelParams
+from mavplan.planners.bounds import lower_bound
+from mavplan.scenario.load import scenario_from_dict
+from testkit.falsify_cases import RngDraw, contradictions, scenario_data
 
 
 def main(argv=None) -> int:

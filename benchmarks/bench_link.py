@@ -13,23 +13,17 @@ measured in the same run.
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
-import sys
 import time
 
 import numpy as np
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-if ROOT not in sys.path:  # run from a checkout without installing
-    sys.path.insert(0, ROOT)
-
-from mavplan.link.client import LinkOptions, MissionClient  # noqa: E402
-from mavplan.link.lossy_proxy import Impairment, LossyProxy  # noqa: E402
-from mavplan.link.protocol import RetryPolicy  # noqa: E402
-from mavplan.link.transport import MavlinkTransport  # noqa: E402
-from mavplan.mission.item import MissionItem  # noqa: E402
-from sitl_stub import StubConfig, StubRunner  # noqa: E402
+from mavplan.link.client import LinkOptions, MissionClient
+from mavplan.link.lossy_proxy import Impairment, LossyProxy
+from mavplan.link.protocol import RetryPolicy
+from mavplan.link.transport import MavlinkTransport
+from mavplan.mission.item import MissionItem
+from sitl_stub import StubConfig, StubRunner
 
 LOSSY = Impairment(drop=0.30, duplicate=0.05, reorder=0.05, delay_max_s=0.002)
 OPTIONS = LinkOptions(heartbeat_timeout_s=5.0, retry=RetryPolicy(timeout_s=0.015, max_retries=30))

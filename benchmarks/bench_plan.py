@@ -27,20 +27,18 @@ import os
 import pathlib
 import platform
 import statistics
-import sys
 import time
 
 import numba
 import numpy as np
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from mavplan.model import ModelParams, rollout_batch, rollout_trajectory
+from mavplan.model.reference import reference_rollout
+from mavplan.planners import plan_scenario
+from mavplan.planners.waypoint_pso import CorridorFrame, decode, search_box
+from mavplan.scenario.load import load_scenario
 
-from mavplan.model import ModelParams, rollout_batch, rollout_trajectory  # noqa: E402
-from mavplan.model.reference import reference_rollout  # noqa: E402
-from mavplan.planners import plan_scenario  # noqa: E402
-from mavplan.planners.waypoint_pso import CorridorFrame, decode, search_box  # noqa: E402
-from mavplan.scenario.load import load_scenario  # noqa: E402
+ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 SCENARIOS = ("two_towns", "tower_chain", "latlon", "infeasible")
 

@@ -29,16 +29,9 @@ import dataclasses
 import json
 import math
 import os
-import sys
 import time
 
 import numpy as np
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-for p in (ROOT, os.path.dirname(os.path.abspath(__file__))):
-    if p not in sys.path:
-        sys.path.insert(0, p)
-
 from scenario_gen import generate, suite
 
 from mavplan.model import ModelParams

@@ -19,16 +19,11 @@ import sys
 import tempfile
 import time
 
+import numba
 import numpy as np
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-if ROOT not in sys.path:
-    sys.path.insert(0, ROOT)
-
-import numba  # noqa: E402
-
-from mavplan.model import ModelParams, rollout_batch  # noqa: E402
-from mavplan.model.reference import reference_rollout  # noqa: E402
+from mavplan.model import ModelParams, rollout_batch
+from mavplan.model.reference import reference_rollout
 
 
 def best_time_s(fn, *, repeat: int = 5, min_time_s: float = 0.2) -> float:
@@ -106,7 +101,6 @@ def bench_waypoints(params: ModelParams, particles: int, k: int = 6, seed: int =
 COMPILE_SNIPPET = """
 import time, numpy as np
 t0 = time.perf_counter()
-import sys; sys.path.insert(0, {root!r}); sys.path.insert(0, {bench!r})
 from bench_rollout import bench_params, bench_waypoints
 from mavplan.model import rollout_batch, rollout_trajectory
 t1 = time.perf_counter()
@@ -121,8 +115,8 @@ print(t1 - t0, t2 - t1)
 def first_call_times(cache_dir: str) -> tuple[float, float]:
     """(import s, first batch + trajectory call s) in a fresh process using `cache_dir` as numba's cache."""
     env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
-    code = COMPILE_SNIPPET.format(root=ROOT, bench=os.path.dirname(os.path.abspath(__file__)))
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600, check=True)
+    out = subprocess.run([sys.executable, "-c", COMPILE_SNIPPET], env=env, capture_output=True, text=True, timeout=600,
+                         check=True, cwd=os.path.dirname(os.path.abspath(__file__)))  # `-c` imports from its cwd
     a, b = out.stdout.split()
     return float(a), float(b)
 

@@ -31,8 +31,6 @@ import time
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-if ROOT not in sys.path:
-    sys.path.insert(0, ROOT)
 
 REGION_BOUND_M = 60.0
 CASES = ("region-500", "region-2000", "region-10000", "corridor-500", "corridor-2000", "corridor-10000")

@@ -25,19 +25,17 @@ import sys
 import tempfile
 import time
 
+import numba
+
+from mavplan.formats import write_mission
+from mavplan.jobs.verify import run_verification, spec_from_mission
+from mavplan.mission.build import mission_items
+from mavplan.planners import plan_scenario
+from mavplan.scenario.load import load_scenario
+from mavplan.sim import SimulatedFlight
+from sitl_stub.flying_vehicle import flight_key
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-if ROOT not in sys.path:
-    sys.path.insert(0, ROOT)
-
-import numba  # noqa: E402
-
-from mavplan.formats import write_mission  # noqa: E402
-from mavplan.jobs.verify import run_verification, spec_from_mission  # noqa: E402
-from mavplan.mission.build import mission_items  # noqa: E402
-from mavplan.planners import plan_scenario  # noqa: E402
-from mavplan.scenario.load import load_scenario  # noqa: E402
-from mavplan.sim import SimulatedFlight  # noqa: E402
-from sitl_stub.flying_vehicle import flight_key  # noqa: E402
 
 SCENARIO = os.path.join(ROOT, "missions", "two_towns.yaml")
 

@@ -27,13 +27,8 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import sys
 
 import numpy as np
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-if ROOT not in sys.path:
-    sys.path.insert(0, ROOT)
 
 from mavplan.model import ModelParams, rollout_trajectory
 from mavplan.planners.bounds import certified_min_bound_m

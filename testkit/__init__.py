@@ -1,17 +1,21 @@
-"""ArduPlane SITL, the real autopilot, for the tests and the benchmarks that fly it: harness and flights.
+"""What the tests and the benchmarks both run: ArduPlane SITL's flights and the certificate's falsification cases.
 
-`arduplane_sitl.harness` starts ArduPlane in a private network namespace and
-runs a *driver* beside it (the tests' flights and the benchmarks' alike);
-`arduplane_sitl.flights` holds the flights both fly: the scenario copies
-for the SITL, planning, the drivers with GPS, GPS-denied and for
-calibration.
+* `testkit.arduplane`: ArduPlane SITL, the real autopilot, in a private
+  network namespace, and a *driver* run beside it;
+* `testkit.arduplane_flights`: the flights the ArduPlane tests and the
+  ArduPlane benchmarks fly (the scenario copies for the SITL, planning, the
+  drivers with GPS, GPS-denied and for calibration);
+* `testkit.falsify_cases`: random small scenarios that stress the quality
+  certificate and a hard search for flights in each (tests/test_falsify.py
+  under hypothesis, benchmarks/bench_falsify.py seeded).
 
-Its own package, next to `sitl_stub` and installed with mavplan
-(pyproject.toml), because the tests and the benchmarks both import it: in
-``tests/`` a benchmark could reach it only by putting that folder on
-``sys.path``.  Not inside `sitl_stub`, whose one job is to *be* the
-vehicle (mavplan's simulated one behind a MAVLink endpoint); this package
-drives someone else's vehicle.  Like `sitl_stub`, it imports `mavplan`,
-never the reverse.  It needs the ArduPlane SITL binary beside the checkout
-(CONTRIBUTING.md) and says why not when it is absent (`harness.skip_reason`).
+A package of its own beside `mavplan` and `sitl_stub`, declared in
+pyproject.toml and installed with them, because tests/ and benchmarks/ both
+import it: inside tests/ a benchmark could reach it only by putting that
+folder on ``sys.path``.  Not in `mavplan`: none of it is the product (no
+command, no library function runs it).  Not in `sitl_stub`, whose one job is
+to *be* a vehicle (mavplan's simulated one behind a MAVLink endpoint); this
+drives ArduPilot's.  It imports `mavplan`, never the reverse.  The ArduPlane
+parts need the SITL binary beside the checkout (CONTRIBUTING.md) and say why
+not when it is absent (`testkit.arduplane.skip_reason`).
 """

@@ -6,7 +6,7 @@ private network namespace, where nothing outside this machine can reach it.
 The test code that talks MAVLink to it has to live in that namespace too, so
 a test does not talk to the vehicle itself.  It names a *driver*, a plain
 function ``driver(sitl, **args) -> dict`` in some file, and `run_driver`
-runs this module (``python -m arduplane_sitl.harness``) inside ``unshare -n`` (root; the loopback interface
+runs this module (``python -m testkit.arduplane``) inside ``unshare -n`` (root; the loopback interface
 brought up with ``ip link set lo up``) or ``unshare -rn`` (an unprivileged
 user namespace).  There the module starts ArduPlane in a temporary directory,
 calls the driver with a `Sitl` (its ``connect`` string is what
@@ -14,19 +14,19 @@ calls the driver with a `Sitl` (its ``connect`` string is what
 the driver's result as one JSON line on stdout, which `run_driver` returns to
 the test::
 
-    from arduplane_sitl import harness
-    pytestmark = [pytest.mark.arduplane, pytest.mark.skipif(harness.skip_reason() is not None,
-                                                            reason=harness.skip_reason() or "")]
+    from testkit import arduplane
+    pytestmark = [pytest.mark.arduplane, pytest.mark.skipif(arduplane.skip_reason() is not None,
+                                                            reason=arduplane.skip_reason() or "")]
 
     def _driver(sitl, n):            # runs in the namespace, next to ArduPlane
         ...                          # MissionClient(MavlinkTransport(sitl.connect)) ...
         return {"items": n}
 
     def test_x():
-        assert harness.run_driver(__file__, "_driver", {"n": 3})["items"] == 3
+        assert arduplane.run_driver(__file__, "_driver", {"n": 3})["items"] == 3
 
 A script can use the same entry point from the command line:
-``python -m arduplane_sitl.harness FILE FUNCTION '{"n": 3}'`` run inside a namespace.
+``python -m testkit.arduplane FILE FUNCTION '{"n": 3}'`` run inside a namespace.
 The driver runs with the checkout (`REPO`) as its working folder and first on
 its PYTHONPATH, so it imports the mavplan the caller imported from there.
 
@@ -134,7 +134,7 @@ def run_driver(file: str | Path, function: str, args: dict | None = None, timeou
                           "defaults": [str(Path(d).resolve()) for d in defaults]})
     # bring loopback up, then become the driver; "$0" "$@" keep the arguments intact
     argv = [*prefix, "sh", "-c", 'ip link set lo up && exec "$0" "$@"',
-            sys.executable, "-m", "arduplane_sitl.harness", str(Path(file).resolve()), function, payload]
+            sys.executable, "-m", "testkit.arduplane", str(Path(file).resolve()), function, payload]
     # its own process group: the driver, its ArduPlane and what it starts end together (`_kill`)
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
                             text=True, env=checkout_env(), cwd=REPO, start_new_session=True)
@@ -302,10 +302,10 @@ def _load(file: str):
 
 
 def main(argv: list[str]) -> int:
-    """``python -m arduplane_sitl.harness FILE FUNCTION JSON``: start ArduPlane, run the driver, print its dict
+    """``python -m testkit.arduplane FILE FUNCTION JSON``: start ArduPlane, run the driver, print its dict
     as JSON."""
     if len(argv) != 3:
-        print("usage: python -m arduplane_sitl.harness FILE FUNCTION "
+        print("usage: python -m testkit.arduplane FILE FUNCTION "
               "'{\"args\": {...}, \"home\": [...], \"speedup\": N}'", file=sys.stderr)
         return 2
     file, function, payload = argv

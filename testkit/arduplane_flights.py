@@ -6,14 +6,14 @@ the same wind in the plan and in the simulator (`WIND`, with the bound
 raised to `WIND_BOUND_M` where the scenario's own cannot be met in it):
 `scenario_copy`, `bundled_copy`; `plan` plans it with ``mavplan plan``.
 The drivers (`fly_plan`, `fly_denied`, `fly_calibration`) run inside the
-private network namespace next to ArduPlane (`arduplane_sitl.harness.run_driver`
+private network namespace next to ArduPlane (`testkit.arduplane.run_driver`
 with this file): upload, fly with GPS, fly GPS-denied on tower fixes (``mavplan
 fly --tower-fixes``), keep the DataFlash log.  `calibration_flight` plans and
 flies the calibration zig-zag with parameters injected; `expected_scale_error`
 is the airspeed error ArduPlane SITL flies with them.
 
-This file is loaded by path inside the namespace (`run_driver`), so it imports
-the harness by its absolute name.
+This file is loaded by path inside the namespace (`run_driver`): its imports
+are absolute.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from arduplane_sitl import harness
+from testkit import arduplane
 
 # ArduPlane SITL's plane model flies faster through the air than the standard atmosphere says for
 # the airspeed its autopilot holds: with DO_CHANGE_SPEED 18 (EAS) its ground speed in still air at
@@ -37,12 +37,12 @@ WIND = {"speed_mps": 5.0, "from_deg": 65.0}
 WIND_BOUND_M = 100.0  # 5 m/s of wind costs ~26% ground speed upwind: more time out of coverage
 FLIGHT_WALL_S = 600.0
 COVERAGE_SLACK_M = 5.0  # the truth rows are 0.02-0.1 s apart: where the plane was when its GPS row was logged
-CALIBRATION_SCENARIO = harness.REPO / "missions" / "calibration_zigzag.yaml"
+CALIBRATION_SCENARIO = arduplane.REPO / "missions" / "calibration_zigzag.yaml"
 CALIBRATION_HOME_HEADING_DEG = 10.0  # the zig-zag's start heading
 
 
 def scenario_copy(out_dir: Path, name: str, wind: dict | None, bound_m: float | None, *,
-                  src: Path = harness.REPO / "missions" / "two_towns.yaml", eas2tas: float = SITL_EAS2TAS) -> Path:
+                  src: Path = arduplane.REPO / "missions" / "two_towns.yaml", eas2tas: float = SITL_EAS2TAS) -> Path:
     """`src` (default two_towns) written to out_dir/NAME.yaml with vehicle.eas2tas, the wind and the bound
     (None: the scenario's own)."""
     import yaml
@@ -82,7 +82,7 @@ def plan(scenario_path: Path) -> tuple[int, Path, dict]:
     """``mavplan plan SCENARIO -o SCENARIO.waypoints --json``: (exit code, the mission's path, the summary)."""
     out = Path(scenario_path).with_suffix(".waypoints")
     r = subprocess.run([sys.executable, "-m", "mavplan", "plan", str(scenario_path), "-o", str(out), "--json"],
-                       cwd=harness.REPO, capture_output=True, text=True, timeout=1800, env=harness.checkout_env())
+                       cwd=arduplane.REPO, capture_output=True, text=True, timeout=1800, env=arduplane.checkout_env())
     try:
         summary = json.loads(r.stdout)
     except json.JSONDecodeError:
@@ -162,7 +162,7 @@ def fly_denied(sitl, scenario_path: str, waypoints_path: str, wind: dict | None 
 
     scenario = load_scenario(scenario_path)
     items = list(read_mission(waypoints_path))
-    harness.upload_after_boot(sitl.connect, items)
+    arduplane.upload_after_boot(sitl.connect, items)
     if wind is not None:
         set_params(sitl.connect, {"SIM_WIND_SPD": wind["speed_mps"], "SIM_WIND_DIR": wind["from_deg"]})
     out = io.StringIO()
@@ -220,7 +220,7 @@ def fly_calibration(sitl, scenario_path: str, waypoints_path: str, log_out: str)
     from mavplan.formats.dataflash import dataflash_path
 
     items = list(read_mission(waypoints_path))
-    harness.upload_after_boot(sitl.connect, items)
+    arduplane.upload_after_boot(sitl.connect, items)
     out, err = io.StringIO(), io.StringIO()
     logs = sitl.workdir / "logs"
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
@@ -240,15 +240,15 @@ def calibration_flight(tmp: Path, name: str, params: dict[str, float],
     ArduPlane with `params` loaded after plane.parm and the GPS-denied file; (driver result, log path)."""
     code, waypoints, summary = plan(scenario_copy(tmp, name, wind, None, src=CALIBRATION_SCENARIO))
     if code != 0:
-        raise harness.HarnessError(f"mavplan plan exit {code}: {summary}")
+        raise arduplane.HarnessError(f"mavplan plan exit {code}: {summary}")
     parm = Path(tmp) / f"{name}.parm"
     parm.write_text("".join(f"{k} {v!r}\n" for k, v in params.items()))
     log = Path(tmp) / f"{name}.BIN"
-    home = (*harness.HOME[:3], CALIBRATION_HOME_HEADING_DEG)
-    result = harness.run_driver(__file__, "fly_calibration",
+    home = (*arduplane.HOME[:3], CALIBRATION_HOME_HEADING_DEG)
+    result = arduplane.run_driver(__file__, "fly_calibration",
                                 {"scenario_path": str(waypoints.with_suffix(".yaml")),
                                  "waypoints_path": str(waypoints), "log_out": str(log)},
-                                FLIGHT_WALL_S + 240.0, home=home, defaults=(str(harness.GPS_DENIED_PARM), str(parm)))
+                                FLIGHT_WALL_S + 240.0, home=home, defaults=(str(arduplane.GPS_DENIED_PARM), str(parm)))
     return result, log
 
 

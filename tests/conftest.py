@@ -6,7 +6,7 @@ flight tests fly (two_towns with ``coverage_margin_m = 0``, see
 fixed_plan.py).  A module that needs another scenario under the name
 `scenario` defines its own fixture, which overrides this one there.
 
-ArduPlane SITL flights (tests/arduplane.py) fly in the background from the
+ArduPlane SITL flights (testkit/arduplane.py) fly in the background from the
 end of collection on, beside the other tests, which run first.
 
 Files beside the project: `shared_dir` is the ``shared`` folder next to the
@@ -19,17 +19,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import arduplane  # tests/arduplane.py
 import pytest
 
 from mavplan.scenario.load import load_scenario
 from mavplan.scenario.types import Scenario
+from testkit import arduplane
 
 from fixed_plan import fixed_plan_scenario  # tests/fixed_plan.py
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSIONS = ROOT / "missions"
-# ../shared next to the checkout; a worktree one folder deeper finds it one level up (as tests/arduplane.py)
+# ../shared next to the checkout; a worktree one folder deeper finds it one level up (as testkit/arduplane.py)
 SHARED = next((d for d in (ROOT.parent / "shared", ROOT.parents[1] / "shared") if d.is_dir()), ROOT.parent / "shared")
 MISSION_CORPUS = ("testdata", "ardupilot-missions")
 

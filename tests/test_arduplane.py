@@ -1,7 +1,7 @@
 """The link client against the real autopilot: ArduPlane SITL in a private network namespace.
 
 The drivers (``_...`` functions) run inside the namespace next to ArduPlane
-(see tests/arduplane.py); the tests check what they return.
+(see testkit/arduplane.py); the tests check what they return.
 """
 
 from __future__ import annotations
@@ -9,8 +9,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import arduplane  # tests/arduplane.py
 import pytest
+
+from testkit import arduplane, arduplane_flights
 
 _SKIP = arduplane.skip_reason()
 pytestmark = [pytest.mark.arduplane, pytest.mark.skipif(_SKIP is not None, reason=_SKIP or "")]
@@ -90,101 +91,11 @@ def test_do_item_in_mission_frame_verifies():
 
 # -- flying the bundled plan ------------------------------------------------------------------------
 #
-# ArduPlane SITL's plane model flies faster through the air than the standard atmosphere says for
-# the airspeed its autopilot holds: with DO_CHANGE_SPEED 18 (EAS) its ground speed in still air at
-# 1040 m AMSL is 19.92 m/s, a TAS / EAS of 1.107, where the standard atmosphere (what a real
-# aircraft's pitot sees, mavplan's default) gives 1.052 (1.107 is 1.052 squared).  The flights here
-# therefore set vehicle.eas2tas to the measured 1.107: the test is about flying the plan's
-# true airspeed, and the SITL's conversion is not a real aircraft's.
-SITL_EAS2TAS = 1.107
-WIND = {"speed_mps": 5.0, "from_deg": 65.0}
-WIND_BOUND_M = 100.0  # 5 m/s of wind costs ~26% ground speed upwind: more time out of coverage
+# The flights fly copies of two_towns with ArduPlane SITL's airspeed conversion (testkit.arduplane_flights,
+# SITL_EAS2TAS), calm and in the wind the plan knows.
 MAX_TIME_ERROR = 0.03
 MAX_P95_PATH_M = 40.0
-FLIGHT_WALL_S = 600.0
-
-
-def _scenario_copy(tmp_path, name: str, wind: dict | None, bound_m: float | None, *,
-                   src: Path = arduplane.REPO / "missions" / "two_towns.yaml",
-                   eas2tas: float = SITL_EAS2TAS) -> Path:
-    """`src` (default two_towns) written to tmp_path/NAME.yaml with vehicle.eas2tas, the wind and the bound
-    (None: the scenario's own); benchmarks/bench_autopilot.py uses it for every bundled scenario."""
-    import yaml
-
-    data = yaml.safe_load(src.read_text())
-    data["vehicle"]["eas2tas"] = eas2tas
-    if wind is not None:
-        data["wind"] = dict(wind)
-    if bound_m is not None:
-        data["navigation"]["max_position_sigma_m"] = bound_m
-    out = tmp_path / f"{name}.yaml"
-    out.write_text(yaml.safe_dump(data, sort_keys=False))
-    return out
-
-
-def _plan(scenario_path: Path) -> Path:
-    import subprocess
-    import sys
-
-    out = scenario_path.with_suffix(".waypoints")
-    r = subprocess.run([sys.executable, "-m", "mavplan", "plan", str(scenario_path), "-o", str(out), "-q"],
-                       cwd=arduplane.REPO, capture_output=True, text=True, timeout=300,
-                       env=dict(__import__("os").environ, PYTHONPATH=str(arduplane.REPO)))
-    assert r.returncode == 0, r.stderr
-    return out
-
-
-def _set_params(connect: str, values: dict[str, float]) -> dict:
-    """PARAM_SET each value (3 tries) and return what the vehicle echoed."""
-    import time
-
-    from pymavlink import mavutil
-
-    conn = mavutil.mavlink_connection(connect, source_system=255, source_component=190, dialect="ardupilotmega")
-    try:
-        conn.wait_heartbeat(timeout=30)
-        got = {}
-        for name, value in values.items():
-            for _ in range(3):
-                conn.mav.param_set_send(conn.target_system, conn.target_component, name.encode(), float(value),
-                                        mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
-                deadline = time.monotonic() + 1.0
-                while time.monotonic() < deadline and name not in got:
-                    m = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
-                    if m is not None and m.param_id == name:
-                        got[name] = float(m.param_value)
-                if name in got:
-                    break
-        return got
-    finally:
-        conn.close()
-
-
-def _fly_plan(sitl, scenario_path: str, waypoints_path: str, wind: dict | None,
-              flight_wall_s: float = FLIGHT_WALL_S) -> dict:
-    from mavplan.formats import read_mission
-    from mavplan.jobs.flight_report import with_plan_comparison
-    from mavplan.link.client import LinkOptions, MissionClient
-    from mavplan.link.fly import fly_mission
-    from mavplan.link.transport import MavlinkTransport
-    from mavplan.scenario.load import load_scenario
-
-    scenario = load_scenario(scenario_path)
-    items = list(read_mission(waypoints_path))
-    out: dict = {}
-    with MavlinkTransport(sitl.connect) as tr:
-        client = MissionClient(tr, LinkOptions(heartbeat_timeout_s=30.0))
-        client.wait_heartbeat()
-        out["upload"] = client.upload(items).as_dict()
-    if wind is not None:
-        out["wind_set"] = _set_params(sitl.connect, {"SIM_WIND_SPD": wind["speed_mps"],
-                                                      "SIM_WIND_DIR": wind["from_deg"]})
-    outcome = fly_mission(sitl.connect, timeout_s=flight_wall_s, heartbeat_timeout_s=30.0, items=items,
-                          arrival_radius_m=scenario.goal_radius_m)
-    outcome = with_plan_comparison(scenario, outcome)
-    out["outcome"] = outcome.as_dict()
-    out["goal_radius_m"] = scenario.goal_radius_m
-    return out
+FLIGHT_WALL_S = arduplane_flights.FLIGHT_WALL_S
 
 
 # the preflight check on the real autopilot: each of these alone makes `mavplan upload` refuse the plan
@@ -192,12 +103,11 @@ REFUSING = (("NAVL1_PERIOD", 20.0), ("AIRSPEED_MAX", 15.0), ("ROLL_LIMIT_DEG", 1
 
 
 def _mavplan(*args: str) -> tuple[int, str, str]:
-    import os
     import subprocess
     import sys
 
     r = subprocess.run([sys.executable, "-m", "mavplan", *args], cwd=arduplane.REPO, capture_output=True, text=True,
-                       timeout=300, env=dict(os.environ, PYTHONPATH=str(arduplane.REPO)))
+                       timeout=300, env=arduplane.checkout_env())
     return r.returncode, r.stdout, r.stderr
 
 
@@ -249,7 +159,7 @@ def _refuse_then_fly_for_the_vehicle(sitl, scenario_path: str, out_dir: str) -> 
     out["forced"] = upload("--force")  # all three changed: every mismatch listed, uploaded anyway
     out["held_after_force"] = len(on_vehicle(lambda c: c.download()))
     out["restored"] = on_vehicle(lambda c: {n: c.set_parameter(n, original[n]) for n, _ in REFUSING})
-    out.update(_fly_plan(sitl, scenario_path, waypoints, None))
+    out.update(arduplane_flights.fly_plan(sitl, scenario_path, waypoints, None))
     return out
 
 
@@ -259,7 +169,7 @@ def _vehicle_scenario_copy(tmp_path) -> Path:
     SITL's barometer reports (its board temperature, 27.6 degC at 920 m)."""
     import yaml
 
-    path = _scenario_copy(tmp_path, "calm_for_the_vehicle", None, None)
+    path = arduplane_flights.scenario_copy(tmp_path, "calm_for_the_vehicle", None, None)
     data = yaml.safe_load(path.read_text())
     data["override_vehicle"] = ["vehicle.eas2tas"]
     path.write_text(yaml.safe_dump(data, sort_keys=False))
@@ -277,10 +187,14 @@ def _calm_flight() -> dict:
 
 def _wind_flight() -> dict:
     """The windy flight of two_towns, planned for the scenario's vehicle."""
-    wind = _scenario_copy(arduplane.session_dir("ardu_wind"), "wind", WIND, WIND_BOUND_M)
-    return arduplane.run_driver(__file__, "_fly_plan",
-                                {"scenario_path": str(wind), "waypoints_path": str(_plan(wind)), "wind": WIND},
-                                FLIGHT_WALL_S + 120.0)
+    wind = arduplane_flights.WIND
+    scenario = arduplane_flights.scenario_copy(arduplane.session_dir("ardu_wind"), "wind", wind,
+                                               arduplane_flights.WIND_BOUND_M)
+    code, waypoints, summary = arduplane_flights.plan(scenario)
+    assert code == 0, summary
+    return arduplane.run_driver(arduplane_flights.__file__, "fly_plan",
+                              {"scenario_path": str(scenario), "waypoints_path": str(waypoints), "wind": wind},
+                              FLIGHT_WALL_S + 120.0)
 
 
 BACKGROUND = {"flights": (_calm_flight, _wind_flight)}  # flown beside the suite (tests/conftest.py)
@@ -326,7 +240,8 @@ def test_arduplane_flies_the_plan(flights, case):
     r = flights[case]
     o = r["outcome"]
     if case == "wind":
-        assert r["wind_set"] == {"SIM_WIND_SPD": WIND["speed_mps"], "SIM_WIND_DIR": WIND["from_deg"]}
+        wind = arduplane_flights.WIND
+        assert r["wind_set"] == {"SIM_WIND_SPD": wind["speed_mps"], "SIM_WIND_DIR": wind["from_deg"]}
     assert o["completed"] and o["ended_by"] == "reached last item", o
     assert o["all_reached_in_order"], o["reached"]
     plan = o["plan"]

@@ -9,7 +9,8 @@ the autopilot converts with EAS2TAS once (docs/calibrate.md), a scale error
 of EAS2TAS / sqrt(ARSPD_RATIO / SIM_ARSPD_RATIO) - 1 = +4.9% at the zig-zag's
 1040 m AMSL.  The calm air it flies in is the wind the fit must find.  A
 second flight injects a steady wind (SIM_WIND).  Both fly in the background
-beside the rest of the suite (tests/conftest.py).
+beside the rest of the suite (tests/conftest.py), by
+`testkit.arduplane_flights.calibration_flight`, with which
 benchmarks/bench_calibrate.py flies the other injected errors (airspeed
 ratio, heading: BENCHMARKS.md "Calibration").
 """
@@ -18,87 +19,17 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
-from pathlib import Path
 
-import arduplane  # tests/arduplane.py
 import pytest
+
+from testkit import arduplane, arduplane_flights
 
 _SKIP = arduplane.skip_reason()
 pytestmark = [pytest.mark.arduplane, pytest.mark.skipif(_SKIP is not None, reason=_SKIP or "")]
 
-SCENARIO = arduplane.REPO / "missions" / "calibration_zigzag.yaml"
-FLIGHT_WALL_S = 600.0  # the zig-zag flies 380 s: 40 s of wall time at SPEEDUP 10
-HOME_HEADING_DEG = 10.0  # the zig-zag's start heading
-
-
-def fly_calibration(sitl, scenario_path: str, waypoints_path: str, log_out: str) -> dict:
-    """Upload and fly the mission GPS-denied on tower fixes (`mavplan fly --tower-fixes`); copy the DataFlash
-    log to `log_out`.  The driver of this test and of benchmarks/bench_calibrate.py (runs in the namespace)."""
-    import contextlib
-    import io
-    import time
-
-    from mavplan.cli import main
-    from mavplan.formats import read_mission
-    from mavplan.formats.dataflash import dataflash_path
-
-    items = list(read_mission(waypoints_path))
-    arduplane.upload_after_boot(sitl.connect, items)
-    out, err = io.StringIO(), io.StringIO()
-    logs = sitl.workdir / "logs"
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = main(["fly", "--connect", sitl.connect, "--mission", waypoints_path, "--tower-fixes", scenario_path,
-                     "--heartbeat-timeout-s", "30", "--arm-timeout-s", "300", "--timeout-s", str(FLIGHT_WALL_S),
-                     "--json"])
-    report = json.loads(out.getvalue() or "{}")
-    time.sleep(2.0)  # the logger's last blocks reach the file
-    shutil.copyfile(dataflash_path(logs), log_out)
-    return {"exit": code, "flight_time_s": report.get("flight_time_s"), "true_miss_m": report.get("true_miss_m"),
-            "stderr": err.getvalue()[-2000:]}
-
-
-def sitl_copy(tmp: Path, name: str, wind: dict | None = None) -> Path:
-    """The zig-zag with ArduPlane SITL's EAS2TAS (tests/test_arduplane.py) and `wind`, planned: its .waypoints."""
-    from test_arduplane import _plan, _scenario_copy
-
-    return _plan(_scenario_copy(tmp, name, wind, None, src=SCENARIO))
-
-
-def parm_file(tmp: Path, name: str, values: dict[str, float]) -> Path:
-    """A parameter file of `values`, loaded after plane.parm and the GPS-denied file."""
-    path = tmp / f"{name}.parm"
-    path.write_text("".join(f"{k} {v!r}\n" for k, v in values.items()))
-    return path
-
-
-def fly(tmp: Path, name: str, params: dict[str, float], wind: dict | None = None) -> tuple[dict, Path]:
-    """Plan the zig-zag, fly it on a fresh ArduPlane with `params` injected; (driver result, log path)."""
-    waypoints = sitl_copy(tmp, name, wind)
-    log = tmp / f"{name}.BIN"
-    home = (*arduplane.HOME[:3], HOME_HEADING_DEG)
-    result = arduplane.run_driver(__file__, "fly_calibration",
-                                  {"scenario_path": str(waypoints.with_suffix(".yaml")),
-                                   "waypoints_path": str(waypoints), "log_out": str(log)},
-                                  FLIGHT_WALL_S + 240.0, home=home,
-                                  defaults=(str(arduplane.GPS_DENIED_PARM), str(parm_file(tmp, name, params))))
-    return result, log
-
-
-def expected_scale_error(params: dict[str, float], cruise_alt_amsl_m: float) -> float:
-    """ArduPlane SITL's airspeed scale error k (true TAS / the autopilot's TAS - 1) for these parameters.
-
-    The plane model flies TAS = EAS x EAS2TAS^2 (the simulator applies the factor twice), the autopilot
-    believes EAS_measured x EAS2TAS, and the pitot reads EAS x sqrt(ARSPD_RATIO / SIM_ARSPD_RATIO)."""
-    from mavplan.scenario.atmosphere import eas2tas
-
-    e2t = eas2tas(cruise_alt_amsl_m)
-    ratio = params.get("ARSPD_RATIO", 2.0) / params.get("SIM_ARSPD_RATIO", 1.99)
-    return e2t / math.sqrt(ratio) - 1.0
-
 
 def _calm_calibration_flight() -> dict:
-    result, log = fly(arduplane.session_dir("ardu_zigzag"), "zigzag_calm", {"SIM_WIND_SPD": 0.0})
+    result, log = arduplane_flights.calibration_flight(arduplane.session_dir("ardu_zigzag"), "zigzag_calm", {"SIM_WIND_SPD": 0.0})
     return dict(result, log=str(log))
 
 
@@ -130,7 +61,7 @@ def test_calibrate_finds_arduplane_sitl_built_in_airspeed_error(calm_flight, tmp
     assert code == 0
     fit = json.loads(buf.getvalue())
     k = fit["airspeed_scale"]
-    k_true = expected_scale_error({}, 1040.0)
+    k_true = arduplane_flights.expected_scale_error({}, 1040.0)
     assert abs(k["estimate"] - k_true) <= max(3.0 * k["se"], 0.01), (k, k_true)
     w = fit["wind"]
     assert math.hypot(w["east_mps"], w["north_mps"]) <= max(3.0 * w["se_mps"], 0.3), w
@@ -143,7 +74,8 @@ WIND_INJECTED = {"SIM_WIND_SPD": 6.0, "SIM_WIND_DIR": 300.0}  # the simulator's 
 
 
 def _windy_calibration_flight() -> dict:
-    result, log = fly(arduplane.session_dir("ardu_zigzag_wind"), "zigzag_wind", dict(WIND_INJECTED))
+    result, log = arduplane_flights.calibration_flight(arduplane.session_dir("ardu_zigzag_wind"), "zigzag_wind",
+                                             dict(WIND_INJECTED))
     return dict(result, log=str(log))
 
 
@@ -168,5 +100,5 @@ def test_calibrate_finds_an_injected_wind(wind_flight, tmp_path):
     se = cal.wind_se_mps
     assert se < 2.0, se  # a fit that knows the wind, not one that can say nothing
     assert all(abs(got - w) <= 3.0 * se for got, w in zip(cal.wind_en_mps, want)), (cal.wind_en_mps, want, se)
-    k_true = expected_scale_error({}, 1040.0)
+    k_true = arduplane_flights.expected_scale_error({}, 1040.0)
     assert abs(cal.airspeed_scale.value - k_true) <= 3.0 * cal.airspeed_scale.se, (cal.airspeed_scale, k_true)

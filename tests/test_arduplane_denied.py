@@ -15,89 +15,24 @@ test, and BENCHMARKS.md "GPS-denied" has them with their cause.
 
 from __future__ import annotations
 
-import arduplane  # tests/arduplane.py
 import pytest
+
+from testkit import arduplane, arduplane_flights
 
 _SKIP = arduplane.skip_reason()
 pytestmark = [pytest.mark.arduplane, pytest.mark.skipif(_SKIP is not None, reason=_SKIP or "")]
 
-FLIGHT_WALL_S = 600.0
-COVERAGE_SLACK_M = 5.0  # the truth rows are 0.02-0.1 s apart: where the plane was when its GPS row was logged
-
-
-def _fly_denied(sitl, scenario_path: str, waypoints_path: str, wind: dict | None = None,
-                flight_wall_s: float = FLIGHT_WALL_S, track: bool = False) -> dict:
-    """Driver: upload, `mavplan fly --tower-fixes` itself, then ArduPlane's own log against its truth.
-    ``wind``: SIM_WIND_SPD / SIM_WIND_DIR set before the flight; ``track``: return the --track CSV rows."""
-    import contextlib
-    import io
-    import json
-    import math
-
-    import numpy as np
-    from pymavlink import DFReader
-
-    from mavplan.cli import main
-    from mavplan.formats import read_mission
-    from mavplan.formats.dataflash import dataflash_path
-    from mavplan.scenario.load import load_scenario
-
-    scenario = load_scenario(scenario_path)
-    items = list(read_mission(waypoints_path))
-    arduplane.upload_after_boot(sitl.connect, items)
-    if wind is not None:
-        from test_arduplane import _set_params
-
-        _set_params(sitl.connect, {"SIM_WIND_SPD": wind["speed_mps"], "SIM_WIND_DIR": wind["from_deg"]})
-    out = io.StringIO()
-    logs = sitl.workdir / "logs"
-    track_csv = sitl.workdir / "track.csv"
-    with contextlib.redirect_stdout(out):
-        code = main(["fly", "--connect", sitl.connect, "--mission", waypoints_path, "--tower-fixes", scenario_path,
-                     "--dataflash", str(logs), "--heartbeat-timeout-s", "30", "--arm-timeout-s", "300",
-                     "--timeout-s", str(flight_wall_s), "--track", str(track_csv), "--json"])
-    if not out.getvalue().strip():  # the flight did not end (exit 16) or never started: nothing to read
-        return {"exit": code, "report": None}
-    report = json.loads(out.getvalue())
-    # what ArduPlane's GPS driver got, against where the simulated plane truly was (its own log)
-    start_us = report["mission_start_boot_s"] * 1e6
-    log = DFReader.DFReader_binary(dataflash_path(logs), zero_time_base=False)
-    sim_t, sim_e, sim_n, gps = [], [], [], []
-    while True:
-        m = log.recv_match(type=["SIM", "GPS"])
-        if m is None:
-            break
-        if m.get_type() == "SIM":
-            e, n = scenario.origin.en_from_latlon(m.Lat, m.Lng)
-            sim_t.append(m.TimeUS)
-            sim_e.append(float(e))
-            sim_n.append(float(n))
-        elif m.TimeUS >= start_us:
-            gps.append((m.TimeUS, int(m.Status)))
-    sim_t, sim_e, sim_n = np.array(sim_t, dtype=float), np.array(sim_e), np.array(sim_n)
-    towers = [(t.east_m, t.north_m, t.range_m) for t in scenario.towers]
-    fix_rows = outside = 0
-    for t_us, status in gps:
-        if status < 3:
-            continue
-        fix_rows += 1
-        e, n = float(np.interp(t_us, sim_t, sim_e)), float(np.interp(t_us, sim_t, sim_n))
-        if not any(1.0 - COVERAGE_SLACK_M <= math.hypot(te - e, tn - n) <= r + COVERAGE_SLACK_M for te, tn, r in towers):
-            outside += 1
-    result = {"exit": code, "report": report, "gps_rows_in_flight": len(gps), "gps_fix_rows_in_flight": fix_rows,
-              "gps_fix_rows_outside_coverage": outside}
-    if track:
-        result["track_csv"] = track_csv.read_text()
-    return result
+FLIGHT_WALL_S = arduplane_flights.FLIGHT_WALL_S
 
 
 def _denied_flight() -> dict:
-    from test_arduplane import _plan, _scenario_copy
-
-    scenario = _scenario_copy(arduplane.session_dir("ardu_denied"), "two_towns", None, None)
-    return arduplane.run_driver(__file__, "_fly_denied", {"scenario_path": str(scenario),
-                                                          "waypoints_path": str(_plan(scenario))},
-                                FLIGHT_WALL_S + 180.0, defaults=(str(arduplane.GPS_DENIED_PARM),))
+    """two_towns planned for ArduPlane SITL, flown GPS-denied by `testkit.arduplane_flights.fly_denied`."""
+    scenario = arduplane_flights.scenario_copy(arduplane.session_dir("ardu_denied"), "two_towns", None, None)
+    code, waypoints, summary = arduplane_flights.plan(scenario)
+    assert code == 0, summary
+    return arduplane.run_driver(arduplane_flights.__file__, "fly_denied", {"scenario_path": str(scenario),
+                                                               "waypoints_path": str(waypoints)},
+                              FLIGHT_WALL_S + 180.0, defaults=(str(arduplane.GPS_DENIED_PARM),))
 
 
 BACKGROUND = {"flight": (_denied_flight,)}  # flown beside the suite (tests/conftest.py)

@@ -1,4 +1,4 @@
-"""Property: the certificate is never wrong.  Random small scenarios (tests/falsify_cases.py: S or G
+"""Property: the certificate is never wrong.  Random small scenarios (testkit/falsify_cases.py: S or G
 inside one or several discs, overlapping discs, towers at S or G, P0 above or below the bound,
 coverage margins, thinned fixes), a hard search for feasible flights in each (pso, graph, hybrid,
 and differential evolution over 1 and 2 waypoints on the same rollout): no feasible flight arrives
@@ -8,9 +8,10 @@ benchmarks/bench_falsify.py runs hundreds."""
 
 from __future__ import annotations
 
-from falsify_cases import contradictions, scenario_data  # tests/falsify_cases.py
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
+from testkit.falsify_cases import contradictions, scenario_data
 
 
 class HypothesisDraw:
