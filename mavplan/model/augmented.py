@@ -215,11 +215,11 @@ def fix_jacobian(H, e, n, tower_e, tower_n, i_bias):
 # ------------------------------------------------------------ generic kernels
 
 
-@njit(**_JIT)
-def predict_cov(P, F, Q, fp):
-    """P <- F P F^T + Q in place (n, n); fp (n, n) scratch.  Zero entries of F are skipped."""
+@njit(inline="always", **_JIT)
+def _rows_times(F, P, fp, rows):
+    """fp[i] = F[i] P for the first `rows` rows of F, in place; F's zero entries skipped."""
     n = P.shape[0]
-    for i in range(n):
+    for i in range(rows):
         for j in range(n):
             fp[i, j] = 0.0
         for m in range(n):
@@ -227,6 +227,13 @@ def predict_cov(P, F, Q, fp):
             if f != 0.0:
                 for j in range(n):
                     fp[i, j] += f * P[m, j]
+
+
+@njit(**_JIT)
+def predict_cov(P, F, Q, fp):
+    """P <- F P F^T + Q in place (n, n); fp (n, n) scratch.  Zero entries of F are skipped."""
+    n = P.shape[0]
+    _rows_times(F, P, fp, n)
     for i in range(n):
         for j in range(i, n):
             acc = Q[i, j]
@@ -324,14 +331,7 @@ def predict_cov_lead(P, F, Q, lead, fp, col):
     >= lead are P's), the new entries of the first `lead` columns (and rows, by symmetry) are
     ``A F^T + Q``; every other entry is ``P + Q``."""
     n = P.shape[0]
-    for i in range(lead):  # A's moving rows: fp[i] = F[i] P
-        for j in range(n):
-            fp[i, j] = 0.0
-        for m in range(n):
-            f = F[i, m]
-            if f != 0.0:
-                for j in range(n):
-                    fp[i, j] += f * P[m, j]
+    _rows_times(F, P, fp, lead)  # A's moving rows: fp[i] = F[i] P
     for i in range(n):  # col[i, j] = (A F^T)[i, j] + Q[i, j], j < lead
         for j in range(lead):
             acc = Q[i, j]

@@ -36,7 +36,17 @@ from .estimation import (
 from .guidance import GUIDANCE_LAWS, l1_config, path_turn_rate, planner_path
 from .params import FIX_GPS_INPUT, FIX_SOURCES, ModelParams
 from .rollout_augmented import KERNELS as AUGMENTED_KERNELS
-from .rollout_augmented import N_REC_INT, REC_COV, REC_E, REC_FIXES, REC_N, REC_PSI, REC_SEGMENT, REC_SIGMA
+from .rollout_augmented import (
+    N_REC_INT,
+    REC_COV,
+    REC_E,
+    REC_FIXES,
+    REC_N,
+    REC_PSI,
+    REC_SEGMENT,
+    REC_SIGMA,
+    record_row,
+)
 from .towergrid import grid_cell
 
 MAX_WAYPOINTS = 10_000
@@ -188,13 +198,8 @@ def _make_kernels(law_id: int, fix_source: int):
                                                            seg, climb_pt, carrot_m, gain, u_max, v, dt, l1_cfg, xtrack_i,
                                                            last_nu)
                 if record:
-                    rec_f[t, REC_E] = e
-                    rec_f[t, REC_N] = n
-                    rec_f[t, REC_PSI] = psi
-                    rec_f[t, REC_SIGMA] = sigma
+                    record_row(rec_f, rec_i, t, e, n, psi, sigma, n_fix, seg)
                     store_sym(rec_f, t, REC_COV, p00, p01, p02, p11, p12, p22)
-                    rec_i[t, REC_FIXES] = n_fix
-                    rec_i[t, REC_SEGMENT] = seg
                 arrived = (e - goal_e) * (e - goal_e) + (n - goal_n) * (n - goal_n) <= goal_r2
                 if arrived or t >= max_steps:
                     out_arrival_step[p] = t if arrived else -1

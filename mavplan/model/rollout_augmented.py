@@ -47,6 +47,18 @@ REC_FIXES, REC_SEGMENT = 0, 1
 N_REC_INT = 2
 
 
+@njit(inline="always", **_JIT)
+def record_row(rec_f, rec_i, t, e, n, psi, sigma, n_fix, seg):
+    """Row t of either kernel's record (this one's and mavplan.model.rollout's): the columns both have;
+    the covariance after them is each kernel's own."""
+    rec_f[t, REC_E] = e
+    rec_f[t, REC_N] = n
+    rec_f[t, REC_PSI] = psi
+    rec_f[t, REC_SIGMA] = sigma
+    rec_i[t, REC_FIXES] = n_fix
+    rec_i[t, REC_SEGMENT] = seg
+
+
 def _make_kernel(law_id: int, fix_source: int):
     """The augmented rollout kernel for guidance law `law_id` and fix source `fix_source`, compiled for
     them alone (as rollout._make_kernels)."""
@@ -99,15 +111,10 @@ def _make_kernel(law_id: int, fix_source: int):
                                                            seg, climb_pt, carrot_m, gain, u_max, v, dt, l1_cfg, xtrack_i,
                                                            last_nu)
                 if record:
-                    rec_f[t, REC_E] = e
-                    rec_f[t, REC_N] = n
-                    rec_f[t, REC_PSI] = psi
-                    rec_f[t, REC_SIGMA] = sigma
+                    record_row(rec_f, rec_i, t, e, n, psi, sigma, n_fix, seg)
                     for a in range(n_state):
                         for b in range(n_state):
                             rec_f[t, REC_COV + a * n_state + b] = P[a, b]
-                    rec_i[t, REC_FIXES] = n_fix
-                    rec_i[t, REC_SEGMENT] = seg
                 arrived = (e - goal_e) * (e - goal_e) + (n - goal_n) * (n - goal_n) <= goal_r2
                 if arrived or t >= max_steps:
                     out_arrival_step[p] = t if arrived else -1

@@ -66,7 +66,7 @@ import numpy as np
 from numba import njit
 
 from ..model import ModelParams
-from ..model.estimation import MIN_FIX_DISTANCE_M
+from ..model.estimation import MIN_FIX_DISTANCE_M, cov_from_sym, initial_sym
 from ..scenario.wind import ground_speed_mps
 
 S_NODE = 0
@@ -393,8 +393,7 @@ class Roadmap:
 
 def initial_covariance(params: ModelParams) -> np.ndarray:
     """P at row 0: P0, then the fixes available at S (information form)."""
-    s0 = params.initial_sigma_m
-    p0 = np.diag([s0 * s0, s0 * s0, params.initial_heading_sigma_rad ** 2])
+    p0 = cov_from_sym(np.array(initial_sym(params.initial_sigma_m, params.initial_heading_sigma_rad)))
     cand = np.arange(params.n_towers, dtype=np.int64)
     sinfo, count = fix_information(float(params.start[0]), float(params.start[1]), params.towers, cand, 1.0)
     if count:
