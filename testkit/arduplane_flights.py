@@ -9,8 +9,9 @@ The drivers (`fly_plan`, `fly_denied`, `fly_calibration`) run inside the
 private network namespace next to ArduPlane (`testkit.arduplane.run_driver`
 with this file): upload, fly with GPS, fly GPS-denied on tower fixes (``mavplan
 fly --tower-fixes``), keep the DataFlash log.  `calibration_flight` plans and
-flies the calibration zig-zag with parameters injected; `expected_scale_error`
-is the airspeed error ArduPlane SITL flies with them.
+flies the calibration zig-zag with parameters injected (`HEADING_PARAMS`: a
+compass declination 5 deg wrong); `expected_scale_error` is the airspeed
+error ArduPlane SITL flies with them.
 
 This file is loaded by path inside the namespace (`run_driver`): its imports
 are absolute.
@@ -39,6 +40,12 @@ FLIGHT_WALL_S = 600.0
 COVERAGE_SLACK_M = 5.0  # the truth rows are 0.02-0.1 s apart: where the plane was when its GPS row was logged
 CALIBRATION_SCENARIO = arduplane.REPO / "missions" / "calibration_zigzag.yaml"
 CALIBRATION_HOME_HEADING_DEG = 10.0  # the zig-zag's start heading
+# the calibration's heading case: COMPASS_DEC 5 deg more than the simulator's field's declination at the zig-zag's
+# home (the value ArduPlane SITL sets itself there, its log), COMPASS_AUTODEC 0: the autopilot's heading is 5 deg
+# clockwise of the truth, b = -5 deg, until EKF3 corrects part of it from the fixes
+HOME_DECLINATION_RAD = -0.020547
+HEADING_INJECTED_DEG = 5.0
+HEADING_PARAMS = {"COMPASS_AUTODEC": 0.0, "COMPASS_DEC": HOME_DECLINATION_RAD + math.radians(HEADING_INJECTED_DEG)}
 
 
 def scenario_copy(out_dir: Path, name: str, wind: dict | None, bound_m: float | None, *,
@@ -264,5 +271,5 @@ def expected_scale_error(params: dict[str, float], cruise_alt_amsl_m: float) -> 
     return e2t / math.sqrt(ratio) - 1.0
 
 
-__all__ = ["SITL_EAS2TAS", "WIND", "WIND_BOUND_M", "bundled_copy", "calibration_flight", "expected_scale_error",
+__all__ = ["HEADING_INJECTED_DEG", "HEADING_PARAMS", "SITL_EAS2TAS", "WIND", "WIND_BOUND_M", "bundled_copy", "calibration_flight", "expected_scale_error",
            "fly_calibration", "fly_denied", "fly_plan", "plan", "scenario_copy", "set_params", "sitl_eas2tas"]

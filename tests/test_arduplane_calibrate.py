@@ -8,11 +8,11 @@ has built in: its plane model flies a true airspeed of EAS x EAS2TAS^2 while
 the autopilot converts with EAS2TAS once (docs/calibrate.md), a scale error
 of EAS2TAS / sqrt(ARSPD_RATIO / SIM_ARSPD_RATIO) - 1 = +4.9% at the zig-zag's
 1040 m AMSL.  The calm air it flies in is the wind the fit must find.  A
-second flight injects a steady wind (SIM_WIND).  Both fly in the background
-beside the rest of the suite (tests/conftest.py), by
-`testkit.arduplane_flights.calibration_flight`, with which
-benchmarks/bench_calibrate.py flies the other injected errors (airspeed
-ratio, heading: BENCHMARKS.md "Calibration").
+second flight injects a steady wind (SIM_WIND), a third a compass declination
+5 deg wrong.  All fly in the background beside the rest of the suite
+(tests/conftest.py), by `testkit.arduplane_flights.calibration_flight`, with
+which benchmarks/bench_calibrate.py flies the other injected errors too
+(airspeed ratio: BENCHMARKS.md "Calibration").
 """
 
 from __future__ import annotations
@@ -29,7 +29,8 @@ pytestmark = [pytest.mark.arduplane, pytest.mark.skipif(_SKIP is not None, reaso
 
 
 def _calm_calibration_flight() -> dict:
-    result, log = arduplane_flights.calibration_flight(arduplane.session_dir("ardu_zigzag"), "zigzag_calm", {"SIM_WIND_SPD": 0.0})
+    result, log = arduplane_flights.calibration_flight(arduplane.session_dir("ardu_zigzag"), "zigzag_calm",
+                                                       {"SIM_WIND_SPD": 0.0})
     return dict(result, log=str(log))
 
 
@@ -68,6 +69,10 @@ def test_calibrate_finds_arduplane_sitl_built_in_airspeed_error(calm_flight, tmp
     assert len(fit["legs"]) == 5 and fit["seconds_without_aiding"] > 250.0, fit["legs"]
     block = yaml.safe_load(nav.read_text())["navigation"]
     assert block["airspeed_scale_sigma"] >= abs(k_true)
+    # the heading the autopilot dead-reckons with: the fit (velocities) against its own yaw (the log's XKF1
+    # against SIM), within 3 SE of the fit and no tighter than 0.3 deg
+    b = fit["heading_bias_deg"]
+    assert abs(b["estimate"] - fit["logged_heading_bias_deg"]) <= max(3.0 * b["se"], 0.3), fit
 
 
 WIND_INJECTED = {"SIM_WIND_SPD": 6.0, "SIM_WIND_DIR": 300.0}  # the simulator's steady wind, not in the plan
@@ -102,3 +107,33 @@ def test_calibrate_finds_an_injected_wind(wind_flight, tmp_path):
     assert all(abs(got - w) <= 3.0 * se for got, w in zip(cal.wind_en_mps, want)), (cal.wind_en_mps, want, se)
     k_true = arduplane_flights.expected_scale_error({}, 1040.0)
     assert abs(cal.airspeed_scale.value - k_true) <= 3.0 * cal.airspeed_scale.se, (cal.airspeed_scale, k_true)
+
+
+def _heading_calibration_flight() -> dict:
+    result, log = arduplane_flights.calibration_flight(arduplane.session_dir("ardu_zigzag_heading"), "zigzag_heading",
+                                                       dict(arduplane_flights.HEADING_PARAMS))
+    return dict(result, log=str(log))
+
+
+BACKGROUND["heading_flight"] = (_heading_calibration_flight,)
+
+
+@pytest.fixture(scope="module")
+def heading_flight():
+    return arduplane.flown(_heading_calibration_flight)
+
+
+def test_calibrate_finds_the_heading_error_the_autopilot_flies_with(heading_flight):
+    """A compass declination 5 deg wrong.  EKF3 corrects part of it while it has fixes (in the bench's flight
+    it kept 2.7 deg): what the dead reckoning turns by, and what the fit must find, is the heading error
+    the autopilot has on the legs, its own yaw (XKF1) against the simulator's (SIM), independent of the
+    velocities the fit uses.  Tolerance: 3 SE of the fit (SE ~0.8 deg), no tighter than 0.3 deg; and the
+    injected error shows: more than 1 deg left, clockwise (b < 0)."""
+    from mavplan.jobs.calibrate import calibrate, read_flight_log
+
+    assert heading_flight["exit"] in (0, 14) and heading_flight["flight_time_s"], heading_flight
+    cal = calibrate(read_flight_log(heading_flight["log"]))
+    b, logged = cal.heading_bias_deg, cal.logged_heading_bias_deg
+    assert math.isfinite(logged) and logged < -1.0, (b, logged)
+    assert abs(b.value - logged) <= max(3.0 * b.se, 0.3), (b, logged)
+    assert b.value < 0 and cal.heading_bias_deg.sigma >= abs(logged), b
