@@ -6,9 +6,9 @@ private network namespace, where nothing outside this machine can reach it.
 The test code that talks MAVLink to it has to live in that namespace too, so
 a test does not talk to the vehicle itself.  It names a *driver*, a plain
 function ``driver(sitl, **args) -> dict`` in some file, and `run_driver`
-runs this module (``python -m testkit.arduplane``) inside ``unshare -n`` (root; the loopback interface
-brought up with ``ip link set lo up``) or ``unshare -rn`` (an unprivileged
-user namespace).  There the module starts ArduPlane in a temporary directory,
+runs this module (``python -m testkit.arduplane``) inside ``unshare -n``
+(root; the loopback interface brought up with ``ip link set lo up``) or
+``unshare -rn`` (an unprivileged user namespace).  There the module starts ArduPlane in a temporary directory,
 calls the driver with a `Sitl` (its ``connect`` string is what
 `mavplan.link.transport.MavlinkTransport` wants), stops ArduPlane and prints
 the driver's result as one JSON line on stdout, which `run_driver` returns to
