@@ -1,0 +1,103 @@
+"""A plan made with the fitted airframe model, flown GPS-denied by ArduPlane SITL: does its sigma hold?
+
+    python benchmarks/bench_fitted.py [--scenario two_towns] [--nav NAV.yaml] [--fixes gps_input]
+        [--bound-m auto] [--parm EXTRA.parm] [--repeat 1]
+
+The scenario (a bundled one, which the calibration zig-zag never flew) is
+copied for ArduPlane SITL (`testkit.arduplane_flights.bundled_copy`, calm),
+its navigation block takes the fitted keys (``--nav``: a ``navigation:``
+block written by ``mavplan calibrate``; default the calm zig-zag's fit,
+`bench_error_budget.SITL_FIT`) and ``navigation.fixes`` (default gps_input:
+the one isotropic position per step ArduPlane is fed, nothing coarser than
+100 m).  With ``--bound-m auto`` the bound is the smallest one a path meets
+under that model (``mavplan plan`` says it when the scenario's own bound
+is infeasible), rounded up to the next 10 m.  The plan is flown by the
+suite's GPS-denied driver (`testkit.arduplane_flights.fly_denied`: ``mavplan
+fly --tower-fixes``, ArduPlane loaded with missions/arduplane-gps-denied.parm
+and ``--parm``), and the flight's report printed: the share of the flight
+over 1, 2, 3 x the plan's sigma (the promise: at most 1% over 3 sigma), the
+largest ratio, the true miss against the goal radius.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import tempfile
+from pathlib import Path
+
+import yaml
+from bench_error_budget import SITL_FIT
+
+from testkit import arduplane, arduplane_flights
+
+REPO = arduplane.REPO
+FLIGHT_WALL_S = 3600.0
+
+
+def fitted_copy(name: str, out: Path, nav: dict, fixes: str, bound_m: float | None) -> Path:
+    """The bundled scenario `name` for the SITL with the fitted keys, the fix model and the bound."""
+    path = arduplane_flights.bundled_copy(REPO / "missions" / f"{name}.yaml", out, "calm", bound_m)
+    data = yaml.safe_load(path.read_text())
+    data["navigation"].update(nav)
+    data["navigation"]["fixes"] = fixes
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def smallest_bound_m(name: str, out: Path, nav: dict, fixes: str) -> float:
+    """The smallest bound a path meets under the fitted model, rounded up to 10 m (the scenario's own when met)."""
+    code, _, summary = arduplane_flights.plan(fitted_copy(name, out, nav, fixes, None))
+    if code == 0:
+        return float(summary["bound_m"]) if "bound_m" in summary else math.nan
+    b = summary.get("min_feasible_bound_m")
+    if b is None:
+        raise SystemExit(f"bench_fitted: plan failed without a smallest bound: {summary}")
+    return math.ceil(float(b) / 10.0) * 10.0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="two_towns")
+    ap.add_argument("--nav", default=None, help="a navigation: block (YAML) from mavplan calibrate")
+    ap.add_argument("--fixes", default="gps_input", choices=("gps_input", "range_bearing"))
+    ap.add_argument("--bound-m", default="auto")
+    ap.add_argument("--parm", default=None, help="parameters loaded after missions/arduplane-gps-denied.parm")
+    ap.add_argument("--repeat", type=int, default=1)
+    a = ap.parse_args(argv)
+    why = arduplane.skip_reason()
+    if why:
+        print(f"bench_fitted: cannot run ArduPlane SITL: {why}", file=sys.stderr)
+        return 1
+    nav = dict(SITL_FIT) if a.nav is None else yaml.safe_load(Path(a.nav).read_text())["navigation"]
+    with tempfile.TemporaryDirectory(prefix="bench-fitted-") as tmp:
+        out = Path(tmp)
+        bound = smallest_bound_m(a.scenario, out, nav, a.fixes) if a.bound_m == "auto" else float(a.bound_m)
+        scenario = fitted_copy(a.scenario, out, nav, a.fixes, bound)
+        code, waypoints, summary = arduplane_flights.plan(scenario)
+        print(f"{a.scenario}: navigation {json.dumps(nav)}, fixes {a.fixes}, bound {bound:g} m: plan exit {code}, "
+              f"{summary.get('arrival_time_s')} s, max sigma {summary.get('max_sigma_m')} m", flush=True)
+        if code != 0:
+            return 1
+        defaults = [str(arduplane.GPS_DENIED_PARM)] + ([str(Path(a.parm).resolve())] if a.parm else [])
+        for _ in range(a.repeat):
+            r = arduplane.run_driver(arduplane_flights.__file__, "fly_denied",
+                                     {"scenario_path": str(scenario), "waypoints_path": str(waypoints),
+                                      "flight_wall_s": FLIGHT_WALL_S},
+                                     FLIGHT_WALL_S + 300.0, defaults=tuple(defaults))
+            rep = r["report"] or {}
+            vs = rep.get("vs_plan_sigma", {})
+            e = rep.get("true_error_m", {})
+            print(json.dumps({"exit": r["exit"], "true_miss_m": rep.get("true_miss_m"),
+                              "goal_radius_m": rep.get("goal_radius_m"), "planned_s": rep.get("planned_time_s"),
+                              "flown_s": rep.get("flight_time_s"), "error_m": e,
+                              "share_over": vs.get("share_over"), "max_ratio": vs.get("max_ratio"),
+                              "fixes": rep.get("fixes"), "outside_coverage": r.get("gps_fix_rows_outside_coverage")}),
+                  flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
