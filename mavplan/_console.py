@@ -48,7 +48,27 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INTERRUPTED
     if ours:
         signal.signal(signal.SIGINT, _exit_interrupted)
+    _forget_caught_interrupt()
     return code
+
+
+def _forget_caught_interrupt() -> None:
+    """Keep CPython from ending an answered Ctrl-C with a SIGINT of its own after the exit code.
+
+    CPython notes "KeyboardInterrupt unhandled" whenever code it runs through
+    ``PyRun_String`` ends with one, and at exit kills itself with SIGINT when the
+    note is set.  A C extension that runs code that way (one does while the
+    planner loads its compiled kernels) and catches the interrupt leaves the
+    note set although `mavplan.cli.main` answered the Ctrl-C: the process then
+    died by SIGINT after its line instead of exiting 130 (1 run in ~10 at
+    0.5-0.9 s).  Running an empty string the same way clears the note.
+    """
+    try:
+        import ctypes
+
+        ctypes.pythonapi.PyRun_SimpleString(b"pass")
+    except (ImportError, AttributeError, OSError):  # not CPython: nothing to clear
+        pass
 
 
 def _install() -> bool:

@@ -165,7 +165,10 @@ def _catch_lost_interrupts():
 
     def resend() -> None:
         time.sleep(LOST_INTERRUPT_DELAY_S)  # after the callback returns
-        os.kill(os.getpid(), signal.SIGINT)
+        # not once main is over: a Ctrl-C it caught meanwhile was answered, and a SIGINT sent while the
+        # interpreter shuts down (its handlers back to the default) would kill the process after its line
+        if sys.unraisablehook is hook:
+            os.kill(os.getpid(), signal.SIGINT)
 
     def hook(unraisable) -> None:
         if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
