@@ -54,7 +54,8 @@ def schedule(fix_s: float, gaps: list[float], between_s: float) -> list[tuple[fl
 
 def fly(sitl, out_dir: str, gaps: list[float], fix_s: float = 240.0, between_s: float = 120.0,
         wind_mps: float | None = None, wind_from_deg: float = 0.0, params: dict | None = None,
-        velocity_mode: str = "echo", seed: int = 1, leg_km: float | None = None) -> dict:
+        velocity_mode: str = "echo", seed: int = 1, leg_km: float | None = None,
+        triangle_km: float | None = None) -> dict:
     """Driver for tests/arduplane.py (inside the namespace).  ``velocity_mode``: what a fix carries as
     velocity: "echo" (the vehicle's own, as mavplan does) or "ignore" (flagged ignored)."""
     import arduplane
@@ -76,7 +77,20 @@ def fly(sitl, out_dir: str, gaps: list[float], fix_s: float = 240.0, between_s: 
     lines = ["QGC WPL 110",
              f"0\t0\t0\t16\t0\t0\t0\t0\t{lat0:.7f}\t{lon0:.7f}\t{alt0:g}\t1",
              f"1\t0\t3\t22\t12\t0\t0\t0\t{lat_t:.7f}\t{lon_t:.7f}\t60\t1"]
-    if leg_km is None:
+    if triangle_km is not None:
+        # a triangle of sides triangle_km flown round and round: legs in three headings 120 deg apart
+        c_e, c_n = 2000.0 * math.sin(hdg * k), 2000.0 * math.cos(hdg * k)
+        corners = []
+        for j in range(3):
+            b = math.radians(hdg + 120.0 * j)
+            c_e, c_n = c_e + triangle_km * 1000.0 * math.sin(b), c_n + triangle_km * 1000.0 * math.cos(b)
+            corners.append((c_e, c_n))
+        for i in range(60):
+            e_m, n_m = corners[i % 3]
+            la = lat0 + n_m / EARTH_R_M / k
+            lo = lon0 + e_m / (EARTH_R_M * math.cos(lat0 * k)) / k
+            lines.append(f"{i + 2}\t0\t3\t16\t0\t120\t0\t0\t{la:.7f}\t{lo:.7f}\t120\t1")
+    elif leg_km is None:
         lines.append(f"2\t0\t3\t16\t0\t120\t0\t0\t{lat_f:.7f}\t{lon_f:.7f}\t120\t1")
     else:
         # out and back between 2 km and 2 km + leg_km along the home heading: a 180 deg turn every leg
@@ -219,6 +233,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--velocity", choices=("echo", "ignore"), default="echo")
     ap.add_argument("--leg-km", type=float, default=None, help="fly out and back along legs of this length "
                     "(a 180 deg turn every leg) instead of one straight line")
+    ap.add_argument("--triangle-km", type=float, default=None, help="fly a triangle of this side round and round "
+                    "(legs in three headings, what mavplan calibrate needs)")
     ap.add_argument("--speedup", type=int, default=10)
     ap.add_argument("--home", default="12.9716,77.5946,920,60")
     a = ap.parse_args(argv)
@@ -234,7 +250,8 @@ def main(argv: list[str] | None = None) -> int:
     r = arduplane.run_driver(HERE, "fly", {"out_dir": str(Path(a.out).resolve()), "gaps": gaps, "fix_s": a.fix_s,
                                            "between_s": a.between_s, "wind_mps": a.wind_mps,
                                            "wind_from_deg": a.wind_from_deg, "params": params,
-                                           "velocity_mode": a.velocity, "leg_km": a.leg_km},
+                                           "velocity_mode": a.velocity, "leg_km": a.leg_km,
+                                           "triangle_km": a.triangle_km},
                              timeout_s=300 + (end_s + 120) / a.speedup * 5,
                              home=tuple(float(v) for v in a.home.split(",")), speedup=a.speedup,
                              defaults=(str(arduplane.GPS_DENIED_PARM), *a.parm))
