@@ -145,11 +145,13 @@ def analyse(run_dir: Path, events: bool = False) -> dict:
 
 
 def markdown(results: list[dict]) -> str:
-    lines = ["| run | gap s | turned deg | AHRS end m | AHRS rate m/s | AHRS max m | EKF3 end m | DCM end m | DCM-active msgs | "
-             "EKF3 fault rows | lane switches | 1st fault s |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = ["| run | gap s | sum abs dyaw deg | AHRS start m | AHRS end m | AHRS rate m/s | AHRS max m | EKF3 end m | "
+             "DCM end m | DCM-active msgs | EKF3 fault rows | lane switches | 1st fault s |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in results:
         for g in r["gaps"]:
-            lines.append(f"| {r['run']} | {g['gap_s']} | {g['turned_deg']} | {g['ahrs']['end_m']} | {g['ahrs']['rate_mps']} | "
+            lines.append(f"| {r['run']} | {g['gap_s']} | {g['turned_deg']} | {g['ahrs']['start_m']} | {g['ahrs']['end_m']} | "
+                         f"{g['ahrs']['rate_mps']} | "
                          f"{g['ahrs']['max_m']} | {g.get('ekf3', {}).get('end_m', '')} | {g['dcm']['end_m']} | "
                          f"{g['dcm_active_msgs']} | {g['fault_rows']} | {g['primary_changes']} | "
                          f"{g['first_fault_s_into_gap']} |")
