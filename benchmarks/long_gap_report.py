@@ -158,12 +158,46 @@ def markdown(results: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def velocity_errors(run_dir: Path, step_s: float = 60.0) -> list[str]:
+    """Per gap, every ``step_s``: the AHRS position error's mean rate (east, north m/s), the truth's mean heading
+    and the error at the end of the step: where in a gap the error grew, and on which heading."""
+    drv = json.loads((run_dir / "driver.json").read_text())
+    d = read(run_dir / "flight.BIN")
+    auto = drv["auto_t_s"]
+    sim = np.array(d["SIM"])
+    lat0, lon0 = sim[0, 1], sim[0, 2]
+    se, sn = _en(sim[:, 1], sim[:, 2], lat0, lon0)
+    pos = np.array(d["POS"])
+    pe, pn = _en(pos[:, 1], pos[:, 2], lat0, lon0)
+    ee, en = pe - np.interp(pos[:, 0], sim[:, 0], se), pn - np.interp(pos[:, 0], sim[:, 0], sn)
+    out = []
+    for a, b, fix in drv["schedule"]:
+        if fix:
+            continue
+        out.append(f"{run_dir.name}: gap {b - a:.0f} s")
+        for s in np.arange(a, b, step_s):
+            e = min(s + step_s, b)
+            i, j = np.searchsorted(pos[:, 0], auto + s), min(np.searchsorted(pos[:, 0], auto + e), len(pos) - 1)
+            ys = np.radians(sim[(sim[:, 0] >= auto + s) & (sim[:, 0] < auto + e)][:, 3])
+            hdg = math.degrees(math.atan2(np.sin(ys).mean(), np.cos(ys).mean())) % 360 if len(ys) else float("nan")
+            dt = max(pos[j, 0] - pos[i, 0], 1e-9)
+            out.append(f"  +{s - a:5.0f} s  heading {hdg:4.0f} deg  error rate E {(ee[j] - ee[i]) / dt:6.2f} "
+                       f"N {(en[j] - en[i]) / dt:6.2f} m/s  error {math.hypot(ee[j], en[j]):8.1f} m")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+")
     ap.add_argument("--events", action="store_true")
     ap.add_argument("--markdown", action="store_true")
+    ap.add_argument("--rates", type=float, default=None, metavar="S",
+                    help="print the error's rate every S seconds of each gap instead")
     a = ap.parse_args(argv)
+    if a.rates:
+        for r in a.runs:
+            print("\n".join(velocity_errors(Path(r), a.rates)))
+        return 0
     res = [analyse(Path(r), a.events) for r in a.runs]
     print(markdown(res) if a.markdown else json.dumps(res, indent=1))
     return 0
