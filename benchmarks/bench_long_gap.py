@@ -55,7 +55,7 @@ def schedule(fix_s: float, gaps: list[float], between_s: float) -> list[tuple[fl
 def fly(sitl, out_dir: str, gaps: list[float], fix_s: float = 240.0, between_s: float = 120.0,
         wind_mps: float | None = None, wind_from_deg: float = 0.0, params: dict | None = None,
         velocity_mode: str = "echo", seed: int = 1, leg_km: float | None = None,
-        triangle_km: float | None = None) -> dict:
+        triangle_km: float | None = None, fix_sigma_m: float = FIX_NOISE_M) -> dict:
     """Driver for tests/arduplane.py (inside the namespace).  ``velocity_mode``: what a fix carries as
     velocity: "echo" (the vehicle's own, as mavplan does) or "ignore" (flagged ignored)."""
     import arduplane
@@ -192,7 +192,7 @@ def fly(sitl, out_dir: str, gaps: list[float], fix_s: float = 240.0, between_s: 
             if velocity_mode == "ignore":
                 flags |= M.GPS_INPUT_IGNORE_FLAG_VEL_HORIZ | M.GPS_INPUT_IGNORE_FLAG_SPEED_ACCURACY
             if fix:
-                noise = FIX_NOISE_M if armed else 1.0
+                noise = fix_sigma_m if armed else 1.0
                 dn, de = rng.gauss(0, noise), rng.gauss(0, noise)
                 lat = truth[0] / 1e7 + dn / EARTH_R_M / k
                 lon = truth[1] / 1e7 + de / (EARTH_R_M * math.cos(lat0 * k)) / k
@@ -213,7 +213,7 @@ def fly(sitl, out_dir: str, gaps: list[float], fix_s: float = 240.0, between_s: 
         shutil.copy(src, Path(out_dir) / "flight.BIN")
     except (OSError, ValueError) as exc:
         texts.append(f"no log: {exc}")
-    result = {"auto_t_s": auto_t, "end_t_s": t_vehicle, "schedule": sched, "sent": sent, "params_set": set_ok,
+    result = {"fix_sigma_m": fix_sigma_m, "seed": seed, "auto_t_s": auto_t, "end_t_s": t_vehicle, "schedule": sched, "sent": sent, "params_set": set_ok,
               "wind_mps": wind_mps, "wind_from_deg": wind_from_deg, "velocity_mode": velocity_mode,
               "statustext": texts[-300:]}
     (Path(out_dir) / "driver.json").write_text(json.dumps(result, indent=1))
@@ -235,6 +235,9 @@ def main(argv: list[str] | None = None) -> int:
                     "(a 180 deg turn every leg) instead of one straight line")
     ap.add_argument("--triangle-km", type=float, default=None, help="fly a triangle of this side round and round "
                     "(legs in three headings, what mavplan calibrate needs)")
+    ap.add_argument("--fix-sigma-m", type=float, default=FIX_NOISE_M,
+                    help="in-flight fix noise and the accuracy it is sent with [m] (default 10)")
+    ap.add_argument("--seed", type=int, default=1, help="the fix noise's seed")
     ap.add_argument("--speedup", type=int, default=10)
     ap.add_argument("--home", default="12.9716,77.5946,920,60")
     a = ap.parse_args(argv)
@@ -251,7 +254,8 @@ def main(argv: list[str] | None = None) -> int:
                                            "between_s": a.between_s, "wind_mps": a.wind_mps,
                                            "wind_from_deg": a.wind_from_deg, "params": params,
                                            "velocity_mode": a.velocity, "leg_km": a.leg_km,
-                                           "triangle_km": a.triangle_km},
+                                           "triangle_km": a.triangle_km,
+                                           "fix_sigma_m": a.fix_sigma_m, "seed": a.seed},
                              timeout_s=300 + (end_s + 120) / a.speedup * 5,
                              home=tuple(float(v) for v in a.home.split(",")), speedup=a.speedup,
                              defaults=(str(arduplane.GPS_DENIED_PARM), *a.parm))
