@@ -8,7 +8,7 @@ ArduPlane runs in a private network namespace (tests/arduplane.py) with
 plane.parm, missions/arduplane-gps-denied.parm and the ``--parm`` files after
 it.  The driver feeds GPS_INPUT itself, the way `mavplan fly --tower-fixes`
 does (mavplan.link.stream: fix_type 3 at the simulator's truth plus 10 m of
-Gaussian noise, horiz_accuracy 10 m, the vehicle's own ground velocity
+Gaussian noise, ``--fix-sigma-m``, sent as horiz_accuracy; the vehicle's own ground velocity
 echoed with 1 m/s accuracy, ignore_flags 148; "no fix" (fix_type 1) in a
 gap), 10 Hz on the ground and 1 Hz in flight, on a schedule of vehicle time
 since AUTO: ``--fix-s`` of fixes, then each gap followed by ``--between-s``
