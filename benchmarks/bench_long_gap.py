@@ -4,7 +4,7 @@
         [--wind-mps 5 --wind-from-deg 65] [--parm extra.parm] [--gaps 60,180,360,600] \
         [--fix-s 240 --between-s 120] [--speedup 10]
 
-ArduPlane runs in a private network namespace (tests/arduplane.py) with
+ArduPlane runs in a private network namespace (testkit/arduplane.py) with
 plane.parm, missions/arduplane-gps-denied.parm and the ``--parm`` files after
 it.  The driver feeds GPS_INPUT itself, the way `mavplan fly --tower-fixes`
 does (mavplan.link.stream: fix_type 3 at the simulator's truth plus 10 m of
@@ -31,8 +31,6 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve()
-REPO = HERE.parents[1]
-sys.path.insert(0, str(REPO / "tests"))
 
 MODE_AUTO = 10
 GPS_EPOCH_UNIX_S = 315_964_800
@@ -56,13 +54,13 @@ def fly(sitl, out_dir: str, gaps: list[float], fix_s: float = 240.0, between_s: 
         wind_mps: float | None = None, wind_from_deg: float = 0.0, params: dict | None = None,
         velocity_mode: str = "echo", seed: int = 1, leg_km: float | None = None,
         triangle_km: float | None = None, fix_sigma_m: float = FIX_NOISE_M) -> dict:
-    """Driver for tests/arduplane.py (inside the namespace).  ``velocity_mode``: what a fix carries as
+    """Driver for testkit/arduplane.py (inside the namespace).  ``velocity_mode``: what a fix carries as
     velocity: "echo" (the vehicle's own, as mavplan does) or "ignore" (flagged ignored)."""
-    import arduplane
     from pymavlink import mavutil
     from pymavlink.dialects.v20 import ardupilotmega as M
 
     from mavplan.formats import read_mission
+    from testkit import arduplane
 
     rng = random.Random(seed)
     lat0, lon0, alt0, hdg = sitl.home
@@ -241,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--speedup", type=int, default=10)
     ap.add_argument("--home", default="12.9716,77.5946,920,60")
     a = ap.parse_args(argv)
-    import arduplane
+    from testkit import arduplane
 
     why = arduplane.skip_reason()
     if why:
