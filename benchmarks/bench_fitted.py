@@ -1,7 +1,7 @@
 """A plan made with the fitted airframe model, flown GPS-denied by ArduPlane SITL: does its sigma hold?
 
     python benchmarks/bench_fitted.py [--scenario two_towns] [--nav NAV.yaml] [--fixes gps_input]
-        [--bound-m auto] [--parm EXTRA.parm] [--repeat 1]
+        [--bound-m auto] [--parm EXTRA.parm] [--eas2tas 1.052] [--repeat 1]
 
 The scenario (a bundled one, which the calibration zig-zag never flew) is
 copied for ArduPlane SITL (`testkit.arduplane_flights.bundled_copy`, calm),
@@ -14,7 +14,10 @@ under that model (``mavplan plan`` says it when the scenario's own bound
 is infeasible), rounded up to the next 10 m.  The plan is flown by the
 suite's GPS-denied driver (`testkit.arduplane_flights.fly_denied`: ``mavplan
 fly --tower-fixes``, ArduPlane loaded with missions/arduplane-gps-denied.parm
-and ``--parm``), and the flight's report printed: the share of the flight
+and ``--parm``; ``--eas2tas``: the TAS/EAS the plan flies with, when the
+parameters change it, e.g. an airspeed sensor calibrated with ARSPD_RATIO,
+with which ArduPlane SITL flies the standard atmosphere's 1.052 instead of
+its own 1.107), and the flight's report printed: the share of the flight
 over 1, 2, 3 x the plan's sigma (the promise: at most 1% over 3 sigma), the
 largest ratio, the true miss against the goal radius.
 """
@@ -37,19 +40,23 @@ REPO = arduplane.REPO
 FLIGHT_WALL_S = 3600.0
 
 
-def fitted_copy(name: str, out: Path, nav: dict, fixes: str, bound_m: float | None) -> Path:
-    """The bundled scenario `name` for the SITL with the fitted keys, the fix model and the bound."""
+def fitted_copy(name: str, out: Path, nav: dict, fixes: str, bound_m: float | None,
+                eas2tas: float | None = None) -> Path:
+    """The bundled scenario `name` for the SITL with the fitted keys, the fix model, the bound and the
+    TAS/EAS (None: the SITL's own)."""
     path = arduplane_flights.bundled_copy(REPO / "missions" / f"{name}.yaml", out, "calm", bound_m)
     data = yaml.safe_load(path.read_text())
+    if eas2tas is not None:
+        data["vehicle"]["eas2tas"] = eas2tas
     data["navigation"].update(nav)
     data["navigation"]["fixes"] = fixes
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     return path
 
 
-def smallest_bound_m(name: str, out: Path, nav: dict, fixes: str) -> float:
+def smallest_bound_m(name: str, out: Path, nav: dict, fixes: str, eas2tas: float | None) -> float:
     """The smallest bound a path meets under the fitted model, rounded up to 10 m (the scenario's own when met)."""
-    code, _, summary = arduplane_flights.plan(fitted_copy(name, out, nav, fixes, None))
+    code, _, summary = arduplane_flights.plan(fitted_copy(name, out, nav, fixes, None, eas2tas))
     if code == 0:
         return float(summary["bound_m"]) if "bound_m" in summary else math.nan
     b = summary.get("min_feasible_bound_m")
@@ -65,6 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fixes", default="gps_input", choices=("gps_input", "range_bearing"))
     ap.add_argument("--bound-m", default="auto")
     ap.add_argument("--parm", default=None, help="parameters loaded after missions/arduplane-gps-denied.parm")
+    ap.add_argument("--eas2tas", type=float, default=None, help="the plan's TAS/EAS (default: the SITL's own)")
     ap.add_argument("--repeat", type=int, default=1)
     a = ap.parse_args(argv)
     why = arduplane.skip_reason()
@@ -74,8 +82,9 @@ def main(argv: list[str] | None = None) -> int:
     nav = dict(SITL_FIT) if a.nav is None else yaml.safe_load(Path(a.nav).read_text())["navigation"]
     with tempfile.TemporaryDirectory(prefix="bench-fitted-") as tmp:
         out = Path(tmp)
-        bound = smallest_bound_m(a.scenario, out, nav, a.fixes) if a.bound_m == "auto" else float(a.bound_m)
-        scenario = fitted_copy(a.scenario, out, nav, a.fixes, bound)
+        bound = (smallest_bound_m(a.scenario, out, nav, a.fixes, a.eas2tas) if a.bound_m == "auto"
+                 else float(a.bound_m))
+        scenario = fitted_copy(a.scenario, out, nav, a.fixes, bound, a.eas2tas)
         code, waypoints, summary = arduplane_flights.plan(scenario)
         print(f"{a.scenario}: navigation {json.dumps(nav)}, fixes {a.fixes}, bound {bound:g} m: plan exit {code}, "
               f"{summary.get('arrival_time_s')} s, max sigma {summary.get('max_sigma_m')} m", flush=True)

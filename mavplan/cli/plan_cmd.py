@@ -264,6 +264,9 @@ def run(args) -> int:
             why = "the best path found never reaches the goal ball"
         else:
             why = f"best max sigma reached {result.max_sigma_m:.2f} m > bound {result.bound_m:.2f} m"
+            if scenario.navigation.gate_binds:
+                why += (f" (navigation.fix_gate_m {scenario.navigation.fix_gate_m:g} m / 3: beyond its gate the "
+                        "autopilot refuses the fixes)")
         files = "files written anyway (--allow-infeasible)" if write else \
             "no file written (--allow-infeasible writes the best path anyway)"
         if getattr(result, "min_feasible_bound_m", None) is not None:

@@ -112,7 +112,7 @@ def summary_dict(args, route, drawn, fmt: str, n_bytes: int, monte_carlo=None) -
         "time_ratio": ratio,
         "max_sigma_m": float(tr.max_sigma_m),
         "straight_line_max_sigma_m": float(st.max_sigma_m),
-        "bound_m": sc.navigation.max_position_sigma_m,
+        "bound_m": sc.navigation.position_bound_m,
         "coverage_intervals": [
             {"start_s": float(tr.t_s[a]), "end_s": float(tr.t_s[b]),
              "towers": towers_in_range(sc, tr.east_m[a : b + 1], tr.north_m[a : b + 1])}

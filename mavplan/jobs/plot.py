@@ -313,7 +313,7 @@ def figure_layout(map_aspect: float) -> str:
 
 def figure_title(scenario, trajectory, *, source: str | None = None) -> str:
     """Two lines: the scenario (and source), then arrival vs straight line, max sigma vs bound, feasibility."""
-    bound = scenario.navigation.max_position_sigma_m
+    bound = scenario.navigation.position_bound_m
     straight_s = scenario.straight_line_time_s
     head = scenario.name if not source else f"{scenario.name} ({source})"
     if trajectory.arrived:
@@ -512,7 +512,7 @@ def _scale_bar(ax, span_km: float) -> None:
 
 def draw_sigma(ax, scenario, trajectory, *, straight_trajectory=None) -> None:
     """Panel 2: sigma(t) [m] vs time [min], the bound, shaded coverage, the straight line's sigma."""
-    bound = scenario.navigation.max_position_sigma_m
+    bound = scenario.navigation.position_bound_m
     dt_s = scenario.navigation.dt_s
     t_min = trajectory.t_s / 60.0
     runs = coverage_runs(trajectory.fixes)

@@ -223,7 +223,7 @@ class ModelParams:
             goal=np.array([scenario.goal_east_m, scenario.goal_north_m]),
             goal_radius_m=scenario.goal_radius_m,
             max_steps=max_steps,
-            sigma_bound_m=nav.max_position_sigma_m,
+            sigma_bound_m=nav.position_bound_m,
             guidance_law=guidance_law_id(scenario.guidance.law),
             navl1_period_s=scenario.guidance.navl1_period_s,
             navl1_damping=scenario.guidance.navl1_damping,

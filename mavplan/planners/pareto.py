@@ -99,7 +99,8 @@ def pareto_front(scenario, *, points: int = 10, method: str = "graph", seed: int
 def _plan_at(scenario, params: ModelParams, bound_m: float, method: str, seed: int | None) -> np.ndarray:
     if method == "graph":
         return graph_plan(dataclasses.replace(params, sigma_bound_m=bound_m), scenario).waypoints_en
-    nav = dataclasses.replace(scenario.navigation, max_position_sigma_m=bound_m)
+    # the bound swept as it is (a fix gate would cap it: the graph branch takes params' bound as given too)
+    nav = dataclasses.replace(scenario.navigation, max_position_sigma_m=bound_m, fix_gate_m=None)
     sc = dataclasses.replace(scenario, navigation=nav)
     s = scenario.planner.seed if seed is None else int(seed)
     return plan_hybrid(sc, rng=np.random.default_rng(s), seed=s).waypoints_en

@@ -86,6 +86,7 @@ LIMITS: dict[str, tuple[Limit, ...]] = {
         _number("heading_bias_sigma_deg", "deg", ge=0.0, le=MAX_HEADING_BIAS_SIGMA_DEG),
         _choice("fixes", FIX_SOURCES),
         _number("max_fix_accuracy_m", "m", gt=0.0, le=MAX_SIGMA_M),
+        _number("fix_gate_m", "m", gt=0.0, le=MAX_SIGMA_M),
     ),
     "towers": (
         _number("range_m", "m", gt=0.0, le=1_000_000.0),

@@ -42,6 +42,9 @@ class VehicleSpec:
         return self.speed_mps / self.min_turn_radius_m
 
 
+FIX_GATE_SIGMAS = 3.0  # the error a plan admits at a fix: this many sigma, inside the autopilot's gate
+
+
 @dataclass(frozen=True)
 class Navigation:
     dt_s: float = 1.0
@@ -58,6 +61,21 @@ class Navigation:
     heading_bias_sigma_deg: float = 0.0  # 1-sigma of a constant heading bias [deg]
     fixes: str = "range_bearing"  # one of FIX_SOURCES
     max_fix_accuracy_m: float = 100.0  # gps_input: a fix less accurate than this is withheld [m]
+    # the largest position error the autopilot still corrects with a fix (its innovation gate); beyond it
+    # the fixes are refused: the bound becomes at most fix_gate_m / FIX_GATE_SIGMAS (None: no gate) [m]
+    fix_gate_m: float | None = None
+
+    @property
+    def position_bound_m(self) -> float:
+        """The bound on sigma(t) the plan must meet: max_position_sigma_m, or the fix gate's share if smaller."""
+        if self.fix_gate_m is None:
+            return self.max_position_sigma_m
+        return min(self.max_position_sigma_m, self.fix_gate_m / FIX_GATE_SIGMAS)
+
+    @property
+    def gate_binds(self) -> bool:
+        """The fix gate, not max_position_sigma_m, sets the bound."""
+        return self.fix_gate_m is not None and self.fix_gate_m / FIX_GATE_SIGMAS < self.max_position_sigma_m
 
     @property
     def has_airframe_errors(self) -> bool:
