@@ -1,7 +1,7 @@
 """A plan made with the fitted airframe model, flown GPS-denied by ArduPlane SITL: does its sigma hold?
 
     python benchmarks/bench_fitted.py [--scenario two_towns] [--nav NAV.yaml] [--fixes gps_input]
-        [--bound-m auto] [--parm EXTRA.parm] [--eas2tas 1.052] [--repeat 1]
+        [--bound-m auto] [--parm EXTRA.parm] [--eas2tas 1.052] [--repeat 1] [--keep DIR]
 
 The scenario (a bundled one, which the calibration zig-zag never flew) is
 copied for ArduPlane SITL (`testkit.arduplane_flights.bundled_copy`, calm),
@@ -19,7 +19,9 @@ parameters change it, e.g. an airspeed sensor calibrated with ARSPD_RATIO,
 with which ArduPlane SITL flies the standard atmosphere's 1.052 instead of
 its own 1.107), and the flight's report printed: the share of the flight
 over 1, 2, 3 x the plan's sigma (the promise: at most 1% over 3 sigma), the
-largest ratio, the true miss against the goal radius.
+largest ratio, the true miss against the goal radius.  ``--keep DIR``: the
+scenario, the mission, each flight's report (JSON) and track (``mavplan fly
+--track`` CSV: truth, estimate, plan's sigma by time) are written there.
 """
 
 from __future__ import annotations
@@ -74,6 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--parm", default=None, help="parameters loaded after missions/arduplane-gps-denied.parm")
     ap.add_argument("--eas2tas", type=float, default=None, help="the plan's TAS/EAS (default: the SITL's own)")
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--keep", default=None, help="write the scenario, mission, reports and tracks here")
     a = ap.parse_args(argv)
     why = arduplane.skip_reason()
     if why:
@@ -91,11 +94,19 @@ def main(argv: list[str] | None = None) -> int:
         if code != 0:
             return 1
         defaults = [str(arduplane.GPS_DENIED_PARM)] + ([str(Path(a.parm).resolve())] if a.parm else [])
-        for _ in range(a.repeat):
+        keep = Path(a.keep) if a.keep else None
+        if keep is not None:
+            keep.mkdir(parents=True, exist_ok=True)
+            for f in (scenario, waypoints):
+                (keep / f.name).write_bytes(f.read_bytes())
+        for i in range(a.repeat):
             r = arduplane.run_driver(arduplane_flights.__file__, "fly_denied",
                                      {"scenario_path": str(scenario), "waypoints_path": str(waypoints),
-                                      "flight_wall_s": FLIGHT_WALL_S},
+                                      "flight_wall_s": FLIGHT_WALL_S, "track": keep is not None},
                                      FLIGHT_WALL_S + 300.0, defaults=tuple(defaults))
+            if keep is not None:
+                (keep / f"flight{i}.csv").write_text(r.pop("track_csv", "") or "")
+                (keep / f"flight{i}.json").write_text(json.dumps(r, indent=1))
             rep = r["report"] or {}
             vs = rep.get("vs_plan_sigma", {})
             e = rep.get("true_error_m", {})
