@@ -36,6 +36,7 @@ from pathlib import Path
 import yaml
 from bench_error_budget import SITL_FIT
 
+from mavplan.scenario.load import load_scenario
 from testkit import arduplane, arduplane_flights
 
 REPO = arduplane.REPO
@@ -93,6 +94,9 @@ def main(argv: list[str] | None = None) -> int:
               f"{summary.get('arrival_time_s')} s, max sigma {summary.get('max_sigma_m')} m", flush=True)
         if code != 0:
             return 1
+        sc = load_scenario(scenario)  # ArduPlane's home at the scenario's start, heading its start heading
+        lat, lon = sc.origin.latlon_from_en(sc.start_east_m, sc.start_north_m)
+        home = (float(lat), float(lon), sc.origin.alt_m, sc.start_heading_deg)
         defaults = [str(arduplane.GPS_DENIED_PARM)] + ([str(Path(a.parm).resolve())] if a.parm else [])
         keep = Path(a.keep) if a.keep else None
         if keep is not None:
@@ -103,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
             r = arduplane.run_driver(arduplane_flights.__file__, "fly_denied",
                                      {"scenario_path": str(scenario), "waypoints_path": str(waypoints),
                                       "flight_wall_s": FLIGHT_WALL_S, "track": keep is not None},
-                                     FLIGHT_WALL_S + 300.0, defaults=tuple(defaults))
+                                     FLIGHT_WALL_S + 300.0, home=home, defaults=tuple(defaults))
             if keep is not None:
                 (keep / f"flight{i}.csv").write_text(r.pop("track_csv", "") or "")
                 (keep / f"flight{i}.json").write_text(json.dumps(r, indent=1))
