@@ -68,13 +68,19 @@ def read(log_path: Path) -> dict:
     return d
 
 
-def analyse(run_dir: Path, events: bool = False) -> dict:
+def _load(run_dir: Path):
+    """The run's driver record, its log's rows, the AUTO time, the truth (SIM), its first position and its
+    east/north track from there."""
     drv = json.loads((run_dir / "driver.json").read_text())
     d = read(run_dir / "flight.BIN")
-    auto = drv["auto_t_s"]
     sim = np.array(d["SIM"])
     lat0, lon0 = sim[0, 1], sim[0, 2]
     se, sn = _en(sim[:, 1], sim[:, 2], lat0, lon0)
+    return drv, d, drv["auto_t_s"], sim, lat0, lon0, se, sn
+
+
+def analyse(run_dir: Path, events: bool = False) -> dict:
+    drv, d, auto, sim, lat0, lon0, se, sn = _load(run_dir)
 
     def err_track(rows):
         a = np.array(rows)
@@ -161,12 +167,7 @@ def markdown(results: list[dict]) -> str:
 def velocity_errors(run_dir: Path, step_s: float = 60.0) -> list[str]:
     """Per gap, every ``step_s``: the AHRS position error's mean rate (east, north m/s), the truth's mean heading
     and the error at the end of the step: where in a gap the error grew, and on which heading."""
-    drv = json.loads((run_dir / "driver.json").read_text())
-    d = read(run_dir / "flight.BIN")
-    auto = drv["auto_t_s"]
-    sim = np.array(d["SIM"])
-    lat0, lon0 = sim[0, 1], sim[0, 2]
-    se, sn = _en(sim[:, 1], sim[:, 2], lat0, lon0)
+    drv, d, auto, sim, lat0, lon0, se, sn = _load(run_dir)
     pos = np.array(d["POS"])
     pe, pn = _en(pos[:, 1], pos[:, 2], lat0, lon0)
     ee, en = pe - np.interp(pos[:, 0], sim[:, 0], se), pn - np.interp(pos[:, 0], sim[:, 0], sn)
