@@ -1,6 +1,6 @@
 """Fly the mission with mavplan's L1 kernel and compare with ArduPlane's recorded flight.
 
-    PYTHONPATH=. python benchmarks/arduplane_l1_compare.py MISSION.waypoints TRACK.csv \
+    python benchmarks/arduplane_l1_compare.py MISSION.waypoints TRACK.csv \
         [--wind-mps 5 --wind-from-deg 65] [--period-s 15 --damping 0.75 --xtrack-i 0.02]
 
 TRACK.csv comes from benchmarks/arduplane_probe.py.  The simulation starts

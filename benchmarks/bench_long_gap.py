@@ -1,6 +1,6 @@
 """ArduPlane SITL on a long straight leg with controlled fix gaps: what the firmware does without fixes.
 
-    PYTHONPATH=. python benchmarks/bench_long_gap.py --out /tmp/longgap/calm-old \
+    python benchmarks/bench_long_gap.py --out runs/calm-old \
         [--wind-mps 5 --wind-from-deg 65] [--parm extra.parm] [--gaps 60,180,360,600] \
         [--fix-s 240 --between-s 120] [--speedup 10]
 

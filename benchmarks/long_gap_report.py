@@ -1,6 +1,6 @@
 """What ArduPlane did in each fix gap of a bench_long_gap.py flight, from its own DataFlash log.
 
-    python benchmarks/long_gap_report.py /tmp/longgap/calm-old [more dirs...] [--events] [--markdown]
+    python benchmarks/long_gap_report.py runs/calm-old [more dirs...] [--events] [--markdown]
 
 Per gap (vehicle time since AUTO from driver.json): the true error of the AHRS
 position (POS, what navigation flies on) against the simulator (SIM) at the
