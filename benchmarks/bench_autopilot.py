@@ -60,8 +60,7 @@ def run_case(src: Path, case: str, tmp: Path) -> dict:
         return row
     sc = load_scenario(path)
     row["eas2tas"] = sc.vehicle.eas2tas
-    lat, lon = sc.origin.latlon_from_en(sc.start_east_m, sc.start_north_m)
-    home = (float(lat), float(lon), sc.origin.alt_m, sc.start_heading_deg)
+    home = arduplane_flights.scenario_home(sc)
     t0 = time.monotonic()
     r = arduplane.run_driver(arduplane_flights.__file__, "fly_plan",
                              {"scenario_path": str(path), "waypoints_path": str(wps),

@@ -70,8 +70,7 @@ def run_case(src: Path, case: str, mission: str, tmp: Path) -> dict:
     if mission == "straight":
         wps = straight_mission(path)
     sc = load_scenario(path)
-    lat, lon = sc.origin.latlon_from_en(sc.start_east_m, sc.start_north_m)
-    home = (float(lat), float(lon), sc.origin.alt_m, sc.start_heading_deg)
+    home = arduplane_flights.scenario_home(sc)
     t0 = time.monotonic()
     r = arduplane.run_driver(arduplane_flights.__file__, "fly_denied",
                              {"scenario_path": str(path), "waypoints_path": str(wps),

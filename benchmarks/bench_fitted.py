@@ -94,9 +94,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{summary.get('arrival_time_s')} s, max sigma {summary.get('max_sigma_m')} m", flush=True)
         if code != 0:
             return 1
-        sc = load_scenario(scenario)  # ArduPlane's home at the scenario's start, heading its start heading
-        lat, lon = sc.origin.latlon_from_en(sc.start_east_m, sc.start_north_m)
-        home = (float(lat), float(lon), sc.origin.alt_m, sc.start_heading_deg)
+        home = arduplane_flights.scenario_home(load_scenario(scenario))
         defaults = [str(arduplane.GPS_DENIED_PARM)] + ([str(Path(a.parm).resolve())] if a.parm else [])
         keep = Path(a.keep) if a.keep else None
         if keep is not None:

@@ -65,6 +65,12 @@ def scenario_copy(out_dir: Path, name: str, wind: dict | None, bound_m: float | 
     return out
 
 
+def scenario_home(scenario) -> tuple[float, float, float, float]:
+    """ArduPlane's home for `scenario`'s flight: its start (lat, lon), the origin's altitude, its start heading."""
+    lat, lon = scenario.origin.latlon_from_en(scenario.start_east_m, scenario.start_north_m)
+    return float(lat), float(lon), float(scenario.origin.alt_m), float(scenario.start_heading_deg)
+
+
 def sitl_eas2tas(scenario) -> float:
     """ArduPlane SITL's TAS/EAS: the standard atmosphere's factor squared (1.107 at 1040 m, measured)."""
     from mavplan.mission.build import eas2tas
@@ -271,5 +277,6 @@ def expected_scale_error(params: dict[str, float], cruise_alt_amsl_m: float) -> 
     return e2t / math.sqrt(ratio) - 1.0
 
 
-__all__ = ["HEADING_INJECTED_DEG", "HEADING_PARAMS", "SITL_EAS2TAS", "WIND", "WIND_BOUND_M", "bundled_copy", "calibration_flight", "expected_scale_error",
-           "fly_calibration", "fly_denied", "fly_plan", "plan", "scenario_copy", "set_params", "sitl_eas2tas"]
+__all__ = ["HEADING_INJECTED_DEG", "HEADING_PARAMS", "SITL_EAS2TAS", "WIND", "WIND_BOUND_M", "bundled_copy",
+           "calibration_flight", "expected_scale_error", "fly_calibration", "fly_denied", "fly_plan", "plan",
+           "scenario_copy", "scenario_home", "set_params", "sitl_eas2tas"]
