@@ -110,6 +110,17 @@ def check_writable(path: str | os.PathLike) -> str:
     return target
 
 
+def _file_key(path) -> tuple[int, int] | None:
+    """(device, inode) of the file `path` names; None for no path or one that cannot be stat'ed."""
+    if path is None:
+        return None
+    try:
+        info = os.stat(path)
+    except (OSError, ValueError):
+        return None
+    return info.st_dev, info.st_ino
+
+
 def refuse_overwriting_inputs(outputs, inputs) -> None:
     """UsageError when an output path names the same file as an input (see the module docstring).
 
@@ -118,24 +129,13 @@ def refuse_overwriting_inputs(outputs, inputs) -> None:
     path that is None, or that does not exist, is skipped (a missing output
     cannot be an input; a missing input is said when it is read).
     """
-    ins = []
-    for label, path in inputs:
-        if path is None:
-            continue
-        try:
-            info = os.stat(path)
-        except (OSError, ValueError):
-            continue
-        ins.append((label, path, (info.st_dev, info.st_ino)))
+    ins = [(label, path, key) for label, path in inputs if (key := _file_key(path)) is not None]
     for out_label, out_path in outputs:
-        if out_path is None:
-            continue
-        try:
-            info = os.stat(out_path)
-        except (OSError, ValueError):
+        out_key = _file_key(out_path)
+        if out_key is None:
             continue
         for in_label, in_path, key in ins:
-            if (info.st_dev, info.st_ino) == key:
+            if out_key == key:
                 same = "" if os.fspath(out_path) == os.fspath(in_path) else f" ({quote_untrusted(os.fspath(in_path))})"
                 raise UsageError(f"{out_label} {quote_untrusted(os.fspath(out_path))} is the input {in_label}{same}: "
                                  "refusing to write over an input; give another output name")

@@ -75,7 +75,7 @@ class Navigation:
     @property
     def gate_binds(self) -> bool:
         """The fix gate, not max_position_sigma_m, sets the bound."""
-        return self.fix_gate_m is not None and self.fix_gate_m / FIX_GATE_SIGMAS < self.max_position_sigma_m
+        return self.position_bound_m < self.max_position_sigma_m
 
     @property
     def has_airframe_errors(self) -> bool:
