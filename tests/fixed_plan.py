@@ -42,3 +42,21 @@ def fixed_plan_data() -> dict:
     data.setdefault("mission", {})["takeoff"] = False
     data.setdefault("guidance", {})["law"] = "carrot"
     return data
+
+
+def fly_stepped(flight) -> dict[str, np.ndarray]:
+    """Step a `mavplan.sim.SimulatedFlight` until it arrives (or runs out of steps): its estimate, covariance,
+    truth and fixes of every step, the start's first, as arrays (what `fly_record` records of the same flight)."""
+    rows: dict[str, list] = {"estimate": [], "covariance": [], "truth": [], "fixes": []}
+
+    def keep() -> None:
+        rows["estimate"].append(flight.estimate)
+        rows["covariance"].append(flight.covariance)
+        rows["truth"].append(flight.truth)
+        rows["fixes"].append(flight.fixes_last_step)
+
+    keep()
+    while flight.arrival_step < 0 and flight.t < flight.model.params.max_steps:
+        flight.step()
+        keep()
+    return {name: np.array(values) for name, values in rows.items()}

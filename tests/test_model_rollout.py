@@ -1,10 +1,12 @@
 """The compiled batched rollout against the plain-Python reference, and its API."""
 
+import copy
 import dataclasses
 import math
 
 import numpy as np
 import pytest
+from scenario_dicts import BASE  # tests/scenario_dicts.py
 
 from mavplan.common.errors import ScenarioError
 from mavplan.model import ModelParams, rollout_batch, rollout_trajectory
@@ -14,17 +16,9 @@ from mavplan.scenario.load import scenario_from_dict
 
 
 def scenario_dict(**sections):
-    base = {
-        "name": "t",
-        "origin": {"lat": 12.9716, "lon": 77.5946, "alt_m": 920},
-        "start": {"east_m": 0, "north_m": 0, "heading_deg": 60},
-        "goal": {"east_m": 8000, "north_m": 3000, "radius_m": 150},
-        "vehicle": {"speed_mps": 18, "min_turn_radius_m": 120},
-        "navigation": {"max_position_sigma_m": 60},
-        "towers": [],
-    }
-    base.update(sections)
-    return base
+    """BASE with a goal 8.5 km out, no towers and the 60 m bound, then `sections`."""
+    return {**copy.deepcopy(BASE), "goal": {"east_m": 8000, "north_m": 3000, "radius_m": 150},
+            "navigation": {"max_position_sigma_m": 60}, "towers": [], **sections}
 
 
 def params_of(**sections) -> ModelParams:

@@ -16,7 +16,7 @@ from mavplan.model.params import ModelParams
 from mavplan.model.rollout import rollout_trajectory
 from mavplan.sim.truth import initial_airframe
 
-from fixed_plan import PLAN_WAYPOINTS  # tests/fixed_plan.py
+from fixed_plan import PLAN_WAYPOINTS, fly_stepped  # tests/fixed_plan.py
 
 AIRFRAME = dict(wind_error_sigma_mps=1.2, wind_error_noise_mps_per_sqrt_s=0.01, airspeed_scale_sigma=0.05,
                 heading_bias_sigma_deg=3.0)
@@ -60,13 +60,8 @@ def test_the_stepped_flight_is_the_compiled_flight(airframe_scenario):
     flight = V.SimulatedFlight(model, key)
     n = AugmentedLayout.of(model.params).n_state
     assert flight.estimate.shape == (n,) and flight.covariance.shape == (n, n) == (7, 7)
-    est, cov, truth = [flight.estimate], [flight.covariance], [flight.truth]
-    while flight.arrival_step < 0 and flight.t < model.params.max_steps:
-        flight.step()
-        est.append(flight.estimate)
-        cov.append(flight.covariance)
-        truth.append(flight.truth)
-    est, cov, truth = np.array(est), np.array(cov), np.array(truth)
+    stepped = fly_stepped(flight)
+    est, cov, truth = stepped["estimate"], stepped["covariance"], stepped["truth"]
     rec = V.fly_record(model, key)
     assert est.shape[0] == rec.rec_f.shape[0] and rec.rec_i[:, 2].sum() > 100
     np.testing.assert_allclose(truth[:, :2], rec.rec_f[:, V.R_TRUE_E:V.R_TRUE_N + 1], rtol=0, atol=1e-6)

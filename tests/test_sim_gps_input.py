@@ -17,7 +17,7 @@ from mavplan.model.rollout import rollout_trajectory
 from mavplan.sim.fixes import fuse_tower_positions, largest_eigenvalue
 from mavplan.sim.tower_fixes import TowerMeasurement, combine
 
-from fixed_plan import PLAN_WAYPOINTS  # tests/fixed_plan.py
+from fixed_plan import PLAN_WAYPOINTS, fly_stepped  # tests/fixed_plan.py
 
 AIRFRAME = dict(wind_error_sigma_mps=1.2, wind_error_noise_mps_per_sqrt_s=0.01, airspeed_scale_sigma=0.05,
                 heading_bias_sigma_deg=3.0)
@@ -73,14 +73,8 @@ def test_the_planned_covariance_is_the_noise_free_flights(scenario, airframe):
 def test_the_stepped_flight_is_the_compiled_flight(scenario, airframe):
     model = _model(_nav(scenario, fixes="gps_input", **(AIRFRAME if airframe else {})))
     key = 0xBEEF
-    flight = V.SimulatedFlight(model, key)
-    est, cov, fixes = [flight.estimate], [flight.covariance], [flight.fixes_last_step]
-    while flight.arrival_step < 0 and flight.t < model.params.max_steps:
-        flight.step()
-        est.append(flight.estimate)
-        cov.append(flight.covariance)
-        fixes.append(flight.fixes_last_step)
-    est, cov = np.array(est), np.array(cov)
+    stepped = fly_stepped(V.SimulatedFlight(model, key))
+    est, cov, fixes = stepped["estimate"], stepped["covariance"], stepped["fixes"]
     rec = V.fly_record(model, key)
     assert est.shape[0] == rec.rec_f.shape[0] and rec.rec_i[:, 2].sum() > 100
     np.testing.assert_array_equal(fixes, rec.rec_i[:, 2])
