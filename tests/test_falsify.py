@@ -51,3 +51,18 @@ def test_the_certificate_holds_with_airframe_error_sources(data):
         scenario["navigation"].update(airspeed_scale_sigma=0.05, heading_bias_sigma_deg=2.0,
                                       wind_error_noise_mps_per_sqrt_s=0.01)
     assert contradictions(scenario, de_iterations=15) == []
+
+
+@settings(max_examples=10, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(st.data())
+def test_the_certificate_holds_with_the_autopilots_own_gain(data):
+    """And with gps_input fixes weighed by the autopilot's own variance (docs/model.md "The autopilot's own
+    gain"): the bound drops the covariance at each fix, so no gain can undercut it."""
+    draw = HypothesisDraw(data)
+    scenario = scenario_data(draw)
+    scenario["navigation"].update(fixes="gps_input",
+                                  autopilot_position_noise_m_per_sqrt_s=draw.choice((0.5, 6.0, 30.0)))
+    if draw.choice((False, True)):
+        scenario["navigation"]["wind_error_sigma_mps"] = 0.3
+    assert contradictions(scenario, de_iterations=15) == []

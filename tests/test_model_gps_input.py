@@ -69,7 +69,7 @@ def test_the_kernels_fix_is_the_plain_numpy_update_and_the_fix_sources_accuracy(
         last_fix = np.full(count, -1, dtype=np.int64)
         max_acc = float(rng.uniform(10, 200))
         got = gps_input_fix_sym(*_sym(P), e, n, 7, 0, count, np.arange(count), towers, last_fix, 1, max_acc)
-        want, applied = gps_input_fix(P, e, n, list(towers), max_acc, np.ones(3, dtype=np.int8))
+        want, applied, _ = gps_input_fix(P, e, n, list(towers), max_acc, np.ones(3, dtype=np.int8))
         assert got[6] == (count if applied else 0)
         np.testing.assert_array_equal(last_fix, 7)  # measured, whether or not the fix is withheld
         scale = np.sqrt(np.diag(want))

@@ -63,7 +63,7 @@ Kernel layout
                    `predict_cov` / `joseph_update` kernels.
 ``rollout_augmented.py``  the rollout kernel with that covariance; `rollout_batch`
                    and `rollout_trajectory` run it when
-                   ``params.has_airframe_errors``, the 3-state kernel otherwise.
+                   ``params.runs_augmented``, the 3-state kernel otherwise.
 ``covariance.py``  `covariance_along_states`: the estimator alone along states
                    a planner computed itself (chainable edge by edge).
 ``reference.py``   `reference_rollout`: the same model in plain Python, from

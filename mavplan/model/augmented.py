@@ -259,9 +259,13 @@ def _times_ht(A, H, out):
 
 
 @njit(**_JIT)
-def joseph_update(P, H, R, estimated, g, k, w, s):
+def joseph_update(P, H, R, estimated, g, k, w, s, position_gain=-1.0):
     """Joseph update in place: P <- (I - K H) P (I - K H)^T + K R K^T with K = P H^T S^-1, S = H P H^T + R,
     and K's rows of consider states (``estimated[i] == 0``) zeroed.
+
+    ``position_gain >= 0`` (a position fix, H = [I_2, 0]): the autopilot's own gain on the position,
+    K's rows e, n = ``position_gain`` x I_2, the other rows as above (docs/model.md "The autopilot's own
+    gain"); the Joseph form is the error covariance for that K.
 
     P (n, n) symmetric, H (m, n), R (m, m) symmetric positive definite; scratch g, k, w (n, m), s (m, m).
     Evaluated as ``M = P - K G^T`` (G = P H^T), ``M - (M H^T) K^T + K R K^T``: the first product is
@@ -298,6 +302,11 @@ def joseph_update(P, H, R, estimated, g, k, w, s):
             for c in range(a + 1, m):
                 acc -= s[c, a] * k[i, c]
             k[i, a] = acc / s[a, a]
+    if position_gain >= 0.0:
+        k[X_E, 0] = position_gain
+        k[X_E, 1] = 0.0
+        k[X_N, 0] = 0.0
+        k[X_N, 1] = position_gain
     for i in range(n):  # M = P - K G^T, in P (not symmetric until the end)
         for j in range(n):
             acc = 0.0
@@ -350,20 +359,33 @@ def predict_cov_lead(P, F, Q, lead, fp, col):
 
 
 @njit(inline="always", **_JIT)
+def autopilot_gain(belief, a2):
+    """The autopilot's gain on a position fix of variance ``a2`` [m^2], and its belief (per-axis position
+    variance [m^2]) after it: ``g = p / (p + a^2)``, ``p <- (1 - g) p`` (docs/model.md "The autopilot's
+    own gain")."""
+    gain = belief / (belief + a2)
+    return gain, (1.0 - gain) * belief
+
+
+@njit(inline="always", **_JIT)
 def augmented_fixes(P, e, n, step, q_start, q_end, cell_towers, towers, last_fix, fix_interval, gps_input,
-                    max_fix_accuracy_m, i_bias, estimated, H, R, H_pos, R_pos, g, kg, w, s_work):
+                    max_fix_accuracy_m, i_bias, estimated, H, R, H_pos, R_pos, g, kg, w, s_work, belief):
     """The fixes of one step at (e, n) on the augmented P, in place, from the candidate towers
     ``cell_towers[q_start:q_end]``: each tower's range and bearing in turn, or with `gps_input` the step's
     one position fix (``H_pos``, ``R_pos = a^2 I_2`` of `position_fix_arrays`, withheld when
-    ``a > max_fix_accuracy_m``).  ``last_fix[j]`` records each tower's step (as
-    `mavplan.model.estimation.fixes_sym`, the 3-state model's); scratch of `work_arrays`.  Returns
-    the towers fused."""
+    ``a > max_fix_accuracy_m``).  ``belief`` (1,): the autopilot's own position variance when it weighs
+    the fix by it (`autopilot_gain`, updated in place), negative for the optimal gain.  ``last_fix[j]``
+    records each tower's step (as `mavplan.model.estimation.fixes_sym`, the 3-state model's); scratch
+    of `work_arrays`.  Returns the towers fused."""
     if gps_input:
         a2, count = gps_input_accuracy2(e, n, step, q_start, q_end, cell_towers, towers, last_fix, fix_interval)
         if count > 0 and math.sqrt(a2) <= max_fix_accuracy_m:
             R_pos[0, 0] = a2
             R_pos[1, 1] = a2
-            joseph_update(P, H_pos, R_pos, estimated, g, kg, w, s_work)
+            gain = -1.0
+            if belief[0] >= 0.0:
+                gain, belief[0] = autopilot_gain(belief[0], a2)
+            joseph_update(P, H_pos, R_pos, estimated, g, kg, w, s_work, gain)
             return count
         return 0
     n_fix = 0

@@ -6,7 +6,7 @@ over states a planner has already computed, e.g. the steps of one edge of a
 graph.  Chaining works: pass the last covariance and the returned
 `last_fix_step` of one piece into the next (with `first_step` continuing the
 step count), and the result equals one call over the whole sequence.
-With airframe error sources (`ModelParams.has_airframe_errors`) it runs the
+With airframe error sources or the autopilot's own gain (`ModelParams.runs_augmented`) it runs the
 augmented EKF of the rollout (`mavplan.model.rollout_augmented`); chain it
 with `CovarianceTrack.full_covariance`.  With ``fix_source`` gps_input the
 fixes are the rollout's: the towers of a step as one isotropic position fix
@@ -44,13 +44,16 @@ _JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
 class CovarianceTrack:
     """covariance (N, 3, 3) and sigma_m (N,) after each row's fixes; fixes (N,) per row;
     last_fix_step (T,) int: step of each tower's last fix (very negative if none);
-    full_covariance (N, n, n): the augmented EKF's whole covariance (airframe error sources), or None."""
+    full_covariance (N, n, n): the augmented EKF's whole covariance (airframe error sources), or None;
+    autopilot_variance_m2 (N,): the autopilot's own position variance that weighs its fixes (docs/model.md
+    "The autopilot's own gain"), or None (the optimal gain)."""
 
     covariance: np.ndarray
     sigma_m: np.ndarray
     fixes: np.ndarray
     last_fix_step: np.ndarray
     full_covariance: np.ndarray | None = None
+    autopilot_variance_m2: np.ndarray | None = None
 
 
 def covariance_along_states(
@@ -59,13 +62,16 @@ def covariance_along_states(
     cov0: np.ndarray | None = None,
     last_fix_step: np.ndarray | None = None,
     first_step: int = 0,
+    autopilot_variance0_m2: float | None = None,
 ) -> CovarianceTrack:
     """Covariance along `states` (N, 3): east_m, north_m, psi_rad, one row per step.
 
     cov0 None: row 0 starts from P0 and gets the fixes available there (as
     the rollout's start).  cov0 (3, 3): the covariance of row 0 *after* its
     fixes; row 0 is taken as is.  last_fix_step (T,): per-tower step of the
-    last fix, for `fix_interval_steps`; first_step: the step number of row 0.
+    last fix, for `fix_interval_steps`; first_step: the step number of row 0;
+    autopilot_variance0_m2: with the autopilot's own gain and cov0, its variance at row 0 (after row 0's
+    fixes; without cov0 it starts at initial_sigma_m^2 as P0 does).
     """
     s = np.ascontiguousarray(states, dtype=np.float64)
     if s.ndim != 2 or s.shape[1] != 3 or s.shape[0] == 0 or not np.all(np.isfinite(s)):
@@ -77,8 +83,8 @@ def covariance_along_states(
         last = np.array(last_fix_step, dtype=np.int64).reshape(-1)
         if last.shape != (n_towers,):
             raise ScenarioError(f"last_fix_step must have shape ({n_towers},), got {last.shape}")
-    if params.has_airframe_errors:
-        return _augmented_track(params, s, cov0, last, first_step)
+    if params.runs_augmented:
+        return _augmented_track(params, s, cov0, last, first_step, autopilot_variance0_m2)
     if cov0 is None:
         p6 = initial_sym(params.initial_sigma_m, params.initial_heading_sigma_rad)
         fix_row0 = True
@@ -102,7 +108,8 @@ def covariance_along_states(
     return CovarianceTrack(covariance=cov_from_sym(cov6), sigma_m=sigma, fixes=fixes, last_fix_step=last)
 
 
-def _augmented_track(params: ModelParams, s: np.ndarray, cov0, last: np.ndarray, first_step: int) -> CovarianceTrack:
+def _augmented_track(params: ModelParams, s: np.ndarray, cov0, last: np.ndarray, first_step: int,
+                     autopilot_variance0_m2: float | None) -> CovarianceTrack:
     """`covariance_along_states` with the augmented EKF; cov0, when given, is the whole (n, n) covariance."""
     layout = AugmentedLayout.of(params)
     n = layout.n_state
@@ -116,6 +123,17 @@ def _augmented_track(params: ModelParams, s: np.ndarray, cov0, last: np.ndarray,
         if not np.all(np.isfinite(P)):
             raise ScenarioError(f"cov0 must be a finite ({n}, {n}) array (the augmented covariance, "
                                 f"CovarianceTrack.full_covariance), got shape {np.shape(cov0)}")
+    belief = np.full(1, -1.0)  # the autopilot's own variance; negative: the optimal gain
+    if params.has_autopilot_gain:
+        if cov0 is None:
+            belief[0] = params.initial_sigma_m ** 2
+        elif autopilot_variance0_m2 is None or not (math.isfinite(autopilot_variance0_m2)
+                                                    and autopilot_variance0_m2 >= 0.0):
+            raise ScenarioError("with the autopilot's own gain and cov0, autopilot_variance0_m2 must be a finite "
+                                f"number >= 0 (CovarianceTrack.autopilot_variance_m2), got {autopilot_variance0_m2!r}")
+        else:
+            belief[0] = float(autopilot_variance0_m2)
+    variance = np.empty(s.shape[0])
     full = np.empty((s.shape[0], n, n))
     sigma = np.empty(s.shape[0])
     fixes = np.zeros(s.shape[0], dtype=np.int64)
@@ -124,18 +142,20 @@ def _augmented_track(params: ModelParams, s: np.ndarray, cov0, last: np.ndarray,
                      params.towers, np.int64(params.fix_interval_steps), last, np.int64(layout.i_wind),
                      np.int64(layout.i_scale), np.int64(layout.i_bias), np.ascontiguousarray(layout.estimated),
                      full, sigma, fixes, params.fix_source == FIX_GPS_INPUT, params.max_fix_accuracy_m,
-                     np.arange(params.n_towers, dtype=np.int64))
+                     np.arange(params.n_towers, dtype=np.int64), belief, params.autopilot_position_psd_m2_per_s,
+                     variance)
     sigma[~np.all(np.isfinite(full.reshape(s.shape[0], -1)), axis=1)] = np.inf
     return CovarianceTrack(covariance=full[:, :3, :3].copy(), sigma_m=sigma, fixes=fixes, last_fix_step=last,
-                           full_covariance=full)
+                           full_covariance=full, autopilot_variance_m2=variance if params.has_autopilot_gain else None)
 
 
 @njit(**_JIT)
 def _track_augmented(states, P, fix_row0, first_step, v, dt, qv, qw, q_wind, q_b, towers, fix_interval, last_fix,
                      i_wind, i_scale, i_bias, estimated, full, sigma, fixes, gps_input, max_fix_accuracy_m,
-                     all_towers):
+                     all_towers, belief, q_autopilot, variance):
     """The rollout's augmented covariance steps (mavplan.model.rollout_augmented) along given states,
-    every tower a candidate (`all_towers`, arange(T))."""
+    every tower a candidate (`all_towers`, arange(T)); belief (1,) the autopilot's own variance (negative:
+    the optimal gain), grown by q_autopilot dt a step, recorded in variance (N,)."""
     n_state = P.shape[0]
     F, Q, fp, col, H, R, g, kg, w, s_work = work_arrays(n_state)
     H_pos, R_pos = position_fix_arrays(n_state)
@@ -147,10 +167,13 @@ def _track_augmented(states, P, fix_row0, first_step, v, dt, qv, qw, q_wind, q_b
             psi = states[t - 1, 2]
             process_heading_terms(F, Q, math.cos(psi), math.sin(psi), v, dt, qv, q_wind, i_scale, i_bias)
             predict_cov_lead(P, F, Q, N_MOVING_ROWS, fp, col)
+            if belief[0] >= 0.0:
+                belief[0] += q_autopilot * dt
         if t > 0 or fix_row0:
             fixes[t] = augmented_fixes(P, e, n, first_step + t, 0, towers.shape[0], all_towers, towers, last_fix,
                                        fix_interval, gps_input, max_fix_accuracy_m, i_bias, estimated, H, R, H_pos,
-                                       R_pos, g, kg, w, s_work)
+                                       R_pos, g, kg, w, s_work, belief)
+        variance[t] = belief[0]
         full[t, :, :] = P
         sigma[t] = position_sigma(P)
 

@@ -224,23 +224,29 @@ def converted_fix_covariance(e: float, n: float, tower: np.ndarray) -> np.ndarra
 
 
 def gps_input_fix(P: np.ndarray, e: float, n: float, fused: list[np.ndarray], max_accuracy_m: float,
-                  estimated: np.ndarray) -> tuple[np.ndarray, bool]:
+                  estimated: np.ndarray, autopilot_variance_m2: float | None = None
+                  ) -> tuple[np.ndarray, bool, float | None]:
     """The gps_input fix of the towers in `fused` (rows of ModelParams.towers): their converted covariances
     fused by information sum, ``C = (sum C_j^-1)^-1``, ``a = sqrt(lambda_max(C))``; withheld (P unchanged,
     False) when a > max_accuracy_m, else the Joseph update with ``H = [I_2, 0]``, ``R = a^2 I_2`` and
-    the consider rows of K (``estimated == 0``) zeroed."""
+    the consider rows of K (``estimated == 0``) zeroed; with `autopilot_variance_m2` (the autopilot's
+    own variance p) K's position rows are ``p / (p + a^2) I_2``.  Returns P, applied, p after the fix."""
     Y = sum(np.linalg.inv(converted_fix_covariance(e, n, tower)) for tower in fused)
     a2 = float(np.linalg.eigvalsh(np.linalg.inv(Y))[-1])
     if math.sqrt(a2) > max_accuracy_m:
-        return P, False
+        return P, False, autopilot_variance_m2
     H = np.zeros((2, P.shape[0]))
     H[0, 0] = H[1, 1] = 1.0
     R = a2 * np.eye(2)
     K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
     K[estimated == 0] = 0.0
+    if autopilot_variance_m2 is not None:  # the autopilot weighs the fix by its own variance p: K_pos = p / (p + a^2)
+        gain = autopilot_variance_m2 / (autopilot_variance_m2 + a2)
+        K[:2, :] = gain * np.eye(2)
+        autopilot_variance_m2 = (1.0 - gain) * autopilot_variance_m2
     A = np.eye(P.shape[0]) - K @ H
     P = A @ P @ A.T + K @ R @ K.T
-    return 0.5 * (P + P.T), True
+    return 0.5 * (P + P.T), True, autopilot_variance_m2
 
 
 def augmented_initial(p: ModelParams, layout: AugmentedLayout) -> np.ndarray:
@@ -279,7 +285,9 @@ def reference_rollout(params: ModelParams, waypoints_en: np.ndarray) -> Trajecto
     last_fix_step: list[int | None] = [None] * len(towers)
 
     e, n, psi = float(p.start[0]), float(p.start[1]), float(p.start[2])
-    layout = AugmentedLayout.of(p) if p.has_airframe_errors else None
+    layout = AugmentedLayout.of(p) if p.runs_augmented else None
+    # the autopilot's own position variance when it weighs its fixes by it, else None (the optimal gain)
+    belief = p.initial_sigma_m**2 if p.has_autopilot_gain else None
     P0 = np.diag([p.initial_sigma_m**2, p.initial_sigma_m**2, p.initial_heading_sigma_rad**2])
     P = P0 if layout is None else augmented_initial(p, layout)
     gps_input = p.fix_source == FIX_GPS_INPUT
@@ -295,6 +303,8 @@ def reference_rollout(params: ModelParams, waypoints_en: np.ndarray) -> Trajecto
             else:
                 F, Q = augmented_matrices(p, layout, psi)
                 P = F @ P @ F.T + Q
+            if belief is not None:
+                belief += p.autopilot_position_psd_m2_per_s * p.dt_s
             ve = p.speed_mps * math.cos(psi) + p.wind_e_mps  # ground velocity: airspeed along psi plus the wind
             vn = p.speed_mps * math.sin(psi) + p.wind_n_mps
             e, n, psi = e + ve * p.dt_s, n + vn * p.dt_s, wrap(psi + u * p.dt_s)
@@ -312,7 +322,7 @@ def reference_rollout(params: ModelParams, waypoints_en: np.ndarray) -> Trajecto
                     fixes += 1
                 last_fix_step[j] = t
         if fused:
-            P, applied = gps_input_fix(P, e, n, fused, p.max_fix_accuracy_m, estimated)
+            P, applied, belief = gps_input_fix(P, e, n, fused, p.max_fix_accuracy_m, estimated, belief)
             fixes = len(fused) if applied else 0
         u = guidance.turn_rate(e, n, psi)
         for key, value in zip(rows, (e, n, psi, _sigma(P), fixes, guidance.segment, P.copy())):

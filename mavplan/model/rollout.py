@@ -6,8 +6,8 @@ over the particles without recording, `rollout_trajectory` on one path,
 recording every row.  Each law has two kernels, one per fix source
 (`ModelParams.fix_source`: each tower's range and bearing, or the towers of a
 step as one isotropic GPS_INPUT fix), the source a constant of the compiled
-code like the law.  A scenario with an airframe error source
-(`ModelParams.has_airframe_errors`) runs the augmented EKF's kernel instead
+code like the law.  A scenario with an airframe error source or the
+autopilot's own gain (`ModelParams.runs_augmented`) runs the augmented EKF's kernel instead
 (`mavplan.model.rollout_augmented`); otherwise the 3-state kernel here runs,
 unchanged.
 """
@@ -278,7 +278,7 @@ def rollout_batch(params: ModelParams, waypoints_en: np.ndarray) -> BatchResult:
     arrival_step = np.empty(n_particles, dtype=np.int64)
     max_sigma = np.empty(n_particles, dtype=np.float64)
     steps = np.empty(n_particles, dtype=np.int64)
-    if n_particles and params.has_airframe_errors:
+    if n_particles and params.runs_augmented:
         AUGMENTED_KERNELS[params.guidance_law, params.fix_source](
             path_e, path_n, seg_len, accept, *_model_args(params, climb_pt), *_augmented_args(params), False,
             _NO_REC_F, _NO_REC_I, arrival_step, max_sigma, steps)
@@ -303,7 +303,7 @@ def rollout_trajectory(params: ModelParams, waypoints_en: np.ndarray) -> Traject
     """
     w = check_waypoints(waypoints_en, 2)
     path_e, path_n, seg_len, accept, climb_pt = planner_path(params, w)
-    if params.has_airframe_errors:
+    if params.runs_augmented:
         return _augmented_trajectory(params, path_e, path_n, seg_len, accept, climb_pt)
     margs = _model_args(params, climb_pt)
     # a first, non-recording pass finds the length, so memory is rows used, not max_steps
@@ -326,12 +326,12 @@ def rollout_trajectory(params: ModelParams, waypoints_en: np.ndarray) -> Traject
 
 
 def _augmented_args(params: ModelParams) -> tuple:
-    """The augmented kernel's extra arguments: the layout, then the airframe sigmas."""
+    """The augmented kernel's extra arguments: the layout, the airframe sigmas, the autopilot's gain's q_a."""
     layout = AugmentedLayout.of(params)
     return (
         np.int64(layout.n_state), np.int64(layout.i_wind), np.int64(layout.i_scale), np.int64(layout.i_bias),
         np.ascontiguousarray(layout.estimated), params.wind_error_sigma_mps, params.wind_error_psd_m2_per_s3,
-        params.airspeed_scale_sigma, params.heading_bias_sigma_rad,
+        params.airspeed_scale_sigma, params.heading_bias_sigma_rad, params.autopilot_position_psd_m2_per_s,
     )
 
 

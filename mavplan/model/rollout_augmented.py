@@ -4,8 +4,8 @@ The same step as `mavplan.model.rollout` (fixes, sigma, guidance, arrival,
 predict, move: docs/model.md "One simulation step"), with the covariance an
 (n, n) array of the state `mavplan.model.augmented.AugmentedLayout` lays out,
 propagated by the generic kernels of `mavplan.model.augmented`.  It runs
-only when the scenario has an airframe error source
-(`ModelParams.has_airframe_errors`); the 3-state kernel of
+only when the scenario has an airframe error source or the autopilot's own
+gain (`ModelParams.runs_augmented`); the 3-state kernel of
 `mavplan.model.rollout` is untouched and runs otherwise.  One kernel per
 guidance law, a vehicle per path over ``prange(P)``, every array a vehicle
 needs allocated once per vehicle, none in the step loop.  As there, one
@@ -71,12 +71,13 @@ def _make_kernel(law_id: int, fix_source: int):
         v, u_max, dt, gain, carrot_m, qv, qw, sigma0, heading_sigma0,
         towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
         fix_interval, max_steps, climb_pt, wind_e, wind_n, q_wind, l1_cfg, max_fix_accuracy_m,
-        n_state, i_wind, i_scale, i_bias, estimated, sigma_b, q_b, sigma_k, sigma_beta,
+        n_state, i_wind, i_scale, i_bias, estimated, sigma_b, q_b, sigma_k, sigma_beta, q_autopilot,
         record, rec_f, rec_i, out_arrival_step, out_max_sigma, out_steps,
     ):
         """P rollouts; the arguments of rollout._kernel, then the layout (n_state, i_wind, i_scale,
-        i_bias, estimated (n,) int8) and the airframe sigmas (sigma_b [m/s], q_b [m^2/s^3],
-        sigma_k [-], sigma_beta [rad]).  rec_f (N, 4 + n*n) when `record`."""
+        i_bias, estimated (n,) int8), the airframe sigmas (sigma_b [m/s], q_b [m^2/s^3],
+        sigma_k [-], sigma_beta [rad]) and the growth of the autopilot's own position variance that
+        weighs its fixes (q_autopilot [m^2/s], 0: the optimal gain).  rec_f (N, 4 + n*n) when `record`."""
         for p in prange(path_e.shape[0]):
             pe = path_e[p]
             pn = path_n[p]
@@ -85,6 +86,8 @@ def _make_kernel(law_id: int, fix_source: int):
             P = np.zeros((n_state, n_state))
             F, Q, fp, col, H, R, g, kg, w, s_work = work_arrays(n_state)
             H_pos, R_pos = position_fix_arrays(n_state)  # gps_input: the position fix, R = a^2 I_2
+            # the autopilot's own position variance (augmented.autopilot_gain); negative: the optimal gain
+            belief = np.full(1, sigma0 * sigma0 if q_autopilot > 0.0 else -1.0)
             initial_covariance(P, sigma0, heading_sigma0, sigma_b, sigma_k, sigma_beta, i_wind, i_scale, i_bias)
             # F and Q once; every step rewrites only their heading terms
             process_model(F, Q, 1.0, 0.0, v, dt, qv, qw, q_wind, q_b, i_wind, i_scale, i_bias)
@@ -103,7 +106,7 @@ def _make_kernel(law_id: int, fix_source: int):
                 if cell >= 0:
                     n_fix = augmented_fixes(P, e, n, t, cell_start[cell], cell_start[cell + 1], cell_towers, towers,
                                             last_fix, fix_interval, gps_input, max_fix_accuracy_m, i_bias, estimated,
-                                            H, R, H_pos, R_pos, g, kg, w, s_work)
+                                            H, R, H_pos, R_pos, g, kg, w, s_work, belief)
                 sigma = position_sigma(P)
                 if sigma > max_sigma:
                     max_sigma = sigma
@@ -129,6 +132,8 @@ def _make_kernel(law_id: int, fix_source: int):
                 s = math.sin(psi)
                 process_heading_terms(F, Q, c, s, v, dt, qv, q_wind, i_scale, i_bias)
                 predict_cov_lead(P, F, Q, N_MOVING_ROWS, fp, col)
+                if q_autopilot > 0.0:
+                    belief[0] += q_autopilot * dt
                 e, n, psi = predict_state(e, n, psi, c, s, u, v, dt, wind_e, wind_n)
                 t += 1
 

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from ..model.augmented import initial_covariance, work_arrays
+from ..model.augmented import autopilot_gain, initial_covariance, work_arrays
 from ..model.estimation import cov_from_sym, first_last_fix
 from ..model.params import FIX_GPS_INPUT
 from .autopilot import guidance_command
@@ -60,6 +60,7 @@ from .estimator import (
 )
 from .fixes import fuse_tower_positions, largest_eigenvalue, measure_fixes
 from .layout import (
+    C_AP_Q,
     C_BETA_SIG,
     C_DT,
     C_HSIG0,
@@ -142,6 +143,8 @@ def _fly(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arri
     q_wind = cfg[C_QWIND]
     gps_input = icfg[I_FIX_SOURCE] == FIX_GPS_INPUT
     max_fix_acc = cfg[C_MAX_FIX_ACC]
+    q_ap = cfg[C_AP_Q]  # the autopilot's own gain: its position variance grows by q_ap dt a step (0: optimal)
+    ap_var = cfg[C_SIG0] * cfg[C_SIG0]
     xtrack_i = 0.0
     last_nu = 0.0
     last_fix = first_last_fix(n_towers, fix_interval)
@@ -197,7 +200,11 @@ def _fly(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arri
                 z_e, z_n, c00, c01, c11 = fuse_tower_positions(towers, fix_tower, fix_z, n_fix, tp + t_beta, noise)
                 a2 = largest_eigenvalue(c00, c01, c11)
                 if math.sqrt(a2) <= max_fix_acc:
-                    if aug:
+                    if q_ap > 0.0:
+                        gain, ap_var = autopilot_gain(ap_var, a2)
+                        update_position_augmented(x, P, z_e, z_n, a2, 0.0, a2, estimated, H, R, g, kg, wk, s_work,
+                                                  gain)
+                    elif aug:
                         update_position_augmented(x, P, z_e, z_n, a2, 0.0, a2, estimated, H, R, g, kg, wk, s_work)
                     else:
                         update_position(x, P, z_e, z_n, a2, 0.0, a2, h, work)
@@ -260,6 +267,7 @@ def _fly(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arri
             break
         # t -> t + 1: predict at the estimate, the truth moves
         t += 1
+        ap_var += q_ap * dt
         if aug:
             predict_augmented(x, P, u, v, dt, qv, qw, kwe, kwn, q_wind, q_b, i_wind, i_scale, i_bias, F, Q, fp, col)
             te, tn, tp, tb_e, tb_n = truth_move_airframe(te, tn, tp, tb_e, tb_n, t_k, t_beta, u, t, key, n_towers,

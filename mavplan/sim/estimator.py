@@ -53,6 +53,7 @@ from ..model.augmented import (
     X_N,
     X_PSI,
     AugmentedLayout,
+    autopilot_gain,
     joseph_update,
     position_sigma,
     predict_cov_lead,
@@ -264,9 +265,10 @@ def update_range_bearing_augmented(x, P, tower_e, tower_n, range_sigma_m, bearin
 
 
 @njit(**_JIT)
-def update_position_augmented(x, P, z_e, z_n, r_ee, r_en, r_nn, estimated, H, R, g, k, w, s):
+def update_position_augmented(x, P, z_e, z_n, r_ee, r_en, r_nn, estimated, H, R, g, k, w, s, position_gain=-1.0):
     """A position fix (z_e, z_n) [m], covariance [[r_ee, r_en], [r_en, r_nn]], on the augmented state
-    (one joint Joseph update, consider states never corrected)."""
+    (one joint Joseph update, consider states never corrected); ``position_gain >= 0``: the autopilot's
+    own gain on the position (`mavplan.model.augmented.joseph_update`)."""
     H[:, :] = 0.0
     H[0, X_E] = 1.0
     H[1, X_N] = 1.0
@@ -276,7 +278,7 @@ def update_position_augmented(x, P, z_e, z_n, r_ee, r_en, r_nn, estimated, H, R,
     R[1, 1] = r_nn
     y_e = z_e - x[X_E]
     y_n = z_n - x[X_N]
-    joseph_update(P, H, R, estimated, g, k, w, s)
+    joseph_update(P, H, R, estimated, g, k, w, s, position_gain)
     for i in range(x.shape[0]):
         x[i] += k[i, 0] * y_e + k[i, 1] * y_n
     x[X_PSI] = wrap_pi_scalar(x[X_PSI])
@@ -319,10 +321,13 @@ class Estimator:
 
 
 class AugmentedEstimator(Estimator):
-    """The augmented EKF of one vehicle (airframe error sources), stepped from Python.
+    """The augmented EKF of one vehicle (airframe error sources, the autopilot's own gain), stepped from Python.
 
     ``layout`` (`mavplan.model.augmented.AugmentedLayout`) places b, k, beta after [e, n, psi]; x0 (3,)
-    is the start, their estimates start at 0 with P0 = `initial_covariance_aug` of the sigmas."""
+    is the start, their estimates start at 0 with P0 = `initial_covariance_aug` of the sigmas.  With
+    ``autopilot_position_psd > 0`` (q_a [m^2/s], set by the caller) a position fix is weighed by the
+    autopilot's own variance `autopilot_variance_m2` (`mavplan.model.augmented.autopilot_gain`, the fix's
+    variance its covariance's largest eigenvalue), which grows by q_a dt a predict."""
 
     def __init__(self, x0, layout: AugmentedLayout, sigma0_m: float, heading_sigma0_rad: float,
                  wind_error_sigma_mps: float, scale_sigma: float, bias_sigma_rad: float) -> None:
@@ -340,6 +345,8 @@ class AugmentedEstimator(Estimator):
         self._g, self._k, self._w = (np.zeros((n, N_FIX_ROWS)) for _ in range(3))
         self._s = np.zeros((N_FIX_ROWS, N_FIX_ROWS))
         self.wind_error_psd = 0.0  # q_b [m^2/s^3]: set by the caller (SimulatedFlight) from the params
+        self.autopilot_position_psd = 0.0  # q_a [m^2/s]: likewise; 0: the optimal gain
+        self.autopilot_variance_m2 = sigma0_m * sigma0_m
 
     def predict(self, u_rad_s: float, speed_mps: float, dt_s: float, speed_psd: float, gyro_psd: float,
                 wind_e_mps: float = 0.0, wind_n_mps: float = 0.0, wind_psd: float = 0.0) -> None:
@@ -347,6 +354,8 @@ class AugmentedEstimator(Estimator):
         predict_augmented(self.x, self.P, u_rad_s, speed_mps, dt_s, speed_psd, gyro_psd, wind_e_mps, wind_n_mps,
                           wind_psd, self.wind_error_psd, lay.i_wind, lay.i_scale, lay.i_bias, self._F, self._Q,
                           self._fp, self._col)
+        if self.autopilot_position_psd > 0.0:
+            self.autopilot_variance_m2 += self.autopilot_position_psd * dt_s
 
     def range_bearing(self, tower_e_m: float, tower_n_m: float, range_sigma_m: float, bearing_sigma_rad: float,
                       range_m: float, bearing_rad: float) -> bool:
@@ -358,5 +367,9 @@ class AugmentedEstimator(Estimator):
         c = np.asarray(cov_m2, dtype=float)
         if c.shape != (2, 2) or not np.all(np.isfinite(c)) or c[0, 0] <= 0 or c[0, 0] * c[1, 1] <= c[0, 1] ** 2:
             raise ValueError(f"a position fix's covariance must be a finite positive definite (2, 2), got {c}")
+        gain = -1.0
+        if self.autopilot_position_psd > 0.0:
+            gain, self.autopilot_variance_m2 = autopilot_gain(self.autopilot_variance_m2,
+                                                              float(np.linalg.eigvalsh(0.5 * (c + c.T))[-1]))
         update_position_augmented(self.x, self.P, east_m, north_m, c[0, 0], 0.5 * (c[0, 1] + c[1, 0]), c[1, 1],
-                                  self._estimated, self._H, self._R, self._g, self._k, self._w, self._s)
+                                  self._estimated, self._H, self._R, self._g, self._k, self._w, self._s, gain)

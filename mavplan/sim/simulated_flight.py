@@ -66,11 +66,12 @@ class SimulatedFlight:
         self.true_vehicle = TrueVehicle(self.key, cfg, p.n_towers)
         self.fixes = TowerFixes(p.towers, self.key, p.fix_interval_steps, float(cfg[C_NOISE]))
         self.estimator: Estimator
-        if p.has_airframe_errors:  # the augmented EKF (docs/model.md "Airframe error sources")
+        if p.runs_augmented:  # the augmented EKF (docs/model.md "Airframe error sources", "The autopilot's own gain")
             est = AugmentedEstimator(np.array(p.start, dtype=float), AugmentedLayout.of(p), p.initial_sigma_m,
                                      p.initial_heading_sigma_rad, p.wind_error_sigma_mps, p.airspeed_scale_sigma,
                                      p.heading_bias_sigma_rad)
             est.wind_error_psd = p.wind_error_psd_m2_per_s3
+            est.autopilot_position_psd = p.autopilot_position_psd_m2_per_s
             self.estimator = est
         else:
             self.estimator = Estimator(np.array(p.start, dtype=float),

@@ -1,0 +1,168 @@
+"""navigation.autopilot_position_noise_m_per_sqrt_s: the autopilot weighs each gps_input fix by its own
+position variance, not optimally (docs/model.md "The autopilot's own gain").  Checked against plain numpy
+(the Joseph form for a given K), the Riccati order (no gain beats the optimal one), chaining, the
+simulated vehicle (noise off: row for row; noise on: its true errors have that covariance), the scenario
+checks and the certificate."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from scenario_dicts import BASE  # tests/scenario_dicts.py
+
+from mavplan import sim as V
+from mavplan.common.errors import ScenarioError
+from mavplan.jobs.verify import chunk_sizes, reduce_chunks, run_chunk, spec_from_mission
+from mavplan.mission.build import mission_items
+from mavplan.model import rollout_trajectory
+from mavplan.model.augmented import autopilot_gain, joseph_update, position_fix_arrays, work_arrays
+from mavplan.model.covariance import covariance_along_states
+from mavplan.model.params import ModelParams
+from mavplan.model.reference import reference_rollout
+from mavplan.scenario.load import scenario_from_dict
+
+from fixed_plan import PLAN_WAYPOINTS  # tests/fixed_plan.py
+
+NOISE = 6.0  # m/sqrt(s): about what calibrate fits for ArduPlane 4.7 SITL's EKF3 (docs/calibrate.md)
+AIRFRAME = dict(wind_error_sigma_mps=0.3, airspeed_scale_sigma=0.01, heading_bias_sigma_deg=0.7)
+
+
+def _nav(scenario, **keys):
+    return dataclasses.replace(scenario, navigation=dataclasses.replace(scenario.navigation, **keys))
+
+
+def _gain_scenario(scenario, noise=NOISE, **keys):
+    return _nav(scenario, fixes="gps_input", autopilot_position_noise_m_per_sqrt_s=noise, **keys)
+
+
+def test_the_update_is_the_joseph_form_of_the_autopilots_gain():
+    """K's position rows are g I_2, its heading row the optimal one from P, a consider row zero: the
+    covariance is (I - K H) P (I - K H)^T + K R K^T for that K, in plain numpy."""
+    rng = np.random.default_rng(3)
+    for n in (3, 5, 7):
+        estimated = np.zeros(n, dtype=np.int8)
+        estimated[:3] = 1
+        for _ in range(50):
+            A = rng.normal(size=(n, n)) * np.r_[60.0, 60.0, 0.05, np.full(n - 3, 0.5)][:, None]
+            P = A @ A.T + np.diag(np.r_[25.0, 25.0, 1e-4, np.full(n - 3, 1e-2)])
+            a2 = float(rng.uniform(5.0, 100.0)) ** 2
+            g = float(rng.uniform(0.0, 1.0))
+            H = np.zeros((2, n))
+            H[0, 0] = H[1, 1] = 1.0
+            R = a2 * np.eye(2)
+            K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+            K[estimated == 0] = 0.0
+            K[:2] = g * np.eye(2)
+            I_KH = np.eye(n) - K @ H
+            want = I_KH @ P @ I_KH.T + K @ R @ K.T
+            got = P.copy()
+            Hk, Rk = position_fix_arrays(n)
+            Rk[0, 0] = Rk[1, 1] = a2
+            _, _, _, _, _, _, gw, kw, ww, sw = work_arrays(n)
+            joseph_update(got, Hk, Rk, estimated, gw, kw, ww, sw, g)
+            np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10 * np.abs(want).max())
+
+
+def test_the_gain_is_the_autopilots_belief():
+    gain, after = autopilot_gain(300.0, 100.0)
+    assert gain == pytest.approx(0.75) and after == pytest.approx(75.0)
+    assert autopilot_gain(0.0, 100.0) == (0.0, 0.0)  # sure of itself: ignores the fix
+
+
+@pytest.mark.parametrize("airframe", [False, True])
+def test_the_rollout_is_the_numpy_reference(scenario, airframe):
+    sc = _gain_scenario(scenario, **(AIRFRAME if airframe else {}))
+    params = ModelParams.from_scenario(sc)
+    assert params.runs_augmented and params.has_airframe_errors == airframe
+    got = rollout_trajectory(params, PLAN_WAYPOINTS)
+    want = reference_rollout(params, PLAN_WAYPOINTS)
+    assert np.sum(got.fixes > 0) > 100
+    np.testing.assert_array_equal(got.fixes, want.fixes)
+    np.testing.assert_allclose(got.sigma_m, want.sigma_m, rtol=1e-9, atol=1e-9)
+
+
+def test_no_gain_is_better_than_the_optimal_one(scenario):
+    """Riccati's order: along a fixed path the 3-state EKF is a linear Kalman filter, whose gain minimises
+    the Joseph covariance at every step, and the step is monotone in P: the autopilot's sigma is never
+    below the optimal filter's, and in coverage it is well above (the autopilot follows each fix).  (With
+    consider states the Schmidt gain is only the best *step*, and another gain sequence can end lower:
+    docs/model.md.)"""
+    base = _nav(scenario, fixes="gps_input")
+    optimal = rollout_trajectory(ModelParams.from_scenario(base), PLAN_WAYPOINTS)
+    for noise in (0.5, NOISE, 30.0):  # each gain, however wrong, is no better than the optimal one
+        traj = rollout_trajectory(ModelParams.from_scenario(_gain_scenario(base, noise)), PLAN_WAYPOINTS)
+        np.testing.assert_array_equal(traj.east_m, optimal.east_m)  # the covariance does not steer
+        assert np.all(traj.sigma_m >= optimal.sigma_m * (1 - 1e-9))
+        if noise == NOISE:
+            covered = optimal.fixes > 0
+            assert np.median(traj.sigma_m[covered] / optimal.sigma_m[covered]) > 1.2
+
+
+def test_the_belief_follows_its_recursion_and_chains(scenario):
+    """covariance_along_states records the autopilot's variance: it grows by exactly q dt a step without a
+    fix and falls at a fix; its sigma is the rollout's; two chained pieces are the whole track."""
+    sc = _gain_scenario(scenario, **AIRFRAME)
+    params = ModelParams.from_scenario(sc)
+    traj = rollout_trajectory(params, PLAN_WAYPOINTS)
+    states = np.column_stack([traj.east_m, traj.north_m, traj.psi_rad])
+    whole = covariance_along_states(params, states)
+    p = whole.autopilot_variance_m2
+    assert p is not None and p[0] <= params.initial_sigma_m ** 2
+    q_dt = params.autopilot_position_psd_m2_per_s * params.dt_s
+    grown = np.diff(p)
+    no_fix = whole.fixes[1:] == 0
+    assert no_fix.sum() > 100 and (~no_fix).sum() > 100
+    np.testing.assert_allclose(grown[no_fix], q_dt, rtol=1e-9)
+    assert np.all(grown[~no_fix] < q_dt)
+    np.testing.assert_array_equal(whole.sigma_m, traj.sigma_m)
+    k = int(np.flatnonzero(whole.fixes)[50])
+    first = covariance_along_states(params, states[: k + 1])
+    assert first.full_covariance is not None and first.autopilot_variance_m2 is not None
+    second = covariance_along_states(params, states[k:], cov0=first.full_covariance[-1],
+                                     last_fix_step=first.last_fix_step, first_step=k,
+                                     autopilot_variance0_m2=float(first.autopilot_variance_m2[-1]))
+    np.testing.assert_array_equal(second.full_covariance, traj.full_covariance[k:])
+    np.testing.assert_array_equal(second.autopilot_variance_m2, p[k:])
+    with pytest.raises(ScenarioError, match="autopilot_variance0_m2"):
+        covariance_along_states(params, states[k:], cov0=first.full_covariance[-1])
+
+
+def test_the_noise_free_flight_is_the_plan(scenario):
+    """Noise off, the simulated vehicle's covariance (its EKF weighs its fixes by the same belief) is the
+    planned one, row for row."""
+    sc = _gain_scenario(scenario)
+    params = ModelParams.from_scenario(sc, coverage_margin_m=0.0)
+    plan = V.flight_plan_from_waypoints(params, PLAN_WAYPOINTS)
+    rec = V.fly_record(V.FlightModel(params, plan, V.Drift(noise_scale=0.0)), key=7)
+    traj = rollout_trajectory(params, PLAN_WAYPOINTS)
+    assert rec.rec_f.shape[0] == traj.n_rows
+    np.testing.assert_allclose(rec.covariance, traj.covariance, rtol=0, atol=1e-9 * np.abs(traj.covariance).max())
+
+
+def test_the_vehicle_errors_have_the_covariance_over_many_flights(scenario):
+    """With noise on, the vehicle's estimate is corrected with the autopilot's gain and its true errors must
+    have the Joseph covariance of that gain: NEES over 200 seeded flights inside the interval the
+    optimal filter is held to (tests/test_sim_gps_input.py), and few rows beyond 3 sigma."""
+    nav = scenario.navigation
+    quiet = _gain_scenario(scenario, speed_noise_m_per_sqrt_s=0.3 * nav.speed_noise_m_per_sqrt_s,
+                           gyro_noise_deg_per_sqrt_s=0.3 * nav.gyro_noise_deg_per_sqrt_s)
+    spec = spec_from_mission(quiet, mission_items(quiet, PLAN_WAYPOINTS))
+    report = reduce_chunks(spec, [run_chunk(spec, 4, i, n) for i, n in enumerate(chunk_sizes(200))], seed=4)
+    low, high = report.nees_interval_95
+    assert 0.5 * low < report.nees_mean <= high, (report.nees_mean, report.nees_interval_95)
+    assert report.over_3sigma_fraction <= 3 * math.exp(-4.5)
+
+
+def test_the_key_needs_position_fixes():
+    data = {**BASE, "navigation": {**BASE.get("navigation", {}), "autopilot_position_noise_m_per_sqrt_s": 6.0}}
+    with pytest.raises(ScenarioError, match="needs navigation.fixes: gps_input"):
+        scenario_from_dict(data, "s.yaml")
+    data["navigation"]["fixes"] = "gps_input"
+    sc = scenario_from_dict(data, "s.yaml")
+    assert ModelParams.from_scenario(sc).autopilot_position_psd_m2_per_s == pytest.approx(36.0)
+    data["navigation"]["autopilot_position_noise_m_per_sqrt_s"] = -1.0
+    with pytest.raises(ScenarioError, match="autopilot_position_noise_m_per_sqrt_s"):
+        scenario_from_dict(data, "s.yaml")
