@@ -20,8 +20,9 @@ with which ArduPlane SITL flies the standard atmosphere's 1.052 instead of
 its own 1.107), and the flight's report printed: the share of the flight
 over 1, 2, 3 x the plan's sigma (the promise: at most 1% over 3 sigma), the
 largest ratio, the true miss against the goal radius.  ``--keep DIR``: the
-scenario, the mission, each flight's report (JSON) and track (``mavplan fly
---track`` CSV: truth, estimate, plan's sigma by time) are written there.
+scenario, the mission, each flight's report (JSON), track (``mavplan fly
+--track`` CSV: truth, estimate, plan's sigma by time) and DataFlash log
+(``flightN.BIN``) are written there.
 """
 
 from __future__ import annotations
@@ -104,7 +105,8 @@ def main(argv: list[str] | None = None) -> int:
         for i in range(a.repeat):
             r = arduplane.run_driver(arduplane_flights.__file__, "fly_denied",
                                      {"scenario_path": str(scenario), "waypoints_path": str(waypoints),
-                                      "flight_wall_s": FLIGHT_WALL_S, "track": keep is not None},
+                                      "flight_wall_s": FLIGHT_WALL_S, "track": keep is not None,
+                                      "log_out": None if keep is None else str((keep / f"flight{i}.BIN").resolve())},
                                      FLIGHT_WALL_S + 300.0, home=home, defaults=tuple(defaults))
             if keep is not None:
                 (keep / f"flight{i}.csv").write_text(r.pop("track_csv", "") or "")

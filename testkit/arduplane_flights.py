@@ -159,9 +159,12 @@ def fly_plan(sitl, scenario_path: str, waypoints_path: str, wind: dict | None,
 
 
 def fly_denied(sitl, scenario_path: str, waypoints_path: str, wind: dict | None = None,
-               flight_wall_s: float = FLIGHT_WALL_S, track: bool = False) -> dict:
+               flight_wall_s: float = FLIGHT_WALL_S, track: bool = False, log_out: str | None = None) -> dict:
     """Driver: upload, `mavplan fly --tower-fixes` itself, then ArduPlane's own log against its truth.
-    ``wind``: SIM_WIND_SPD / SIM_WIND_DIR set before the flight; ``track``: return the --track CSV rows."""
+    ``wind``: SIM_WIND_SPD / SIM_WIND_DIR set before the flight; ``track``: return the --track CSV rows;
+    ``log_out``: copy the flight's DataFlash log there."""
+    import shutil
+
     import contextlib
     import io
 
@@ -188,6 +191,8 @@ def fly_denied(sitl, scenario_path: str, waypoints_path: str, wind: dict | None 
     if not out.getvalue().strip():  # the flight did not end (exit 16) or never started: nothing to read
         return {"exit": code, "report": None}
     report = json.loads(out.getvalue())
+    if log_out is not None:
+        shutil.copyfile(dataflash_path(logs), log_out)
     # what ArduPlane's GPS driver got, against where the simulated plane truly was (its own log)
     start_us = report["mission_start_boot_s"] * 1e6
     log = DFReader.DFReader_binary(dataflash_path(logs), zero_time_base=False)
