@@ -163,10 +163,9 @@ def fly_denied(sitl, scenario_path: str, waypoints_path: str, wind: dict | None 
     """Driver: upload, `mavplan fly --tower-fixes` itself, then ArduPlane's own log against its truth.
     ``wind``: SIM_WIND_SPD / SIM_WIND_DIR set before the flight; ``track``: return the --track CSV rows;
     ``log_out``: copy the flight's DataFlash log there."""
-    import shutil
-
     import contextlib
     import io
+    import shutil
 
     import numpy as np
     from pymavlink import DFReader
