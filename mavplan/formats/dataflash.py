@@ -21,7 +21,14 @@ primary core (``EK3_PRIMARY``, default 0):
 - aiding: the primary GPS's ``Status`` >= 3 (a 3D fix) at the row, held
   from its last ``GPS`` row;
 - the airspeed: ``ARSP`` Airspeed of sensor 0;
-- ``PARM`` rows: the parameters (the simulator's ``SIM_*`` among them).
+- ``PARM`` rows: the parameters (the simulator's ``SIM_*`` among them);
+- `PositionFixes`: the primary core's ``XKV1`` position variances (as
+  `read_ekf_variances`) and the primary GPS's fixes with their accuracy:
+  its ``GPS`` rows with ``Status`` >= 3 and the ``GPA`` row of the same
+  instance and ``TimeUS`` (ArduPilot writes the two together), ``HAcc``
+  [m].  A MAVLink GPS (``GPS1_TYPE`` 14) logs one such pair per GPS_INPUT,
+  ``HAcc`` its ``horiz_accuracy``.  What the log lacks of these is said in
+  ``PositionFixes.missing``, not raised: they are optional for the fit.
 
 The file is untrusted: it must be a regular file of at most
 `MAX_LOG_BYTES`; what does not parse as DataFlash, or lacks what is asked
@@ -42,7 +49,15 @@ from pymavlink import DFReader
 
 from ..common.errors import FileError, MissionFormatError
 from ..common.textfile import quote_untrusted
-from .flight_log import MAX_LOG_BYTES, MAX_ROWS, FlightLog, check_log_file, hold_previous, interp_inside
+from .flight_log import (
+    MAX_LOG_BYTES,
+    MAX_ROWS,
+    FlightLog,
+    PositionFixes,
+    check_log_file,
+    hold_previous,
+    interp_inside,
+)
 
 __all__ = ["MAX_LOG_BYTES", "EkfVariances", "dataflash_path", "read_dataflash_flight", "read_ekf_variances"]
 POS_N_VAR, POS_E_VAR = "V07", "V08"
@@ -144,6 +159,8 @@ _FLIGHT_COLUMNS = {
     "SIM2": ("VN", "VE"),
     "GPS": ("I", "Status", "Spd", "GCrs"),
     "ARSP": ("I", "Airspeed"),
+    "XKV1": ("C", POS_N_VAR, POS_E_VAR),
+    "GPA": ("I", "HAcc"),
 }
 GPS_3D_FIX = 3
 
@@ -198,8 +215,36 @@ def read_dataflash_flight(path: str | os.PathLike) -> FlightLog:
         raise MissionFormatError(f"{q}: the log holds no ARSP rows (airspeed): the calibration fits airspeed "
                                  "dead reckoning, which needs an airspeed sensor")
     airspeed = interp_inside(t, arsp[:, 0], arsp[:, 2], max_gap_s=1.0)
+    fixes = _position_fixes(a["XKV1"][a["XKV1"][:, 1] == core], own, a["GPA"], primary_gps, core)
     return FlightLog(p, t, ekf_vel, wind, ref, aided, airspeed, xkf1[:, 4] % 360.0, ref_yaw, reference, aiding,
-                     params)
+                     params, fixes)
+
+
+SAME_ROW_S = 1e-3  # a GPA row belongs to the GPS row of its instance logged within this of it (the same TimeUS)
+
+
+def _position_fixes(xkv1: np.ndarray, own_gps: np.ndarray, gpa: np.ndarray, instance: int, core: int
+                    ) -> PositionFixes:
+    """The primary core's XKV1 variances and the primary GPS's 3D fixes with their GPA HAcc (NaN where the log
+    has no HAcc > 0 for the fix: a fix the estimator got, of an accuracy the log does not say)."""
+    fixes = own_gps[own_gps[:, 2] >= GPS_3D_FIX, 0]
+    acc_rows = gpa[gpa[:, 1] == instance]
+    accuracy = np.full(fixes.shape, np.nan)
+    if acc_rows.shape[0] and fixes.size:
+        i = np.clip(np.searchsorted(acc_rows[:, 0], fixes), 1, acc_rows.shape[0]) - 1
+        j = np.minimum(i + 1, acc_rows.shape[0] - 1)
+        near = np.where(np.abs(acc_rows[j, 0] - fixes) < np.abs(acc_rows[i, 0] - fixes), j, i)
+        same = np.abs(acc_rows[near, 0] - fixes) <= SAME_ROW_S
+        accuracy[same] = acc_rows[near[same], 2]
+    accuracy[~(accuracy > 0.0)] = np.nan
+    missing = []
+    if xkv1.shape[0] == 0:
+        missing.append(f"no XKV1 rows of EKF3 core {core} (its position variances)")
+    if fixes.size == 0:
+        missing.append(f"no 3D fix of GPS {instance + 1}")
+    elif not np.isfinite(accuracy).any():
+        missing.append(f"no GPA rows (HAcc, the fixes' accuracy) of GPS {instance + 1}")
+    return PositionFixes(xkv1[:, 0], xkv1[:, 2], xkv1[:, 3], fixes, accuracy, "; ".join(missing))
 
 
 def _records(log, name: str) -> tuple[np.ndarray, object] | None:

@@ -17,6 +17,11 @@ east/north frame [m/s]:
 - ``ekf_yaw_deg``, ``ref_yaw_deg``: the estimator's and the reference's
   compass heading (``ref_yaw_deg`` NaN where the reference has none).
 
+Beside them, `PositionFixes` (``FlightLog.fixes``, None where the log
+cannot hold it, e.g. a telemetry log): the estimator's own position
+variance and the position fixes it got with their stated accuracy, what
+`mavplan.jobs.autopilot_belief` fits the autopilot's fix gain to.
+
 `check_log_file` is the untrusted-file gate both readers share: a regular
 file of at most `MAX_LOG_BYTES`, or a `FileError` (exit 5) naming it.
 """
@@ -53,6 +58,7 @@ class FlightLog:
     reference: str  # what the reference is, in words ("SIM2 (the simulator's truth)")
     aiding: str  # what "aided" was read from
     params: dict[str, float] = field(default_factory=dict)  # the vehicle's parameters, as logged
+    fixes: PositionFixes | None = None  # the estimator's position variance and its fixes; None: not in this log
 
     def __post_init__(self) -> None:
         n = self.time_s.shape[0]
@@ -60,6 +66,26 @@ class FlightLog:
                             ("aided", (n,)), ("airspeed_mps", (n,)), ("ekf_yaw_deg", (n,)), ("ref_yaw_deg", (n,))):
             if getattr(self, name).shape != shape:
                 raise ValueError(f"FlightLog.{name} has shape {getattr(self, name).shape}, expected {shape}")
+
+
+@dataclass(frozen=True, eq=False)
+class PositionFixes:
+    """The estimator's own horizontal position variance over a flight and the position fixes it was given.
+
+    Either part may be empty (the log lacks it); `missing` then says what, in words, else it is ""."""
+
+    var_time_s: np.ndarray  # (N,) increasing [s], the clock of FlightLog.time_s
+    var_n_m2: np.ndarray  # (N,) north position variance [m^2]
+    var_e_m2: np.ndarray  # (N,) east position variance [m^2]
+    fix_time_s: np.ndarray  # (M,) increasing [s]: each fix the estimator's position source reported
+    fix_accuracy_m: np.ndarray  # (M,) its stated 1-sigma horizontal accuracy [m] (> 0), NaN: not logged
+    missing: str = ""
+
+    def __post_init__(self) -> None:
+        n, m = self.var_time_s.shape[0], self.fix_time_s.shape[0]
+        for name, shape in (("var_n_m2", (n,)), ("var_e_m2", (n,)), ("fix_accuracy_m", (m,))):
+            if getattr(self, name).shape != shape:
+                raise ValueError(f"PositionFixes.{name} has shape {getattr(self, name).shape}, expected {shape}")
 
 
 def check_log_file(path: str | os.PathLike, what: str) -> str:
