@@ -1,0 +1,294 @@
+"""The autopilot's belief of its own position variance on position fixes, fitted to its log.
+
+The model (docs/model.md, ``navigation.autopilot_position_noise_m_per_sqrt_s``):
+the autopilot carries a scalar belief ``p`` [m^2] of its per-axis position
+variance.  Between fixes it grows, ``p <- p + q_a dt`` with
+``q_a = autopilot_position_noise_m_per_sqrt_s ** 2``; at a fix of stated
+accuracy ``a`` (1-sigma [m], GPS_INPUT's ``horiz_accuracy``) the autopilot
+takes the gain ``g = p / (p + a^2)`` and ``p <- (1 - g) p``.  EKF3 with its
+large process noise follows each fix much more than an optimal filter would;
+``q_a`` is how much.
+
+**The fit.** The recursion is replayed on the log's own fix times and
+accuracies and compared with the variance the autopilot logged (EKF3's
+XKV1: the mean of its north and east variances), in the *aided stretches*
+only: runs of fixes no more than `MAX_FIX_GAP_S` apart.  Each stretch's
+replay starts from the logged variance just before its first scored fix, so
+what the autopilot did in the gaps (EKF3 resets its position variance a few
+seconds after the fixes stop) does not enter; the first `SKIP_S` seconds of
+a stretch are not scored and the replay starts after them: on its first
+fixes after a gap EKF3's variance falls by what its whole covariance says
+(position against velocity), which a scalar belief cannot replay.  The
+samples are `SAMPLE_S` block means of the logged and of the replayed variance
+at the logged rows' instants; the residual of a sample is the log ratio of
+the replayed to the logged sigma.  ``q_a`` minimises the sum of their
+squares, one-dimensional over ``log q_a`` (a coarse grid over the whole
+range `Q_RANGE_M2_PER_S`, then `scipy.optimize.minimize_scalar`, bounded,
+around the grid's best).
+
+**Uncertainty.** A log holds few stretches (the calibration zig-zag: two),
+too few to resample stretches, and the residuals are correlated from sample
+to sample (the logged sawtooth's phase, the autopilot's velocity states).
+A block bootstrap sees the noise within the stretches: the samples cut in
+blocks of `BLOCK_S` seconds (a block never spans two stretches), `RESAMPLES`
+resamples of the blocks with replacement, the fit repeated on each, the
+spread of the fitted key.  What differs between stretches (EKF3's variance
+has slow dynamics of its own, its velocity states, which a scalar belief
+lacks: on the zig-zag the two stretches fit 4.7 and 3.1 m/sqrt(s)) it does
+not see; each stretch is therefore also fitted alone, and the spread of
+those fits over sqrt(n) is the standard error of their mean (n - 1 degrees
+of freedom, itself rough for few stretches).  The SE stated is the larger
+of the two.
+
+Everything here is a pure function of arrays
+(`mavplan.formats.flight_log.PositionFixes` holds them); what the log lacks
+is a `NotFitted` whose message says what.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from ..formats.flight_log import PositionFixes
+
+MAX_FIX_GAP_S = 3.0  # fixes further apart than this end an aided stretch
+SKIP_S = 5.0  # the first seconds of a stretch, not scored (the module docstring)
+SAMPLE_S = 1.0  # the fit's samples: block means over this many seconds
+MIN_SAMPLES = 5  # a stretch with fewer scored samples is not used
+BLOCK_S = 10.0  # the bootstrap's blocks
+RESAMPLES = 400
+Q_RANGE_M2_PER_S = (1e-6, 1e4)  # q_a searched in this range: the key from 0.001 to 100 m/sqrt(s)
+COARSE_POINTS = 81  # the coarse grid over log(q_a)
+BOOT_HALF_WIDTH = 3.0  # the bootstrap's grid: log(q_a) within this of the fit, in steps of BOOT_STEP
+BOOT_STEP = 0.005
+
+
+class NotFitted(Exception):
+    """The log does not hold what the fit needs; the message says what is missing."""
+
+
+@dataclass(frozen=True)
+class Stretch:
+    """One aided stretch: its fixes, its scored samples and its own fit."""
+
+    start_s: float  # its first fix
+    end_s: float  # its last fix
+    fixes: int
+    samples: int
+    noise_m_per_sqrt_s: float  # this stretch's own fit
+    median_sigma_ratio: float  # replayed over logged sigma, with the flight's fit
+
+
+@dataclass(frozen=True)
+class BeliefFit:
+    """The fit of ``autopilot_position_noise_m_per_sqrt_s`` to one log (the module docstring)."""
+
+    noise_m_per_sqrt_s: float  # sqrt(q_a): the key
+    se_m_per_sqrt_s: float  # the larger of the two below
+    se_bootstrap_m_per_sqrt_s: float  # block bootstrap over BLOCK_S blocks
+    se_stretches_m_per_sqrt_s: float  # the stretches' own fits' spread / sqrt(n); NaN for one stretch
+    stretches: tuple[Stretch, ...]
+    samples: int
+    rms_log_ratio: float  # rms of log(replayed / logged sigma) over the samples
+    median_sigma_ratio: float  # median of replayed / logged sigma
+    logged_sigma_p50_m: float  # the logged sigma over the samples, median
+    skip_s: float
+
+    @property
+    def q_m2_per_s(self) -> float:
+        return self.noise_m_per_sqrt_s ** 2
+
+    def as_dict(self) -> dict:
+        return {"estimate": round(self.noise_m_per_sqrt_s, 4), "se": round(self.se_m_per_sqrt_s, 4),
+                "se_bootstrap": round(self.se_bootstrap_m_per_sqrt_s, 4),
+                "se_stretches": round(self.se_stretches_m_per_sqrt_s, 4)
+                if math.isfinite(self.se_stretches_m_per_sqrt_s) else None,
+                "q_m2_per_s": round(self.q_m2_per_s, 4), "stretches": len(self.stretches),
+                "samples": self.samples, "rms_log_ratio": round(self.rms_log_ratio, 4),
+                "median_sigma_ratio": round(self.median_sigma_ratio, 4),
+                "logged_sigma_p50_m": round(self.logged_sigma_p50_m, 3), "skip_s": self.skip_s,
+                "per_stretch": [{"start_s": round(s.start_s, 2), "end_s": round(s.end_s, 2), "fixes": s.fixes,
+                                 "samples": s.samples, "estimate": round(s.noise_m_per_sqrt_s, 4),
+                                 "median_sigma_ratio": round(s.median_sigma_ratio, 4)} for s in self.stretches]}
+
+
+def replay_variance(fix_time_s: np.ndarray, fix_accuracy_m: np.ndarray, p0_m2: float, q_m2_per_s,
+                    at_s: np.ndarray) -> np.ndarray:
+    """The belief ``p`` at the instants `at_s` (>= the first fix), for each of the growth rates `q_m2_per_s`.
+
+    `fix_time_s` (m,) increasing [s], `fix_accuracy_m` (m,) > 0 [m]; `p0_m2` is the belief just before the
+    first fix; `q_m2_per_s` a scalar or (k,).  A fix at an instant of `at_s` counts at it.  Returns (k, n)
+    [m^2] (k = 1 for a scalar q)."""
+    f = np.asarray(fix_time_s, dtype=float)
+    a2 = np.asarray(fix_accuracy_m, dtype=float) ** 2
+    at = np.asarray(at_s, dtype=float)
+    q = np.atleast_1d(np.asarray(q_m2_per_s, dtype=float))
+    if f.ndim != 1 or f.shape != a2.shape or f.size == 0:
+        raise ValueError(f"fix_time_s {f.shape} and fix_accuracy_m {a2.shape} must be the same (m,), m >= 1")
+    if at.ndim != 1 or (at.size and at.min() < f[0]):
+        raise ValueError("at_s must be (n,) instants at or after the first fix")
+    post = np.empty((q.size, f.size))
+    p = np.full(q.size, float(p0_m2))
+    prev = f[0]
+    for j in range(f.size):
+        p = p + q * (f[j] - prev)
+        p = p * a2[j] / (p + a2[j])  # (1 - g) p, g = p / (p + a^2)
+        post[:, j] = p
+        prev = f[j]
+    last = np.searchsorted(f, at, side="right") - 1
+    return post[:, last] + q[:, None] * (at - f[last])[None, :]
+
+
+def aided_stretches(fix_time_s: np.ndarray, fix_accuracy_m: np.ndarray,
+                    max_gap_s: float = MAX_FIX_GAP_S) -> list[tuple[int, int]]:
+    """(first, last) fix of each run of fixes with an accuracy, consecutive fixes at most `max_gap_s` apart
+    (a fix of unknown accuracy ends a run: the replay could not apply it)."""
+    known = np.isfinite(fix_accuracy_m) & (fix_accuracy_m > 0)
+    runs: list[tuple[int, int]] = []
+    start = None
+    for j in range(fix_time_s.size):
+        if not known[j]:
+            if start is not None:
+                runs.append((start, j - 1))
+            start = None
+            continue
+        if start is None:
+            start = j
+        elif fix_time_s[j] - fix_time_s[j - 1] > max_gap_s:
+            runs.append((start, j - 1))
+            start = j
+    if start is not None:
+        runs.append((start, fix_time_s.size - 1))
+    return runs
+
+
+@dataclass(frozen=True)
+class _Part:
+    """One stretch's replay inputs and scored samples."""
+
+    fix_time_s: np.ndarray
+    fix_accuracy_m: np.ndarray
+    p0_m2: float
+    row_time_s: np.ndarray  # the logged rows scored
+    sample_of_row: np.ndarray  # their sample
+    sample_time_s: np.ndarray  # each sample's start, from the replay's start
+    logged_m2: np.ndarray  # each sample's mean logged variance
+    fixes_total: int
+
+    def log_ratio(self, q: np.ndarray) -> np.ndarray:
+        """(k, samples): log(replayed / logged sigma) for each q."""
+        rep = replay_variance(self.fix_time_s, self.fix_accuracy_m, self.p0_m2, q, self.row_time_s)
+        n = self.logged_m2.size
+        count = np.bincount(self.sample_of_row, minlength=n).astype(float)
+        mean = np.stack([np.bincount(self.sample_of_row, r, n) for r in rep]) / count
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return 0.5 * np.log(np.maximum(mean, 1e-300) / self.logged_m2)
+
+
+def _parts(fixes: PositionFixes, skip_s: float) -> list[_Part]:
+    var = 0.5 * (fixes.var_n_m2 + fixes.var_e_m2)
+    good = np.isfinite(var) & (var > 0)
+    t_var, var = fixes.var_time_s[good], var[good]
+    parts = []
+    for i0, i1 in aided_stretches(fixes.fix_time_s, fixes.fix_accuracy_m):
+        f = fixes.fix_time_s[i0:i1 + 1]
+        acc = fixes.fix_accuracy_m[i0:i1 + 1]
+        first = int(np.searchsorted(f, f[0] + skip_s, side="left"))
+        if first >= f.size:
+            continue
+        f, acc = f[first:], acc[first:]
+        before = np.searchsorted(t_var, f[0], side="right") - 1
+        if before < 0:
+            continue
+        end = f[-1] + SAMPLE_S
+        rows = (t_var >= f[0]) & (t_var < end)
+        t_rows = t_var[rows]
+        if t_rows.size == 0:
+            continue
+        sample = np.floor((t_rows - f[0]) / SAMPLE_S).astype(np.int64)
+        _, sample = np.unique(sample, return_inverse=True)
+        n = int(sample.max()) + 1
+        if n < MIN_SAMPLES:
+            continue
+        count = np.bincount(sample, minlength=n).astype(float)
+        logged = np.bincount(sample, var[rows], n) / count
+        start_of = np.bincount(sample, t_rows - f[0], n) / count
+        parts.append(_Part(f, acc, float(var[before]), t_rows, sample, start_of, logged, i1 - i0 + 1))
+    return parts
+
+
+def _fit(parts: list[_Part]) -> float:
+    """log(q_a) minimising the sum of squared log ratios over `parts`: a coarse grid, then bounded Brent."""
+    lo, hi = math.log(Q_RANGE_M2_PER_S[0]), math.log(Q_RANGE_M2_PER_S[1])
+    grid = np.linspace(lo, hi, COARSE_POINTS)
+    cost = sum(np.sum(p.log_ratio(np.exp(grid)) ** 2, axis=1) for p in parts)
+    k = int(np.argmin(cost))
+    step = grid[1] - grid[0]
+
+    def objective(x: float) -> float:
+        return float(sum(np.sum(p.log_ratio(np.exp([x])) ** 2) for p in parts))
+
+    res = minimize_scalar(objective, bounds=(max(lo, grid[k] - step), min(hi, grid[k] + step)), method="bounded",
+                          options={"xatol": 1e-5})
+    return float(res.x)
+
+
+def fit_autopilot_noise(fixes: PositionFixes, skip_s: float = SKIP_S, rng: np.random.Generator | None = None
+                        ) -> BeliefFit:
+    """Fit ``autopilot_position_noise_m_per_sqrt_s`` to a log's variances and fixes (the module docstring).
+
+    `rng` draws the bootstrap's resamples (default: seeded, so the SE is reproducible)."""
+    if not skip_s >= 0:
+        raise ValueError(f"skip_s must be >= 0, got {skip_s}")
+    if fixes.missing:
+        raise NotFitted(f"the log holds {fixes.missing}")
+    if fixes.var_time_s.size == 0:
+        raise NotFitted("the log holds no position variances of the autopilot")
+    if not np.isfinite(fixes.fix_accuracy_m).any():
+        raise NotFitted("the log holds no fix with its accuracy")
+    parts = _parts(fixes, skip_s)
+    if not parts:
+        raise NotFitted(f"no aided stretch holds {MIN_SAMPLES} s of fixes (no more than {MAX_FIX_GAP_S:g} s "
+                        f"apart) after its first {skip_s:g} s")
+    x = _fit(parts)
+    r = np.concatenate([p.log_ratio(np.exp([x]))[0] for p in parts])
+    logged_sigma = np.sqrt(np.concatenate([p.logged_m2 for p in parts]))
+    stretches = []
+    for p in parts:
+        own = _fit([p])
+        stretches.append(Stretch(float(p.fix_time_s[0]), float(p.fix_time_s[-1]), p.fixes_total,
+                                 int(p.logged_m2.size), math.exp(own / 2.0),
+                                 float(np.median(np.exp(p.log_ratio(np.exp([x]))[0])))))
+    se_boot = _bootstrap_se(parts, x, rng if rng is not None else np.random.default_rng(0))
+    own_fits = np.array([s.noise_m_per_sqrt_s for s in stretches])
+    se_between = float(np.std(own_fits, ddof=1) / math.sqrt(own_fits.size)) if own_fits.size >= 2 else math.nan
+    se = max(se_boot, se_between) if math.isfinite(se_between) else se_boot
+    return BeliefFit(noise_m_per_sqrt_s=math.exp(x / 2.0), se_m_per_sqrt_s=se, se_bootstrap_m_per_sqrt_s=se_boot,
+                     se_stretches_m_per_sqrt_s=se_between, stretches=tuple(stretches),
+                     samples=int(r.size), rms_log_ratio=math.sqrt(float(np.mean(r ** 2))),
+                     median_sigma_ratio=float(np.median(np.exp(r))),
+                     logged_sigma_p50_m=float(np.median(logged_sigma)), skip_s=float(skip_s))
+
+
+def _bootstrap_se(parts: list[_Part], x: float, rng: np.random.Generator) -> float:
+    """The SE of sqrt(q_a) by a block bootstrap over BLOCK_S blocks of the samples (the module docstring)."""
+    grid = np.arange(x - BOOT_HALF_WIDTH, x + BOOT_HALF_WIDTH + BOOT_STEP / 2, BOOT_STEP)
+    r2 = np.concatenate([p.log_ratio(np.exp(grid)) for p in parts], axis=1) ** 2  # (grid, samples)
+    block = np.concatenate([np.floor(p.sample_time_s / BLOCK_S).astype(np.int64) + 100_000 * i
+                            for i, p in enumerate(parts)])
+    _, block = np.unique(block, return_inverse=True)
+    nb = int(block.max()) + 1
+    counts = rng.multinomial(nb, np.full(nb, 1.0 / nb), size=RESAMPLES).astype(float)  # (RESAMPLES, nb)
+    cost = counts[:, block] @ r2.T  # (RESAMPLES, grid)
+    k = np.clip(np.argmin(cost, axis=1), 1, grid.size - 2)
+    rows = np.arange(RESAMPLES)
+    c0, c1, c2 = cost[rows, k - 1], cost[rows, k], cost[rows, k + 1]
+    curv = c0 - 2.0 * c1 + c2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        shift = np.where(curv > 0, 0.5 * (c0 - c2) / curv, 0.0)
+    xb = grid[k] + np.clip(shift, -1.0, 1.0) * BOOT_STEP
+    return float(np.std(np.exp(xb / 2.0), ddof=1))
