@@ -35,7 +35,10 @@ the estimator's air velocity (its velocity less its wind), v_ref = W +
 bias b, with leg-clustered standard errors; then the wind-estimate error
 the estimator carried into each window, and the random walks its residuals
 show.  One flight shows one value of k and b, the airframe's: the sigma
-written is |estimate| + 2 SE.  The output is a navigation: block of the
+written is |estimate| + 2 SE.  Where a DataFlash log holds EKF3's position
+variances (XKV1) and its fixes' accuracy (GPA HAcc), the autopilot's fix
+gain too: autopilot_position_noise_m_per_sqrt_s (with fixes: gps_input),
+fitted in the aided stretches; else it is left out with a note.  The output is a navigation: block of the
 keys it fitted (docs/calibrate.md), written atomically; put them in a
 scenario's navigation: block (its bound and step stay the scenario's).
 
@@ -110,5 +113,14 @@ def _text(fit, out: str) -> str:
             verdict = "written" if e.determined else "not determined (within 2 SE of 0): not written"
             lines.append(f"  {label:<19} {e.value:.4f} +- {e.se:.4f} {unit}: {verdict}")
     lines.append(f"  residual            {fit.residual_rms_mps:.3f} m/s rms")
+    ap = fit.autopilot_noise
+    if ap is not None:
+        lines.append(f"  autopilot fix gain  {ap.noise_m_per_sqrt_s:.3f} +- {ap.se_m_per_sqrt_s:.3f} m/sqrt(s) (SE) "
+                     f"-> autopilot_position_noise_m_per_sqrt_s {ap.noise_m_per_sqrt_s:.3f} (fixes: gps_input)")
+        lines.append(f"                      its belief replayed on {len(ap.stretches)} aided stretches ({ap.samples} "
+                     f"samples): replayed/logged sigma median {ap.median_sigma_ratio:.3f}, rms log ratio "
+                     f"{ap.rms_log_ratio:.3f}")
+    else:
+        lines.append(f"  autopilot fix gain  not fitted: {fit.autopilot_noise_note}")
     lines.append(f"  wrote               {quote_untrusted(out)}")
     return "\n".join(lines)

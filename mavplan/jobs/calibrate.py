@@ -64,6 +64,13 @@ when its estimate is more than 2 standard errors above 0 (jackknife over
 the legs); otherwise the key is written as 0 (the wind's random walk) or
 left to the scenario (speed, gyro), and the report says so.
 
+**The autopilot's fix gain** (`autopilot_position_noise_m_per_sqrt_s`) is
+fitted from the same log where it holds the autopilot's position variances
+and the fixes' accuracy (`mavplan.jobs.autopilot_belief`: in the aided
+stretches, not the windows); where it does not, the key is left out with a
+note, and the rest is fitted as ever.  With it the block says
+``fixes: gps_input``, which the key needs.
+
 Everything here is a pure function of a `mavplan.formats.flight_log.FlightLog`;
 the errors are `CalibrationError` (exit 3: the log does not hold what the
 fit needs, and the message says what is missing).
@@ -83,6 +90,7 @@ from ..common.textfile import quote_untrusted
 from ..formats.dataflash import read_dataflash_flight
 from ..formats.flight_log import FlightLog
 from ..formats.tlog import read_tlog_flight
+from .autopilot_belief import BeliefFit, NotFitted, fit_autopilot_noise
 
 SAMPLE_S = 1.0  # the fit's samples: block means over this many seconds
 MIN_WINDOW_S = 30.0  # a window without aiding shorter than this is not used
@@ -166,10 +174,15 @@ class Calibration:
     # b's check, where the reference has a heading (a simulator's): the reference's yaw less the estimator's,
     # mean over the legs (each leg's mean, as the fit weighs them) [deg]; NaN without one
     logged_heading_bias_deg: float = math.nan
+    # the autopilot's fix gain (mavplan.jobs.autopilot_belief), or None and why not
+    autopilot_noise: BeliefFit | None = None
+    autopilot_noise_note: str = ""
 
-    def navigation(self) -> dict[str, float]:
-        """The scenario's ``navigation:`` keys this fit sets (the model's key names), sigmas rounded up."""
-        out = {"wind_error_sigma_mps": _ceil(self.wind_error.sigma, 3),
+    def navigation(self) -> dict[str, float | str]:
+        """The scenario's ``navigation:`` keys this fit sets (the model's key names), sigmas rounded up; the
+        autopilot's noise is its estimate (a property of the autopilot's filter, not a spread to cover), with
+        ``fixes: gps_input`` (the key needs it) unless the block chose its fixes already."""
+        out: dict[str, float | str] = {"wind_error_sigma_mps": _ceil(self.wind_error.sigma, 3),
                "wind_error_noise_mps_per_sqrt_s": _ceil(self.wind_error_noise.value, 4)
                if self.wind_error_noise.determined else 0.0,
                "airspeed_scale_sigma": _ceil(self.airspeed_scale.sigma, 4),
@@ -178,6 +191,9 @@ class Calibration:
             out["speed_noise_m_per_sqrt_s"] = _ceil(self.speed_noise.value, 3)
         if self.gyro_noise.determined:
             out["gyro_noise_deg_per_sqrt_s"] = _ceil(self.gyro_noise.value, 4)
+        if self.autopilot_noise is not None:
+            out["autopilot_position_noise_m_per_sqrt_s"] = round(self.autopilot_noise.noise_m_per_sqrt_s, 3)
+            out.setdefault("fixes", "gps_input")
         return out
 
     def as_dict(self) -> dict:
@@ -204,6 +220,8 @@ class Calibration:
             "speed_noise_m_per_sqrt_s": self.speed_noise.as_dict(4),
             "gyro_noise_deg_per_sqrt_s": self.gyro_noise.as_dict(4),
             "residual_rms_mps": _round(self.residual_rms_mps, 3),
+            "autopilot_position_noise_m_per_sqrt_s": dict(self.autopilot_noise.as_dict(), fitted=True)
+            if self.autopilot_noise is not None else {"fitted": False, "note": self.autopilot_noise_note},
             "navigation": self.navigation(),
         }
 
@@ -239,9 +257,17 @@ def navigation_yaml(cal: Calibration) -> str:
         if not e.determined:
             what = "0 (written as 0)" if key.startswith("wind") else "left to the scenario"
             lines.append(f"# {key}: not determined by this flight: {what}")
+    ap = cal.autopilot_noise
+    if ap is not None:
+        lines.append(f"# autopilot's fix gain: its belief replayed on {len(ap.stretches)} aided stretches "
+                     f"({ap.samples} s): {ap.noise_m_per_sqrt_s:.3f} +- {ap.se_m_per_sqrt_s:.3f} m/sqrt(s) (SE), "
+                     f"replayed/logged sigma median {ap.median_sigma_ratio:.3f}, rms log ratio {ap.rms_log_ratio:.3f}")
+    else:
+        lines.append(f"# autopilot_position_noise_m_per_sqrt_s: not fitted: {cal.autopilot_noise_note}")
     lines.append("# Put these keys in a scenario's navigation: block; its other keys (the bound, dt_s, ...) stay.")
     lines.append("navigation:")
-    lines += [f"  {key}: {value:g}" for key, value in cal.navigation().items()]
+    lines += [f"  {key}: {value:g}" if isinstance(value, float) else f"  {key}: {value}"
+              for key, value in cal.navigation().items()]
     return "\n".join(lines) + "\n"
 
 
@@ -323,6 +349,7 @@ def calibrate(log: FlightLog, min_window_s: float = MIN_WINDOW_S) -> Calibration
     wind_error = Estimate(rms, wind_se, rms + SIGMA_SE_FACTOR * wind_se)
     speed = float(np.mean(np.hypot(samples.air_vel[:, 0], samples.air_vel[:, 1])))
     walk, speed_noise, gyro = random_walks(resid, samples.air_vel, samples.leg_of, speed)
+    belief, belief_note = autopilot_belief(log)
     return Calibration(
         log=log.path, reference=log.reference, aiding=log.aiding, windows=tuple(windows),
         legs=tuple(samples.legs), samples=int(samples.ref_vel.shape[0]),
@@ -331,7 +358,19 @@ def calibrate(log: FlightLog, min_window_s: float = MIN_WINDOW_S) -> Calibration
         heading_bias_deg=Estimate(b_deg, b_se, sigma_rule(b_deg, b_se)),
         wind_error=wind_error, wind_error_noise=walk, speed_noise=speed_noise, gyro_noise=gyro,
         residual_rms_mps=math.sqrt(float(np.mean(resid ** 2))), airspeed_mps=speed,
-        logged_heading_bias_deg=logged_heading_bias_deg(log, samples.legs))
+        logged_heading_bias_deg=logged_heading_bias_deg(log, samples.legs),
+        autopilot_noise=belief, autopilot_noise_note=belief_note)
+
+
+def autopilot_belief(log: FlightLog) -> tuple[BeliefFit | None, str]:
+    """The autopilot's fix gain fitted to `log` (mavplan.jobs.autopilot_belief), or (None, why not)."""
+    if log.fixes is None:
+        return None, ("a telemetry log holds no autopilot position variances in m^2 (fit EKF3's XKV1 from the "
+                      "DataFlash log)")
+    try:
+        return fit_autopilot_noise(log.fixes), ""
+    except NotFitted as exc:
+        return None, str(exc)
 
 
 def logged_heading_bias_deg(log: FlightLog, legs: Sequence[Leg]) -> float:
