@@ -1,0 +1,175 @@
+"""mavplan.jobs.autopilot_belief: the autopilot's fix belief fitted to its logged variance, on synthetic flights.
+
+A synthetic autopilot runs the model's belief recursion itself (p grows by q_a dt,
+a fix of accuracy a takes the gain p / (p + a^2)) on fixes at about 1 Hz with
+accuracies of 15-95 m in aided stretches between gaps, and logs its variance at
+2 Hz with a multiplicative log-normal error that is correlated over a few
+seconds (what EKF3's own dynamics do to the real log).  The fit must recover
+q_a, and its SE must cover the truth at about the rate it claims.  ArduPlane
+SITL's log (the calibration zig-zag) is not a test input; its figure is in
+docs/calibrate.md.  The DataFlash side (XKV1, GPS, GPA rows) and the command are
+in tests/test_calibrate.py.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mavplan.formats.flight_log import PositionFixes
+from mavplan.jobs.autopilot_belief import (
+    NotFitted,
+    aided_stretches,
+    fit_autopilot_noise,
+    replay_variance,
+)
+
+ROW_S = 0.52  # XKV1's interval in ArduPlane SITL
+
+
+def synthetic(noise_m_per_sqrt_s: float, seed: int, stretches: int = 6, stretch_s: float = 60.0,
+              gap_s: float = 90.0, log_sigma: float = 0.05, tau_s: float = 2.0) -> PositionFixes:
+    """A flight of `stretches` aided stretches; the logged variance is the belief x exp(2 e), e an AR(1) error of
+    the log sigma with sd `log_sigma` and time constant `tau_s`."""
+    rng = np.random.default_rng(seed)
+    q = noise_m_per_sqrt_s ** 2
+    fixes, acc = [], []
+    t0 = 20.0
+    for _ in range(stretches):
+        n = int(stretch_s)
+        times = t0 + np.arange(n) + rng.uniform(-0.1, 0.1, n)
+        keep = rng.random(n) > 0.05  # a fix missed now and then: no update that second
+        keep[0] = True
+        level = rng.uniform(15.0, 95.0)  # the towers' accuracy changes along a stretch
+        a = np.clip(level + np.cumsum(rng.normal(0.0, 3.0, n)), 15.0, 95.0)
+        fixes.append(times[keep])
+        acc.append(a[keep])
+        t0 += stretch_s + gap_s
+    f, a = np.concatenate(fixes), np.concatenate(acc)
+    t = np.arange(10.0, t0, ROW_S)
+    p = np.empty(t.size)
+    belief, j, prev = 400.0, 0, t[0]
+    for i, ti in enumerate(t):  # the autopilot's own recursion, fixes applied as they come
+        while j < f.size and f[j] <= ti:
+            belief += q * (f[j] - prev)
+            belief *= a[j] ** 2 / (belief + a[j] ** 2)
+            prev = f[j]
+            j += 1
+        p[i] = belief + q * (ti - prev)
+    rho = math.exp(-ROW_S / tau_s)
+    e = np.empty(t.size)
+    e[0] = rng.normal(0.0, log_sigma)
+    for i in range(1, t.size):
+        e[i] = rho * e[i - 1] + rng.normal(0.0, log_sigma * math.sqrt(1.0 - rho * rho))
+    logged = p * np.exp(2.0 * e)
+    return PositionFixes(t, logged, logged.copy(), f, a)
+
+
+def test_the_replay_is_the_models_recursion():
+    f = np.array([0.0, 1.0, 2.0, 5.0])
+    a = np.array([10.0, 20.0, 10.0, 30.0])
+    q = 4.0
+    got = replay_variance(f, a, 50.0, q, np.array([0.0, 0.5, 1.0, 3.5, 5.0, 6.0]))[0]
+    p = 50.0 * 100.0 / 150.0  # the first fix
+    want = [p, p + 2.0]
+    p = (p + 4.0) * 400.0 / (p + 4.0 + 400.0)
+    want.append(p)
+    p2 = (p + 4.0) * 100.0 / (p + 4.0 + 100.0)
+    want.append(p2 + 1.5 * 4.0)
+    p3 = (p2 + 12.0) * 900.0 / (p2 + 12.0 + 900.0)
+    want += [p3, p3 + 4.0]
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+    # many q at once, each the scalar replay
+    qs = np.array([0.5, 4.0, 30.0])
+    many = replay_variance(f, a, 50.0, qs, np.array([0.3, 4.0]))
+    for k, qk in enumerate(qs):
+        np.testing.assert_allclose(many[k], replay_variance(f, a, 50.0, qk, np.array([0.3, 4.0]))[0])
+    with pytest.raises(ValueError, match="at or after the first fix"):
+        replay_variance(f, a, 50.0, q, np.array([-1.0]))
+
+
+def test_stretches_split_at_gaps_and_at_fixes_of_unknown_accuracy():
+    f = np.array([0.0, 1.0, 2.0, 10.0, 11.0, 12.0, 13.0])
+    a = np.array([5.0, 5.0, 5.0, 5.0, np.nan, 5.0, 5.0])
+    assert aided_stretches(f, a) == [(0, 2), (3, 3), (5, 6)]
+
+
+@pytest.mark.parametrize("noise", [2.0, 5.0, 9.0])
+def test_the_fit_recovers_the_autopilots_noise(noise):
+    fit = fit_autopilot_noise(synthetic(noise, seed=3))
+    # the noise: 5% on the logged sigma, correlated over 2 s, over ~6 x 55 one-second samples, so about 80
+    # independent ones; the steady belief's sigma goes about as q_a^(1/4), so log q_a is known to about
+    # 4 x 0.05 / sqrt(80) = 0.022 and the key to about 1.1%: 5% is more than 4 of those
+    assert fit.noise_m_per_sqrt_s == pytest.approx(noise, rel=0.05), fit
+    assert abs(fit.noise_m_per_sqrt_s - noise) <= 4.0 * fit.se_m_per_sqrt_s
+    assert 0.0 < fit.se_m_per_sqrt_s < 0.05 * noise
+    assert len(fit.stretches) == 6 and fit.samples > 250
+    # the replayed belief against the logged one: centred, and as rough as the noise put in
+    assert fit.median_sigma_ratio == pytest.approx(1.0, abs=0.02)
+    assert 0.03 < fit.rms_log_ratio < 0.08
+    d = fit.as_dict()
+    assert d["estimate"] == pytest.approx(fit.noise_m_per_sqrt_s, abs=1e-4) and d["stretches"] == 6
+    assert d["q_m2_per_s"] == pytest.approx(fit.noise_m_per_sqrt_s ** 2, rel=1e-3)
+    assert len(d["per_stretch"]) == 6
+
+
+def test_the_standard_error_covers_the_truth_at_its_rate():
+    """Over 200 seeded flights of 4 stretches |fit - truth| <= 2 SE in about 90% or more, <= 3 SE in 95% or more.
+
+    Neither SE alone is exact: the block bootstrap is low (the noise of the logged variance a stretch's
+    replay starts from lasts longer than a block: 87% within 2 of it), the 4 stretches' spread is a t with
+    3 degrees of freedom (|t| <= 2 in 86%); the larger of the two covers 92% here."""
+    z = []
+    for seed in range(200):
+        fit = fit_autopilot_noise(synthetic(5.0, seed=1000 + seed, stretches=4, stretch_s=40.0))
+        z.append((fit.noise_m_per_sqrt_s - 5.0) / fit.se_m_per_sqrt_s)
+    z_arr = np.abs(np.asarray(z))
+    # the binomial SE of a 90% rate over 200 flights is 2.1%
+    assert np.mean(z_arr <= 2.0) >= 0.87, np.mean(z_arr <= 2.0)
+    assert np.mean(z_arr <= 3.0) >= 0.94, np.mean(z_arr <= 3.0)
+    # and the SE is not inflated beyond use: within 1 SE not nearly always (a Gaussian: 68%)
+    assert np.mean(z_arr <= 1.0) <= 0.85, np.mean(z_arr <= 1.0)
+
+
+def test_neither_the_gaps_nor_the_first_seconds_of_a_stretch_enter():
+    pf = synthetic(5.0, seed=4)
+    starts = [pf.fix_time_s[i0] for i0, _ in aided_stretches(pf.fix_time_s, pf.fix_accuracy_m)]
+    ends = [pf.fix_time_s[i1] for _, i1 in aided_stretches(pf.fix_time_s, pf.fix_accuracy_m)]
+    in_gap = np.ones(pf.var_time_s.size, dtype=bool)
+    entry = np.zeros(pf.var_time_s.size, dtype=bool)
+    for t0, t1 in zip(starts, ends):
+        in_gap &= ~((pf.var_time_s >= t0 - 1.0) & (pf.var_time_s <= t1 + 1.0))
+        entry |= (pf.var_time_s >= t0) & (pf.var_time_s < t0 + 4.0)
+    wild = pf.var_n_m2.copy()
+    wild[in_gap] = 0.3  # what EKF3 does in a gap: a reset of its variance
+    wild[entry] *= 0.2  # and on its first fixes after one: a fall the scalar belief cannot replay
+    a = fit_autopilot_noise(pf)
+    b = fit_autopilot_noise(PositionFixes(pf.var_time_s, wild, wild.copy(), pf.fix_time_s, pf.fix_accuracy_m))
+    assert b.noise_m_per_sqrt_s == pytest.approx(a.noise_m_per_sqrt_s, rel=1e-9)
+    assert all(s.start_s >= t0 + 5.0 - 0.2 for s, t0 in zip(a.stretches, starts))
+    # scored from the first fix, the entry's fall is a residual the fit cannot explain
+    c = fit_autopilot_noise(PositionFixes(pf.var_time_s, wild, wild.copy(), pf.fix_time_s, pf.fix_accuracy_m),
+                            skip_s=0.0)
+    assert c.rms_log_ratio > 3.0 * a.rms_log_ratio
+
+
+@pytest.mark.parametrize("case, match", [
+    ("no_variances", "no XKV1"),
+    ("no_accuracy", "no fix with its accuracy"),
+    ("short", "no aided stretch holds 5 s"),
+])
+def test_what_the_log_lacks_is_said(case, match):
+    pf = synthetic(5.0, seed=1)
+    if case == "no_variances":
+        pf = PositionFixes(np.zeros(0), np.zeros(0), np.zeros(0), pf.fix_time_s, pf.fix_accuracy_m,
+                           missing="no XKV1 rows of EKF3 core 0 (its position variances)")
+    elif case == "no_accuracy":
+        pf = PositionFixes(pf.var_time_s, pf.var_n_m2, pf.var_e_m2, pf.fix_time_s,
+                           np.full(pf.fix_time_s.shape, np.nan))
+    else:
+        f = np.arange(100.0, 108.0)  # 8 s of fixes: 3 left after the skip
+        pf = PositionFixes(pf.var_time_s, pf.var_n_m2, pf.var_e_m2, f, np.full(f.shape, 20.0))
+    with pytest.raises(NotFitted, match=match):
+        fit_autopilot_noise(pf)
