@@ -13,7 +13,8 @@ large process noise follows each fix much more than an optimal filter would;
 accuracies and compared with the variance the autopilot logged (EKF3's
 XKV1: the mean of its north and east variances), in the *aided stretches*
 only: runs of fixes no more than `MAX_FIX_GAP_S` apart.  Each stretch's
-replay starts from the logged variance just before its first scored fix, so
+replay starts from the logged variance of the last row before its first
+scored fix (grown from there to the fix), so
 what the autopilot did in the gaps (EKF3 resets its position variance a few
 seconds after the fixes stop) does not enter; the first `SKIP_S` seconds of
 a stretch are not scored and the replay starts after them: on its first
@@ -117,12 +118,12 @@ class BeliefFit:
 
 
 def replay_variance(fix_time_s: np.ndarray, fix_accuracy_m: np.ndarray, p0_m2: float, q_m2_per_s,
-                    at_s: np.ndarray) -> np.ndarray:
+                    at_s: np.ndarray, start_s: float | None = None) -> np.ndarray:
     """The belief ``p`` at the instants `at_s` (>= the first fix), for each of the growth rates `q_m2_per_s`.
 
-    `fix_time_s` (m,) increasing [s], `fix_accuracy_m` (m,) > 0 [m]; `p0_m2` is the belief just before the
-    first fix; `q_m2_per_s` a scalar or (k,).  A fix at an instant of `at_s` counts at it.  Returns (k, n)
-    [m^2] (k = 1 for a scalar q)."""
+    `fix_time_s` (m,) increasing [s], `fix_accuracy_m` (m,) > 0 [m]; `p0_m2` is the belief at `start_s`
+    (<= the first fix; default: just before it); `q_m2_per_s` a scalar or (k,).  A fix at an instant of
+    `at_s` counts at it.  Returns (k, n) [m^2] (k = 1 for a scalar q)."""
     f = np.asarray(fix_time_s, dtype=float)
     a2 = np.asarray(fix_accuracy_m, dtype=float) ** 2
     at = np.asarray(at_s, dtype=float)
@@ -131,9 +132,11 @@ def replay_variance(fix_time_s: np.ndarray, fix_accuracy_m: np.ndarray, p0_m2: f
         raise ValueError(f"fix_time_s {f.shape} and fix_accuracy_m {a2.shape} must be the same (m,), m >= 1")
     if at.ndim != 1 or (at.size and at.min() < f[0]):
         raise ValueError("at_s must be (n,) instants at or after the first fix")
+    if start_s is not None and start_s > f[0]:
+        raise ValueError(f"start_s {start_s} is after the first fix {f[0]}")
     post = np.empty((q.size, f.size))
     p = np.full(q.size, float(p0_m2))
-    prev = f[0]
+    prev = f[0] if start_s is None else float(start_s)
     for j in range(f.size):
         p = p + q * (f[j] - prev)
         p = p * a2[j] / (p + a2[j])  # (1 - g) p, g = p / (p + a^2)
@@ -173,6 +176,7 @@ class _Part:
     fix_time_s: np.ndarray
     fix_accuracy_m: np.ndarray
     p0_m2: float
+    p0_time_s: float  # the logged row p0 is, the last before the first fix
     row_time_s: np.ndarray  # the logged rows scored
     sample_of_row: np.ndarray  # their sample
     sample_time_s: np.ndarray  # each sample's start, from the replay's start
@@ -181,7 +185,8 @@ class _Part:
 
     def log_ratio(self, q: np.ndarray) -> np.ndarray:
         """(k, samples): log(replayed / logged sigma) for each q."""
-        rep = replay_variance(self.fix_time_s, self.fix_accuracy_m, self.p0_m2, q, self.row_time_s)
+        rep = replay_variance(self.fix_time_s, self.fix_accuracy_m, self.p0_m2, q, self.row_time_s,
+                              start_s=self.p0_time_s)
         n = self.logged_m2.size
         count = np.bincount(self.sample_of_row, minlength=n).astype(float)
         mean = np.stack([np.bincount(self.sample_of_row, r, n) for r in rep]) / count
@@ -200,10 +205,11 @@ def _parts(fixes: PositionFixes, skip_s: float) -> list[_Part]:
         first = int(np.searchsorted(f, f[0] + skip_s, side="left"))
         if first >= f.size:
             continue
-        f, acc = f[first:], acc[first:]
-        before = np.searchsorted(t_var, f[0], side="right") - 1
+        before = np.searchsorted(t_var, f[first], side="left") - 1  # the last row before that fix: its prior
         if before < 0:
             continue
+        first = int(np.searchsorted(f, t_var[before], side="right"))  # every fix after that row is replayed
+        f, acc = f[first:], acc[first:]
         end = f[-1] + SAMPLE_S
         rows = (t_var >= f[0]) & (t_var < end)
         t_rows = t_var[rows]
@@ -217,7 +223,7 @@ def _parts(fixes: PositionFixes, skip_s: float) -> list[_Part]:
         count = np.bincount(sample, minlength=n).astype(float)
         logged = np.bincount(sample, var[rows], n) / count
         start_of = np.bincount(sample, t_rows - f[0], n) / count
-        parts.append(_Part(f, acc, float(var[before]), t_rows, sample, start_of, logged, i1 - i0 + 1))
+        parts.append(_Part(f, acc, float(var[before]), float(t_var[before]), t_rows, sample, start_of, logged, i1 - i0 + 1))
     return parts
 
 
