@@ -2,7 +2,8 @@
 
 The flights are written by the test as an ArduPilot DataFlash log (FMT records,
 then XKF1 / XKF2 / SIM / SIM2 / GPS / ARSP / PARM rows laid out as ArduPilot
-logs them; tests/test_dataflash.py does the same for XKV1) and as a telemetry
+logs them, and where asked GPA and XKV1 rows: an autopilot's fix belief,
+tests/test_autopilot_belief.py fits it on arrays) and as a telemetry
 log (MAVLink messages behind 8-byte stamps, as MAVProxy writes them).  The
 synthetic vehicle is an estimator that dead-reckons on airspeed: in a window
 without fixes it holds its wind, with fixes its wind absorbs whatever its
@@ -43,7 +44,8 @@ from mavplan.jobs.calibrate import (
 
 REPO = Path(__file__).resolve().parents[1]
 SPEC_KEYS = {"wind_error_sigma_mps", "wind_error_noise_mps_per_sqrt_s", "airspeed_scale_sigma",
-             "heading_bias_sigma_deg", "speed_noise_m_per_sqrt_s", "gyro_noise_deg_per_sqrt_s"}
+             "heading_bias_sigma_deg", "speed_noise_m_per_sqrt_s", "gyro_noise_deg_per_sqrt_s",
+             "autopilot_position_noise_m_per_sqrt_s", "fixes"}
 ZIGZAG_DEG = (10.0, 110.0, 30.0, 130.0, 50.0)
 RATE_HZ = 10.0
 
@@ -56,6 +58,8 @@ FORMATS = {
     133: ("GPS", "QBBff", "TimeUS,I,Status,Spd,GCrs"),
     134: ("ARSP", "QBf", "TimeUS,I,Airspeed"),
     135: ("PARM", "QNf", "TimeUS,Name,Value"),
+    136: ("GPA", "QBC", "TimeUS,I,HAcc"),
+    137: ("XKV1", "QBff", "TimeUS,C,V07,V08"),
 }
 _STRUCT = {"Q": "Q", "B": "B", "c": "h", "C": "H", "f": "f", "n": "4s", "N": "16s", "Z": "64s"}
 
@@ -116,9 +120,14 @@ def flight(k: float = 0.05, b_deg: float = -3.0, wind_en=(2.0, -3.0), headings=Z
 
 
 def write_dataflash(path, f: dict, *, sim: bool = True, gps2: bool = False, arsp: bool = True,
-                    params: dict | None = None) -> None:
-    """The flight as a DataFlash log; without `sim` a second GPS (instance 1) carries the truth (`gps2`)."""
+                    params: dict | None = None, belief_noise: float | None = None, gpa: bool = True,
+                    hacc_m: float = 20.0) -> None:
+    """The flight as a DataFlash log; without `sim` a second GPS (instance 1) carries the truth (`gps2`).
+
+    With `belief_noise` [m/sqrt(s)] the autopilot's variance (XKV1, 2 Hz) is the fix belief's recursion run on
+    its fixes (each aided GPS row, accuracy `hacc_m`, in a GPA row beside it when `gpa`)."""
     out = [_fmt(128, "FMT", "BBnNZ", "Type,Length,Name,Format,Columns")]
+    belief = 25.0
     out += [_fmt(t, *v) for t, v in FORMATS.items()]
     for name, value in (params or {"EK3_PRIMARY": 0.0, "SIM_WIND_SPD": 3.6}).items():
         out.append(_row(135, 0, name.encode(), value))
@@ -131,11 +140,20 @@ def write_dataflash(path, f: dict, *, sim: bool = True, gps2: bool = False, arsp
         if sim:
             out.append(_row(131, us, 0, 0, float((f["yaw_true"][i] + 180.0) % 360.0 - 180.0)))
             out.append(_row(132, us, float(f["ref"][i][1]), float(f["ref"][i][0])))
+        if belief_noise is not None:
+            belief += belief_noise ** 2 * (f["t"][i] - f["t"][i - 1] if i else 0.0)
         if i % 2 == 0:
             out.append(_row(133, us, 0, 3 if f["aided"][i] else 1, 0.0, 0.0))
+            if belief_noise is not None and gpa:
+                out.append(_row(136, us, 0, int(round(hacc_m * 100)) if f["aided"][i] else 0))
+            if belief_noise is not None and f["aided"][i]:
+                belief *= hacc_m ** 2 / (belief + hacc_m ** 2)
             if gps2:
                 spd = float(np.hypot(*f["ref"][i]))
                 out.append(_row(133, us, 1, 3, spd, float(_compass(f["ref"][i]))))
+        if belief_noise is not None and i % 5 == 0:
+            out.append(_row(137, us, 0, belief, belief))
+            out.append(_row(137, us, 1, 1e4, 1e4))  # another core's: not the primary one
         if arsp:
             out.append(_row(134, us, 0, float(f["airspeed"][i])))
     path.write_bytes(b"".join(out))
@@ -325,6 +343,64 @@ def test_the_command_writes_the_navigation_block(tmp_path):
         assert main(["calibrate", str(log), "-o", str(nav)]) == 0
     out = buf.getvalue()
     assert "airspeed scale k    +0.05" in out and "-> airspeed_scale_sigma" in out and "wrote" in out
+
+
+def test_the_command_fits_the_autopilots_fix_belief_where_the_log_holds_it(tmp_path):
+    f = flight(k=0.05, b_deg=-3.0)
+    log, nav = tmp_path / "f.BIN", tmp_path / "nav.yaml"
+    write_dataflash(log, f, belief_noise=4.0)
+    fixes = read_dataflash_flight(log).fixes
+    assert fixes is not None and fixes.missing == ""
+    assert fixes.fix_time_s.size == int(f["aided"][::2].sum()) and np.all(fixes.fix_accuracy_m == 20.0)
+    assert np.all(fixes.var_n_m2 < 1e4)  # the primary core's only
+    code, d = _json(["calibrate", str(log), "-o", str(nav), "--json"])
+    assert code == 0
+    ap = d["autopilot_position_noise_m_per_sqrt_s"]
+    # the log is the recursion itself, in float32: found to rounding
+    assert ap["fitted"] and ap["estimate"] == pytest.approx(4.0, rel=1e-3) and ap["rms_log_ratio"] < 1e-4
+    assert ap["stretches"] == len(ZIGZAG_DEG) and ap["samples"] > 100 and ap["se"] >= 0
+    assert ap["median_sigma_ratio"] == pytest.approx(1.0, abs=1e-4)
+    block = yaml.safe_load(nav.read_text())["navigation"]
+    assert block["autopilot_position_noise_m_per_sqrt_s"] == pytest.approx(4.0, rel=1e-3)
+    assert block["fixes"] == "gps_input" and block == d["navigation"]
+    assert "# autopilot's fix gain: its belief replayed on 5 aided stretches" in nav.read_text()
+    # the block loads into a scenario: the key needs gps_input, and has it
+    from mavplan.scenario.load import parse_scenario
+
+    scenario = yaml.safe_load((REPO / "missions" / "two_towns.yaml").read_text())
+    scenario["navigation"].update(block)
+    loaded = parse_scenario(yaml.safe_dump(scenario), "two_towns+nav.yaml").navigation
+    assert loaded.fixes == "gps_input" and loaded.autopilot_position_noise_m_per_sqrt_s == pytest.approx(4.0, rel=1e-3)
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        assert main(["calibrate", str(log), "-o", str(nav)]) == 0
+    assert "autopilot fix gain  4.00" in buf.getvalue() and "replayed/logged sigma median 1.000" in buf.getvalue()
+
+
+@pytest.mark.parametrize("case, note", [
+    ("no_xkv1", "not fitted: the log holds no XKV1 rows of EKF3 core 0"),
+    ("no_gpa", "not fitted: the log holds no GPA rows (HAcc, the fixes' accuracy) of GPS 1"),
+    ("tlog", "not fitted: a telemetry log holds no autopilot position variances"),
+])
+def test_without_what_the_belief_needs_the_rest_is_fitted_and_a_note_says_so(tmp_path, case, note):
+    f = flight(k=0.05, b_deg=-3.0)
+    log, nav = tmp_path / ("f.tlog" if case == "tlog" else "f.BIN"), tmp_path / "nav.yaml"
+    if case == "tlog":
+        write_tlog(log, f)
+    else:
+        write_dataflash(log, f, belief_noise=None if case == "no_xkv1" else 4.0, gpa=case != "no_gpa")
+    code, d = _json(["calibrate", str(log), "-o", str(nav), "--json"])
+    assert code == 0 and "airspeed_scale_sigma" in d["navigation"]
+    assert not d["autopilot_position_noise_m_per_sqrt_s"]["fitted"]
+    assert note.split(": ", 1)[1] in d["autopilot_position_noise_m_per_sqrt_s"]["note"]
+    text = nav.read_text()
+    block = yaml.safe_load(text)["navigation"]
+    assert "autopilot_position_noise_m_per_sqrt_s" not in block and "fixes" not in block
+    assert sum(1 for line in text.splitlines() if "autopilot_position_noise_m_per_sqrt_s: not fitted" in line) == 1
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        assert main(["calibrate", str(log), "-o", str(nav)]) == 0
+    assert note in buf.getvalue()
 
 
 @pytest.mark.parametrize("case, match", [
