@@ -173,3 +173,33 @@ def test_what_the_log_lacks_is_said(case, match):
         pf = PositionFixes(pf.var_time_s, pf.var_n_m2, pf.var_e_m2, f, np.full(f.shape, 20.0))
     with pytest.raises(NotFitted, match=match):
         fit_autopilot_noise(pf)
+
+
+def test_only_the_fixes_in_the_air_count():
+    pf = synthetic(5.0, seed=6)
+    (i0, i1), *_ = aided_stretches(pf.fix_time_s, pf.fix_accuracy_m)
+    t_ground = pf.fix_time_s[i1] + 0.5  # on the ground until after the first stretch
+    ground = pf.var_time_s <= t_ground
+    odd = pf.var_n_m2.copy()
+    odd[ground] *= 0.05  # EKF3 on the ground holds its variance otherwise
+    t_fly = np.arange(0.0, pf.var_time_s[-1] + 1.0, 0.1)
+    flying = (t_fly, t_fly > t_ground)
+    a = fit_autopilot_noise(pf, flying=flying)
+    b = fit_autopilot_noise(PositionFixes(pf.var_time_s, odd, odd.copy(), pf.fix_time_s, pf.fix_accuracy_m),
+                            flying=flying)
+    assert len(a.stretches) == 5 and b.noise_m_per_sqrt_s == pytest.approx(a.noise_m_per_sqrt_s, rel=1e-9)
+    assert len(fit_autopilot_noise(pf).stretches) == 6
+
+
+def test_a_variance_the_belief_cannot_follow_is_no_fit():
+    pf = synthetic(5.0, seed=1)
+    flat = np.full(pf.var_time_s.shape, 1e6)  # never moved by a fix of 15-95 m: the belief would need q -> inf
+    with pytest.raises(NotFitted, match="edge of its range"):
+        fit_autopilot_noise(PositionFixes(pf.var_time_s, flat, flat.copy(), pf.fix_time_s, pf.fix_accuracy_m))
+
+
+def test_one_short_stretch_has_no_standard_error():
+    pf = synthetic(5.0, seed=2, stretches=1, stretch_s=13.0)
+    fit = fit_autopilot_noise(pf)
+    assert len(fit.stretches) == 1 and fit.samples < 10
+    assert math.isnan(fit.se_m_per_sqrt_s) and fit.as_dict()["se"] is None and "no SE" in fit.text()

@@ -115,7 +115,7 @@ def _text(fit, out: str) -> str:
     lines.append(f"  residual            {fit.residual_rms_mps:.3f} m/s rms")
     ap = fit.autopilot_noise
     if ap is not None:
-        lines.append(f"  autopilot fix gain  {ap.noise_m_per_sqrt_s:.3f} +- {ap.se_m_per_sqrt_s:.3f} m/sqrt(s) (SE) "
+        lines.append(f"  autopilot fix gain  {ap.text()} "
                      f"-> autopilot_position_noise_m_per_sqrt_s {ap.noise_m_per_sqrt_s:.3f} (fixes: gps_input)")
         lines.append(f"                      its belief replayed on {len(ap.stretches)} aided stretches ({ap.samples} "
                      f"samples): replayed/logged sigma median {ap.median_sigma_ratio:.3f}, rms log ratio "

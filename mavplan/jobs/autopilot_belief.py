@@ -12,7 +12,10 @@ large process noise follows each fix much more than an optimal filter would;
 **The fit.** The recursion is replayed on the log's own fix times and
 accuracies and compared with the variance the autopilot logged (EKF3's
 XKV1: the mean of its north and east variances), in the *aided stretches*
-only: runs of fixes no more than `MAX_FIX_GAP_S` apart.  Each stretch's
+only: runs of fixes no more than `MAX_FIX_GAP_S` apart, while the aircraft
+flies (where the caller says when it flies: on the ground before take-off
+EKF3 holds its variance otherwise, 0.8 m/sqrt(s) against 2.9 in flight on
+one SITL log).  Each stretch's
 replay starts from the logged variance of the last row before its first
 scored fix (grown from there to the fix), so
 what the autopilot did in the gaps (EKF3 resets its position variance a few
@@ -54,7 +57,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from ..formats.flight_log import PositionFixes
+from ..formats.flight_log import PositionFixes, hold_previous
 
 MAX_FIX_GAP_S = 3.0  # fixes further apart than this end an aided stretch
 SKIP_S = 5.0  # the first seconds of a stretch, not scored (the module docstring)
@@ -66,6 +69,8 @@ Q_RANGE_M2_PER_S = (1e-6, 1e4)  # q_a searched in this range: the key from 0.001
 COARSE_POINTS = 81  # the coarse grid over log(q_a)
 BOOT_HALF_WIDTH = 3.0  # the bootstrap's grid: log(q_a) within this of the fit, in steps of BOOT_STEP
 BOOT_STEP = 0.005
+EDGE = 0.01  # a fit within this of the range's ends (in log q_a) ran into them: not a fit
+MIN_BLOCKS = 2  # fewer blocks than this: no bootstrap SE
 
 
 class NotFitted(Exception):
@@ -76,9 +81,9 @@ class NotFitted(Exception):
 class Stretch:
     """One aided stretch: its fixes, its scored samples and its own fit."""
 
-    start_s: float  # its first fix
+    start_s: float  # the replay's first fix (after the skip)
     end_s: float  # its last fix
-    fixes: int
+    fixes: int  # all of the stretch's, the skipped ones too
     samples: int
     noise_m_per_sqrt_s: float  # this stretch's own fit
     median_sigma_ratio: float  # replayed over logged sigma, with the flight's fit
@@ -89,8 +94,8 @@ class BeliefFit:
     """The fit of ``autopilot_position_noise_m_per_sqrt_s`` to one log (the module docstring)."""
 
     noise_m_per_sqrt_s: float  # sqrt(q_a): the key
-    se_m_per_sqrt_s: float  # the larger of the two below
-    se_bootstrap_m_per_sqrt_s: float  # block bootstrap over BLOCK_S blocks
+    se_m_per_sqrt_s: float  # the larger of the two below; NaN where neither is (one stretch of one block)
+    se_bootstrap_m_per_sqrt_s: float  # block bootstrap over BLOCK_S blocks; NaN for fewer than MIN_BLOCKS
     se_stretches_m_per_sqrt_s: float  # the stretches' own fits' spread / sqrt(n); NaN for one stretch
     stretches: tuple[Stretch, ...]
     samples: int
@@ -103,11 +108,16 @@ class BeliefFit:
     def q_m2_per_s(self) -> float:
         return self.noise_m_per_sqrt_s ** 2
 
+    def text(self) -> str:
+        """'3.907 +- 0.779 m/sqrt(s) (SE)', or without an SE where the samples give none."""
+        if math.isfinite(self.se_m_per_sqrt_s):
+            return f"{self.noise_m_per_sqrt_s:.3f} +- {self.se_m_per_sqrt_s:.3f} m/sqrt(s) (SE)"
+        return f"{self.noise_m_per_sqrt_s:.3f} m/sqrt(s) (no SE: one stretch of under {BLOCK_S * MIN_BLOCKS:g} s)"
+
     def as_dict(self) -> dict:
-        return {"estimate": round(self.noise_m_per_sqrt_s, 4), "se": round(self.se_m_per_sqrt_s, 4),
-                "se_bootstrap": round(self.se_bootstrap_m_per_sqrt_s, 4),
-                "se_stretches": round(self.se_stretches_m_per_sqrt_s, 4)
-                if math.isfinite(self.se_stretches_m_per_sqrt_s) else None,
+        return {"estimate": round(self.noise_m_per_sqrt_s, 4), "se": _round(self.se_m_per_sqrt_s),
+                "se_bootstrap": _round(self.se_bootstrap_m_per_sqrt_s),
+                "se_stretches": _round(self.se_stretches_m_per_sqrt_s),
                 "q_m2_per_s": round(self.q_m2_per_s, 4), "stretches": len(self.stretches),
                 "samples": self.samples, "rms_log_ratio": round(self.rms_log_ratio, 4),
                 "median_sigma_ratio": round(self.median_sigma_ratio, 4),
@@ -243,13 +253,23 @@ def _fit(parts: list[_Part]) -> float:
     return float(res.x)
 
 
-def fit_autopilot_noise(fixes: PositionFixes, skip_s: float = SKIP_S, rng: np.random.Generator | None = None
-                        ) -> BeliefFit:
+def fit_autopilot_noise(fixes: PositionFixes, skip_s: float = SKIP_S, rng: np.random.Generator | None = None,
+                        flying: tuple[np.ndarray, np.ndarray] | None = None) -> BeliefFit:
     """Fit ``autopilot_position_noise_m_per_sqrt_s`` to a log's variances and fixes (the module docstring).
 
-    `rng` draws the bootstrap's resamples (default: seeded, so the SE is reproducible)."""
+    `rng` draws the bootstrap's resamples (default: seeded, so the SE is reproducible).  `flying`:
+    (time_s (N,) increasing, airborne (N,) bool): only the fixes while airborne count (a stretch starts
+    again at the first fix in the air); None: all of them."""
     if not skip_s >= 0:
         raise ValueError(f"skip_s must be >= 0, got {skip_s}")
+    if flying is not None:
+        t_fly, airborne = flying
+        if t_fly.shape != airborne.shape or t_fly.ndim != 1:
+            raise ValueError(f"flying: time_s {t_fly.shape} and airborne {airborne.shape} must be the same (N,)")
+        in_air = hold_previous(fixes.fix_time_s, t_fly, np.asarray(airborne, dtype=bool), False)
+        acc = np.where(in_air, fixes.fix_accuracy_m, np.nan)  # a fix on the ground: a break, as an unknown one
+        fixes = PositionFixes(fixes.var_time_s, fixes.var_n_m2, fixes.var_e_m2, fixes.fix_time_s, acc,
+                              fixes.missing)
     if fixes.missing:
         raise NotFitted(f"the log holds {fixes.missing}")
     if fixes.var_time_s.size == 0:
@@ -261,6 +281,10 @@ def fit_autopilot_noise(fixes: PositionFixes, skip_s: float = SKIP_S, rng: np.ra
         raise NotFitted(f"no aided stretch holds {MIN_SAMPLES} s of fixes (no more than {MAX_FIX_GAP_S:g} s "
                         f"apart) after its first {skip_s:g} s")
     x = _fit(parts)
+    lo, hi = (math.log(q) for q in Q_RANGE_M2_PER_S)
+    if min(x - lo, hi - x) < EDGE:
+        raise NotFitted(f"the fit ran to the edge of its range ({math.exp(x / 2.0):.3g} m/sqrt(s)): the logged "
+                        "variance does not behave as the belief does")
     r = np.concatenate([p.log_ratio(np.exp([x]))[0] for p in parts])
     logged_sigma = np.sqrt(np.concatenate([p.logged_m2 for p in parts]))
     stretches = []
@@ -272,7 +296,7 @@ def fit_autopilot_noise(fixes: PositionFixes, skip_s: float = SKIP_S, rng: np.ra
     se_boot = _bootstrap_se(parts, x, rng if rng is not None else np.random.default_rng(0))
     own_fits = np.array([s.noise_m_per_sqrt_s for s in stretches])
     se_between = float(np.std(own_fits, ddof=1) / math.sqrt(own_fits.size)) if own_fits.size >= 2 else math.nan
-    se = max(se_boot, se_between) if math.isfinite(se_between) else se_boot
+    se = float(np.nanmax([se_boot, se_between])) if np.isfinite([se_boot, se_between]).any() else math.nan
     return BeliefFit(noise_m_per_sqrt_s=math.exp(x / 2.0), se_m_per_sqrt_s=se, se_bootstrap_m_per_sqrt_s=se_boot,
                      se_stretches_m_per_sqrt_s=se_between, stretches=tuple(stretches),
                      samples=int(r.size), rms_log_ratio=math.sqrt(float(np.mean(r ** 2))),
@@ -288,6 +312,8 @@ def _bootstrap_se(parts: list[_Part], x: float, rng: np.random.Generator) -> flo
                             for i, p in enumerate(parts)])
     _, block = np.unique(block, return_inverse=True)
     nb = int(block.max()) + 1
+    if nb < MIN_BLOCKS:
+        return math.nan
     counts = rng.multinomial(nb, np.full(nb, 1.0 / nb), size=RESAMPLES).astype(float)  # (RESAMPLES, nb)
     cost = counts[:, block] @ r2.T  # (RESAMPLES, grid)
     k = np.clip(np.argmin(cost, axis=1), 1, grid.size - 2)
@@ -298,3 +324,7 @@ def _bootstrap_se(parts: list[_Part], x: float, rng: np.random.Generator) -> flo
         shift = np.where(curv > 0, 0.5 * (c0 - c2) / curv, 0.0)
     xb = grid[k] + np.clip(shift, -1.0, 1.0) * BOOT_STEP
     return float(np.std(np.exp(xb / 2.0), ddof=1))
+
+
+def _round(x: float, digits: int = 4) -> float | None:
+    return round(float(x), digits) if math.isfinite(x) else None

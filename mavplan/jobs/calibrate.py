@@ -260,7 +260,7 @@ def navigation_yaml(cal: Calibration) -> str:
     ap = cal.autopilot_noise
     if ap is not None:
         lines.append(f"# autopilot's fix gain: its belief replayed on {len(ap.stretches)} aided stretches "
-                     f"({ap.samples} s): {ap.noise_m_per_sqrt_s:.3f} +- {ap.se_m_per_sqrt_s:.3f} m/sqrt(s) (SE), "
+                     f"({ap.samples} s): {ap.text()}, "
                      f"replayed/logged sigma median {ap.median_sigma_ratio:.3f}, rms log ratio {ap.rms_log_ratio:.3f}")
     else:
         lines.append(f"# autopilot_position_noise_m_per_sqrt_s: not fitted: {cal.autopilot_noise_note}")
@@ -368,7 +368,7 @@ def autopilot_belief(log: FlightLog) -> tuple[BeliefFit | None, str]:
         return None, ("a telemetry log holds no autopilot position variances in m^2 (fit EKF3's XKV1 from the "
                       "DataFlash log)")
     try:
-        return fit_autopilot_noise(log.fixes), ""
+        return fit_autopilot_noise(log.fixes, flying=(log.time_s, airborne_mask(log.airspeed_mps))), ""
     except NotFitted as exc:
         return None, str(exc)
 
