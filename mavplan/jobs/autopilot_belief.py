@@ -15,20 +15,19 @@ XKV1: the mean of its north and east variances), in the *aided stretches*
 only: runs of fixes no more than `MAX_FIX_GAP_S` apart, while the aircraft
 flies (where the caller says when it flies: on the ground before take-off
 EKF3 holds its variance otherwise, 0.8 m/sqrt(s) against 2.9 in flight on
-one SITL log).  Each stretch's
-replay starts from the logged variance of the last row before its first
-scored fix (grown from there to the fix), so
-what the autopilot did in the gaps (EKF3 resets its position variance a few
-seconds after the fixes stop) does not enter; the first `SKIP_S` seconds of
-a stretch are not scored and the replay starts after them: on its first
+one SITL log).  Each stretch's replay starts from the logged variance of the
+last row before its first scored fix (grown from there to the fix), so what
+the autopilot did in the gaps (EKF3 resets its position variance a few
+seconds after the fixes stop) does not enter.  The first `SKIP_S` seconds of
+a stretch are not scored, and the replay starts after them: on its first
 fixes after a gap EKF3's variance falls by what its whole covariance says
 (position against velocity), which a scalar belief cannot replay.  The
-samples are `SAMPLE_S` block means of the logged and of the replayed variance
-at the logged rows' instants; the residual of a sample is the log ratio of
-the replayed to the logged sigma.  ``q_a`` minimises the sum of their
-squares, one-dimensional over ``log q_a`` (a coarse grid over the whole
-range `Q_RANGE_M2_PER_S`, then `scipy.optimize.minimize_scalar`, bounded,
-around the grid's best).
+samples are `SAMPLE_S` block means of the logged and of the replayed
+variance at the logged rows' instants; the residual of a sample is the log
+ratio of the replayed to the logged sigma.  ``q_a`` minimises the sum of
+their squares, one-dimensional over ``log q_a`` (a coarse grid over the
+whole range `Q_RANGE_M2_PER_S`, then `scipy.optimize.minimize_scalar`,
+bounded, around the grid's best); a fit at the range's edge is none.
 
 **Uncertainty.** A log holds few stretches (the calibration zig-zag: two),
 too few to resample stretches, and the residuals are correlated from sample
@@ -38,7 +37,7 @@ blocks of `BLOCK_S` seconds (a block never spans two stretches), `RESAMPLES`
 resamples of the blocks with replacement, the fit repeated on each, the
 spread of the fitted key.  What differs between stretches (EKF3's variance
 has slow dynamics of its own, its velocity states, which a scalar belief
-lacks: on the zig-zag the two stretches fit 4.7 and 3.1 m/sqrt(s)) it does
+lacks: on the zig-zag the two stretches fit 4.5 and 3.1 m/sqrt(s)) it does
 not see; each stretch is therefore also fitted alone, and the spread of
 those fits over sqrt(n) is the standard error of their mean (n - 1 degrees
 of freedom, itself rough for few stretches).  The SE stated is the larger
