@@ -38,9 +38,10 @@ show.  One flight shows one value of k and b, the airframe's: the sigma
 written is |estimate| + 2 SE.  Where a DataFlash log holds EKF3's position
 variances (XKV1) and its fixes' accuracy (GPA HAcc), the autopilot's fix
 gain too: autopilot_position_noise_m_per_sqrt_s (with fixes: gps_input),
-fitted in the aided stretches; else it is left out with a note.  The output is a navigation: block of the
-keys it fitted (docs/calibrate.md), written atomically; put them in a
-scenario's navigation: block (its bound and step stay the scenario's).
+fitted in the aided stretches; else it is left out with a note.  The
+output is a navigation: block of the keys it fitted (docs/calibrate.md),
+written atomically; put them in a scenario's navigation: block (its bound
+and step stay the scenario's).
 
 exit codes: 0 written, 2 bad command line (an output that is not .yaml or
 .yml, or is the log itself), 3 the log is malformed or does not hold what

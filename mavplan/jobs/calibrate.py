@@ -182,11 +182,12 @@ class Calibration:
         """The scenario's ``navigation:`` keys this fit sets (the model's key names), sigmas rounded up; the
         autopilot's noise is its estimate (a property of the autopilot's filter, not a spread to cover), with
         ``fixes: gps_input`` (the key needs it) unless the block chose its fixes already."""
-        out: dict[str, float | str] = {"wind_error_sigma_mps": _ceil(self.wind_error.sigma, 3),
-               "wind_error_noise_mps_per_sqrt_s": _ceil(self.wind_error_noise.value, 4)
-               if self.wind_error_noise.determined else 0.0,
-               "airspeed_scale_sigma": _ceil(self.airspeed_scale.sigma, 4),
-               "heading_bias_sigma_deg": _ceil(self.heading_bias_deg.sigma, 2)}
+        out: dict[str, float | str] = {
+            "wind_error_sigma_mps": _ceil(self.wind_error.sigma, 3),
+            "wind_error_noise_mps_per_sqrt_s": _ceil(self.wind_error_noise.value, 4)
+            if self.wind_error_noise.determined else 0.0,
+            "airspeed_scale_sigma": _ceil(self.airspeed_scale.sigma, 4),
+            "heading_bias_sigma_deg": _ceil(self.heading_bias_deg.sigma, 2)}
         if self.speed_noise.determined:
             out["speed_noise_m_per_sqrt_s"] = _ceil(self.speed_noise.value, 3)
         if self.gyro_noise.determined:
@@ -260,8 +261,8 @@ def navigation_yaml(cal: Calibration) -> str:
     ap = cal.autopilot_noise
     if ap is not None:
         lines.append(f"# autopilot's fix gain: its belief replayed on {len(ap.stretches)} aided stretches "
-                     f"({ap.samples} s): {ap.text()}, "
-                     f"replayed/logged sigma median {ap.median_sigma_ratio:.3f}, rms log ratio {ap.rms_log_ratio:.3f}")
+                     f"({ap.samples} s): {ap.text()}, replayed/logged sigma median {ap.median_sigma_ratio:.3f}, "
+                     f"rms log ratio {ap.rms_log_ratio:.3f}")
     else:
         lines.append(f"# autopilot_position_noise_m_per_sqrt_s: not fitted: {cal.autopilot_noise_note}")
     lines.append("# Put these keys in a scenario's navigation: block; its other keys (the bound, dt_s, ...) stay.")
