@@ -45,7 +45,7 @@ from mavplan.jobs.calibrate import (
 REPO = Path(__file__).resolve().parents[1]
 SPEC_KEYS = {"wind_error_sigma_mps", "wind_error_noise_mps_per_sqrt_s", "airspeed_scale_sigma",
              "heading_bias_sigma_deg", "speed_noise_m_per_sqrt_s", "gyro_noise_deg_per_sqrt_s",
-             "autopilot_position_noise_m_per_sqrt_s", "fixes"}
+             "autopilot_velocity_noise_mps_per_sqrt_s", "fixes"}
 ZIGZAG_DEG = (10.0, 110.0, 30.0, 130.0, 50.0)
 RATE_HZ = 10.0
 
@@ -124,10 +124,11 @@ def write_dataflash(path, f: dict, *, sim: bool = True, gps2: bool = False, arsp
                     hacc_m: float = 20.0) -> None:
     """The flight as a DataFlash log; without `sim` a second GPS (instance 1) carries the truth (`gps2`).
 
-    With `belief_noise` [m/sqrt(s)] the autopilot's variance (XKV1, 2 Hz) is the fix belief's recursion run on
-    its fixes (each aided GPS row, accuracy `hacc_m`, in a GPA row beside it when `gpa`)."""
+    With `belief_noise` [m/s/sqrt(s)] the autopilot's variance (XKV1, 2 Hz) is the fix belief (a position-velocity
+    covariance whose velocity is a random walk of that density, in 2 x 2 matrices) run on its fixes (each aided
+    GPS row, accuracy `hacc_m`, in a GPA row beside it when `gpa`)."""
     out = [_fmt(128, "FMT", "BBnNZ", "Type,Length,Name,Format,Columns")]
-    belief = 25.0
+    belief = np.diag([25.0, 0.0])
     out += [_fmt(t, *v) for t, v in FORMATS.items()]
     for name, value in (params or {"EK3_PRIMARY": 0.0, "SIM_WIND_SPD": 3.6}).items():
         out.append(_row(135, 0, name.encode(), value))
@@ -141,19 +142,22 @@ def write_dataflash(path, f: dict, *, sim: bool = True, gps2: bool = False, arsp
             out.append(_row(131, us, 0, 0, float((f["yaw_true"][i] + 180.0) % 360.0 - 180.0)))
             out.append(_row(132, us, float(f["ref"][i][1]), float(f["ref"][i][0])))
         if belief_noise is not None:
-            belief += belief_noise ** 2 * (f["t"][i] - f["t"][i - 1] if i else 0.0)
+            dt = f["t"][i] - f["t"][i - 1] if i else 0.0
+            F = np.array([[1.0, dt], [0.0, 1.0]])
+            belief = F @ belief @ F.T + belief_noise ** 2 * np.array([[dt ** 3 / 3, dt ** 2 / 2], [dt ** 2 / 2, dt]])
         if i % 2 == 0:
             out.append(_row(133, us, 0, 3 if f["aided"][i] else 1, 0.0, 0.0))
             if belief_noise is not None and gpa:
                 out.append(_row(136, us, 0, int(round(hacc_m * 100)) if f["aided"][i] else 0))
             if belief_noise is not None and f["aided"][i]:
-                belief *= hacc_m ** 2 / (belief + hacc_m ** 2)
+                k = belief[:, :1] / (belief[0, 0] + hacc_m ** 2)
+                belief = belief - k @ belief[:1, :]
             if gps2:
                 spd = float(np.hypot(*f["ref"][i]))
                 out.append(_row(133, us, 1, 3, spd, float(_compass(f["ref"][i]))))
         if belief_noise is not None and i % 5 == 0:
-            out.append(_row(137, us, 0, belief, belief))
-            out.append(_row(137, us, 1, 1e4, 1e4))  # another core's: not the primary one
+            out.append(_row(137, us, 0, belief[0, 0], belief[0, 0]))
+            out.append(_row(137, us, 1, 1e9, 1e9))  # another core's: not the primary one
         if arsp:
             out.append(_row(134, us, 0, float(f["airspeed"][i])))
     path.write_bytes(b"".join(out))
@@ -348,20 +352,21 @@ def test_the_command_writes_the_navigation_block(tmp_path):
 def test_the_command_fits_the_autopilots_fix_belief_where_the_log_holds_it(tmp_path):
     f = flight(k=0.05, b_deg=-3.0)
     log, nav = tmp_path / "f.BIN", tmp_path / "nav.yaml"
-    write_dataflash(log, f, belief_noise=4.0)
+    write_dataflash(log, f, belief_noise=0.8)
     fixes = read_dataflash_flight(log).fixes
     assert fixes is not None and fixes.missing == ""
     assert fixes.fix_time_s.size == int(f["aided"][::2].sum()) and np.all(fixes.fix_accuracy_m == 20.0)
-    assert np.all(fixes.var_n_m2 < 1e4)  # the primary core's only
+    assert np.all(fixes.var_n_m2 < 1e8)  # the primary core's only
     code, d = _json(["calibrate", str(log), "-o", str(nav), "--json"])
     assert code == 0
-    ap = d["autopilot_position_noise_m_per_sqrt_s"]
-    # the log is the recursion itself, in float32: found to rounding
-    assert ap["fitted"] and ap["estimate"] == pytest.approx(4.0, rel=1e-3) and ap["rms_log_ratio"] < 1e-4
+    ap = d["autopilot_velocity_noise_mps_per_sqrt_s"]
+    # the log is the belief itself, in float32; each stretch's replay after a gap starts from the growth over
+    # the gap alone (the belief before it, small against that, left out): found within 5%
+    assert ap["fitted"] and ap["estimate"] == pytest.approx(0.8, rel=0.05) and ap["rms_log_ratio"] < 0.05
     assert ap["stretches"] == len(ZIGZAG_DEG) and ap["samples"] > 100 and ap["se"] >= 0
-    assert ap["median_sigma_ratio"] == pytest.approx(1.0, abs=1e-4)
+    assert ap["median_sigma_ratio"] == pytest.approx(1.0, abs=0.02)
     block = yaml.safe_load(nav.read_text())["navigation"]
-    assert block["autopilot_position_noise_m_per_sqrt_s"] == pytest.approx(4.0, rel=1e-3)
+    assert block["autopilot_velocity_noise_mps_per_sqrt_s"] == pytest.approx(ap["estimate"], abs=1e-3)
     assert block["fixes"] == "gps_input" and block == d["navigation"]
     assert "# autopilot's fix gain: its belief replayed on 5 aided stretches" in nav.read_text()
     # the block loads into a scenario: the key needs gps_input, and has it
@@ -370,11 +375,12 @@ def test_the_command_fits_the_autopilots_fix_belief_where_the_log_holds_it(tmp_p
     scenario = yaml.safe_load((REPO / "missions" / "two_towns.yaml").read_text())
     scenario["navigation"].update(block)
     loaded = parse_scenario(yaml.safe_dump(scenario), "two_towns+nav.yaml").navigation
-    assert loaded.fixes == "gps_input" and loaded.autopilot_position_noise_m_per_sqrt_s == pytest.approx(4.0, rel=1e-3)
+    assert loaded.fixes == "gps_input" and loaded.autopilot_velocity_noise_mps_per_sqrt_s == block["autopilot_velocity_noise_mps_per_sqrt_s"]
     buf = io.StringIO()
     with redirect_stdout(buf):
         assert main(["calibrate", str(log), "-o", str(nav)]) == 0
-    assert "autopilot fix gain  4.00" in buf.getvalue() and "replayed/logged sigma median 1.000" in buf.getvalue()
+    assert f"autopilot fix gain  {ap['estimate']:.2f}" in buf.getvalue()
+    assert "replayed/logged sigma median" in buf.getvalue()
 
 
 @pytest.mark.parametrize("case, note", [
@@ -391,12 +397,12 @@ def test_without_what_the_belief_needs_the_rest_is_fitted_and_a_note_says_so(tmp
         write_dataflash(log, f, belief_noise=None if case == "no_xkv1" else 4.0, gpa=case != "no_gpa")
     code, d = _json(["calibrate", str(log), "-o", str(nav), "--json"])
     assert code == 0 and "airspeed_scale_sigma" in d["navigation"]
-    assert not d["autopilot_position_noise_m_per_sqrt_s"]["fitted"]
-    assert note.split(": ", 1)[1] in d["autopilot_position_noise_m_per_sqrt_s"]["note"]
+    assert not d["autopilot_velocity_noise_mps_per_sqrt_s"]["fitted"]
+    assert note.split(": ", 1)[1] in d["autopilot_velocity_noise_mps_per_sqrt_s"]["note"]
     text = nav.read_text()
     block = yaml.safe_load(text)["navigation"]
-    assert "autopilot_position_noise_m_per_sqrt_s" not in block and "fixes" not in block
-    assert sum(1 for line in text.splitlines() if "autopilot_position_noise_m_per_sqrt_s: not fitted" in line) == 1
+    assert "autopilot_velocity_noise_mps_per_sqrt_s" not in block and "fixes" not in block
+    assert sum(1 for line in text.splitlines() if "autopilot_velocity_noise_mps_per_sqrt_s: not fitted" in line) == 1
     buf = io.StringIO()
     with redirect_stdout(buf):
         assert main(["calibrate", str(log), "-o", str(nav)]) == 0

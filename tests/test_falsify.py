@@ -62,7 +62,7 @@ def test_the_certificate_holds_with_the_autopilots_own_gain(data):
     draw = HypothesisDraw(data)
     scenario = scenario_data(draw)
     scenario["navigation"].update(fixes="gps_input",
-                                  autopilot_position_noise_m_per_sqrt_s=draw.choice((0.5, 6.0, 30.0)))
+                                  autopilot_velocity_noise_mps_per_sqrt_s=draw.choice((0.05, 0.8, 5.0)))
     if draw.choice((False, True)):
         scenario["navigation"]["wind_error_sigma_mps"] = 0.3
     assert contradictions(scenario, de_iterations=15) == []

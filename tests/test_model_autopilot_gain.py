@@ -1,4 +1,4 @@
-"""navigation.autopilot_position_noise_m_per_sqrt_s: the autopilot weighs each gps_input fix by its own
+"""navigation.autopilot_velocity_noise_mps_per_sqrt_s: the autopilot weighs each gps_input fix by its own
 position variance, not optimally (docs/model.md "The autopilot's own gain").  Checked against plain numpy
 (the Joseph form for a given K), the Riccati order (no gain beats the optimal one), chaining, the
 simulated vehicle (noise off: row for row; noise on: its true errors have that covariance), the scenario
@@ -18,7 +18,15 @@ from mavplan.common.errors import ScenarioError
 from mavplan.jobs.verify import chunk_sizes, reduce_chunks, run_chunk, spec_from_mission
 from mavplan.mission.build import mission_items
 from mavplan.model import rollout_trajectory
-from mavplan.model.augmented import autopilot_gain, joseph_update, position_fix_arrays, work_arrays
+from mavplan.model.augmented import (
+    N_BELIEF,
+    autopilot_belief,
+    autopilot_gain,
+    autopilot_predict,
+    joseph_update,
+    position_fix_arrays,
+    work_arrays,
+)
 from mavplan.model.covariance import covariance_along_states
 from mavplan.model.params import ModelParams
 from mavplan.model.reference import reference_rollout
@@ -26,7 +34,7 @@ from mavplan.scenario.load import scenario_from_dict
 
 from fixed_plan import PLAN_WAYPOINTS  # tests/fixed_plan.py
 
-NOISE = 6.0  # m/sqrt(s): about what calibrate fits for ArduPlane 4.7 SITL's EKF3 (docs/calibrate.md)
+NOISE = 0.8  # m/s/sqrt(s): about what calibrate fits for ArduPlane 4.7 SITL's EKF3 (docs/calibrate.md)
 AIRFRAME = dict(wind_error_sigma_mps=0.3, airspeed_scale_sigma=0.01, heading_bias_sigma_deg=0.7)
 
 
@@ -35,7 +43,7 @@ def _nav(scenario, **keys):
 
 
 def _gain_scenario(scenario, noise=NOISE, **keys):
-    return _nav(scenario, fixes="gps_input", autopilot_position_noise_m_per_sqrt_s=noise, **keys)
+    return _nav(scenario, fixes="gps_input", autopilot_velocity_noise_mps_per_sqrt_s=noise, **keys)
 
 
 def test_the_update_is_the_joseph_form_of_the_autopilots_gain():
@@ -66,10 +74,33 @@ def test_the_update_is_the_joseph_form_of_the_autopilots_gain():
             np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10 * np.abs(want).max())
 
 
-def test_the_gain_is_the_autopilots_belief():
-    gain, after = autopilot_gain(300.0, 100.0)
-    assert gain == pytest.approx(0.75) and after == pytest.approx(75.0)
-    assert autopilot_gain(0.0, 100.0) == (0.0, 0.0)  # sure of itself: ignores the fix
+def _belief_numpy(B, q, dt, a2=None):
+    """The belief's step in 2 x 2 matrices: F B F^T + Q of the constant-velocity model, then the fix's update."""
+    F = np.array([[1.0, dt], [0.0, 1.0]])
+    B = F @ B @ F.T + q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
+    if a2 is None:
+        return B, None
+    k = B[:, :1] / (B[0, 0] + a2)
+    return B - k @ B[:1, :], float(k[0, 0])
+
+
+def test_the_belief_is_a_constant_velocity_kalman_filter():
+    rng = np.random.default_rng(1)
+    belief = np.empty(N_BELIEF)
+    autopilot_belief(belief, 5.0, 0.64)
+    B = np.diag([25.0, 0.0])
+    for _ in range(200):
+        dt = float(rng.uniform(0.1, 3.0))
+        a2 = float(rng.uniform(10.0, 100.0)) ** 2 if rng.random() < 0.7 else None
+        autopilot_predict(belief, 0.64, dt)
+        B, k = _belief_numpy(B, 0.64, dt, a2)
+        if a2 is not None:
+            assert autopilot_gain(belief, a2) == pytest.approx(k, rel=1e-12)
+        np.testing.assert_allclose(belief, [B[0, 0], B[0, 1], B[1, 1]], rtol=1e-10)
+    autopilot_belief(belief, 5.0, 0.0)
+    assert belief[0] < 0  # no belief: the optimal gain
+    autopilot_predict(belief, 0.0, 1.0)
+    assert belief[0] < 0
 
 
 @pytest.mark.parametrize("airframe", [False, True])
@@ -92,7 +123,7 @@ def test_no_gain_is_better_than_the_optimal_one(scenario):
     docs/model.md.)"""
     base = _nav(scenario, fixes="gps_input")
     optimal = rollout_trajectory(ModelParams.from_scenario(base), PLAN_WAYPOINTS)
-    for noise in (0.5, NOISE, 30.0):  # each gain, however wrong, is no better than the optimal one
+    for noise in (0.05, NOISE, 5.0):  # each gain, however wrong, is no better than the optimal one
         traj = rollout_trajectory(ModelParams.from_scenario(_gain_scenario(base, noise)), PLAN_WAYPOINTS)
         np.testing.assert_array_equal(traj.east_m, optimal.east_m)  # the covariance does not steer
         assert np.all(traj.sigma_m >= optimal.sigma_m * (1 - 1e-9))
@@ -102,31 +133,34 @@ def test_no_gain_is_better_than_the_optimal_one(scenario):
 
 
 def test_the_belief_follows_its_recursion_and_chains(scenario):
-    """covariance_along_states records the autopilot's variance: it grows by exactly q dt a step without a
-    fix and falls at a fix; its sigma is the rollout's; two chained pieces are the whole track."""
+    """covariance_along_states records the autopilot's belief, row by row the belief's own recursion (plain
+    numpy, a fix wherever the row had one); its sigma is the rollout's; two chained pieces are the whole."""
     sc = _gain_scenario(scenario, **AIRFRAME)
     params = ModelParams.from_scenario(sc)
     traj = rollout_trajectory(params, PLAN_WAYPOINTS)
     states = np.column_stack([traj.east_m, traj.north_m, traj.psi_rad])
     whole = covariance_along_states(params, states)
-    p = whole.autopilot_variance_m2
-    assert p is not None and p[0] <= params.initial_sigma_m ** 2
-    q_dt = params.autopilot_position_psd_m2_per_s * params.dt_s
-    grown = np.diff(p)
+    beliefs = whole.autopilot_belief
+    assert beliefs is not None and beliefs.shape == (traj.n_rows, 3)
+    np.testing.assert_array_equal(whole.sigma_m, traj.sigma_m)
     no_fix = whole.fixes[1:] == 0
     assert no_fix.sum() > 100 and (~no_fix).sum() > 100
-    np.testing.assert_allclose(grown[no_fix], q_dt, rtol=1e-9)
-    assert np.all(grown[~no_fix] < q_dt)
-    np.testing.assert_array_equal(whole.sigma_m, traj.sigma_m)
+    q, dt = params.autopilot_velocity_psd_m2_per_s3, params.dt_s
+    for t in np.flatnonzero(no_fix)[::7] + 1:  # without a fix the row is the previous one grown
+        B = np.array([[beliefs[t - 1, 0], beliefs[t - 1, 1]], [beliefs[t - 1, 1], beliefs[t - 1, 2]]])
+        grown, _ = _belief_numpy(B, q, dt)
+        np.testing.assert_allclose(beliefs[t], [grown[0, 0], grown[0, 1], grown[1, 1]], rtol=1e-9)
+    assert np.all(beliefs[1:, 0][~no_fix] < beliefs[:-1, 0][~no_fix] + q * dt**3 / 3 + 2 * np.abs(beliefs[:-1, 1][~no_fix]) * dt
+                  + beliefs[:-1, 2][~no_fix] * dt**2)  # a fix only lowers it
     k = int(np.flatnonzero(whole.fixes)[50])
     first = covariance_along_states(params, states[: k + 1])
-    assert first.full_covariance is not None and first.autopilot_variance_m2 is not None
+    assert first.full_covariance is not None and first.autopilot_belief is not None
     second = covariance_along_states(params, states[k:], cov0=first.full_covariance[-1],
                                      last_fix_step=first.last_fix_step, first_step=k,
-                                     autopilot_variance0_m2=float(first.autopilot_variance_m2[-1]))
+                                     autopilot_belief0=first.autopilot_belief[-1])
     np.testing.assert_array_equal(second.full_covariance, traj.full_covariance[k:])
-    np.testing.assert_array_equal(second.autopilot_variance_m2, p[k:])
-    with pytest.raises(ScenarioError, match="autopilot_variance0_m2"):
+    np.testing.assert_array_equal(second.autopilot_belief, beliefs[k:])
+    with pytest.raises(ScenarioError, match="autopilot_belief0"):
         covariance_along_states(params, states[k:], cov0=first.full_covariance[-1])
 
 
@@ -157,12 +191,12 @@ def test_the_vehicle_errors_have_the_covariance_over_many_flights(scenario):
 
 
 def test_the_key_needs_position_fixes():
-    data = {**BASE, "navigation": {**BASE.get("navigation", {}), "autopilot_position_noise_m_per_sqrt_s": 6.0}}
+    data = {**BASE, "navigation": {**BASE.get("navigation", {}), "autopilot_velocity_noise_mps_per_sqrt_s": 2.0}}
     with pytest.raises(ScenarioError, match="needs navigation.fixes: gps_input"):
         scenario_from_dict(data, "s.yaml")
     data["navigation"]["fixes"] = "gps_input"
     sc = scenario_from_dict(data, "s.yaml")
-    assert ModelParams.from_scenario(sc).autopilot_position_psd_m2_per_s == pytest.approx(36.0)
-    data["navigation"]["autopilot_position_noise_m_per_sqrt_s"] = -1.0
-    with pytest.raises(ScenarioError, match="autopilot_position_noise_m_per_sqrt_s"):
+    assert ModelParams.from_scenario(sc).autopilot_velocity_psd_m2_per_s3 == pytest.approx(4.0)
+    data["navigation"]["autopilot_velocity_noise_mps_per_sqrt_s"] = -1.0
+    with pytest.raises(ScenarioError, match="autopilot_velocity_noise_mps_per_sqrt_s"):
         scenario_from_dict(data, "s.yaml")

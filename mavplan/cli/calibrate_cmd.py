@@ -37,7 +37,7 @@ the estimator carried into each window, and the random walks its residuals
 show.  One flight shows one value of k and b, the airframe's: the sigma
 written is |estimate| + 2 SE.  Where a DataFlash log holds EKF3's position
 variances (XKV1) and its fixes' accuracy (GPA HAcc), the autopilot's fix
-gain too: autopilot_position_noise_m_per_sqrt_s (with fixes: gps_input),
+gain too: autopilot_velocity_noise_mps_per_sqrt_s (with fixes: gps_input),
 fitted in the aided stretches; else it is left out with a note.  The
 output is a navigation: block of the keys it fitted (docs/calibrate.md),
 written atomically; put them in a scenario's navigation: block (its bound
@@ -117,7 +117,7 @@ def _text(fit, out: str) -> str:
     ap = fit.autopilot_noise
     if ap is not None:
         lines.append(f"  autopilot fix gain  {ap.text()} "
-                     f"-> autopilot_position_noise_m_per_sqrt_s {ap.noise_m_per_sqrt_s:.3f} (fixes: gps_input)")
+                     f"-> autopilot_velocity_noise_mps_per_sqrt_s {ap.noise_mps_per_sqrt_s:.3f} (fixes: gps_input)")
         lines.append(f"                      its belief replayed on {len(ap.stretches)} aided stretches ({ap.samples} "
                      f"samples): replayed/logged sigma median {ap.median_sigma_ratio:.3f}, rms log ratio "
                      f"{ap.rms_log_ratio:.3f}")

@@ -1,32 +1,38 @@
-"""The autopilot's belief of its own position variance on position fixes, fitted to its log.
+"""The autopilot's belief of its own position on position fixes, fitted to its log.
 
-The model (docs/model.md, ``navigation.autopilot_position_noise_m_per_sqrt_s``):
-the autopilot carries a scalar belief ``p`` [m^2] of its per-axis position
-variance.  Between fixes it grows, ``p <- p + q_a dt`` with
-``q_a = autopilot_position_noise_m_per_sqrt_s ** 2``; at a fix of stated
-accuracy ``a`` (1-sigma [m], GPS_INPUT's ``horiz_accuracy``) the autopilot
-takes the gain ``g = p / (p + a^2)`` and ``p <- (1 - g) p``.  EKF3 with its
-large process noise follows each fix much more than an optimal filter would;
-``q_a`` is how much.
+The model (docs/model.md "The autopilot's own gain",
+``navigation.autopilot_velocity_noise_mps_per_sqrt_s``): per axis the
+autopilot believes its position and velocity errors have the covariance
+``B = [[pp, pv], [pv, vv]]`` of a constant-velocity model whose velocity is
+a random walk of density ``q_a = autopilot_velocity_noise_mps_per_sqrt_s ** 2``
+[m^2/s^3]: over ``dt``, ``pp += 2 pv dt + vv dt^2 + q_a dt^3 / 3``,
+``pv += vv dt + q_a dt^2 / 2``, ``vv += q_a dt``.  At a fix of stated
+accuracy ``a`` (1-sigma [m], GPS_INPUT's ``horiz_accuracy``) it takes the
+gain ``g = pp / (pp + a^2)`` on its position and updates B as a Kalman
+filter does.  EKF3, whose position uncertainty grows from its velocity
+states, follows each fix much more than an optimal filter would; ``q_a`` is
+how much.
 
 **The fit.** The recursion is replayed on the log's own fix times and
 accuracies and compared with the variance the autopilot logged (EKF3's
 XKV1: the mean of its north and east variances), in the *aided stretches*
 only: runs of fixes no more than `MAX_FIX_GAP_S` apart, while the aircraft
 flies (where the caller says when it flies: on the ground before take-off
-EKF3 holds its variance otherwise, 0.8 m/sqrt(s) against 2.9 in flight on
-one SITL log).  Each stretch's replay starts from the logged variance of the
-last row before its first scored fix (grown from there to the fix), so what
+EKF3 holds its variance otherwise: with the random-walk belief first tried,
+0.8 m/sqrt(s) against 2.9 in flight on one SITL log).  Each stretch's replay
+starts from the logged variance of the last row before its first scored fix
+(its velocity taken as known, grown from there to the fix), so what
 the autopilot did in the gaps (EKF3 resets its position variance a few
 seconds after the fixes stop) does not enter.  The first `SKIP_S` seconds of
 a stretch are not scored, and the replay starts after them: on its first
 fixes after a gap EKF3's variance falls by what its whole covariance says
-(position against velocity), which a scalar belief cannot replay.  The
+(attitude, wind, biases), and the belief's own velocity variance, unknown at
+the replay's start, settles within a few fixes.  The
 samples are `SAMPLE_S` block means of the logged and of the replayed
 variance at the logged rows' instants; the residual of a sample is the log
 ratio of the replayed to the logged sigma.  ``q_a`` minimises the sum of
 their squares, one-dimensional over ``log q_a`` (a coarse grid over the
-whole range `Q_RANGE_M2_PER_S`, then `scipy.optimize.minimize_scalar`,
+whole range `Q_RANGE_M2_PER_S3`, then `scipy.optimize.minimize_scalar`,
 bounded, around the grid's best); a fit at the range's edge is none.
 
 **Uncertainty.** A log holds few stretches (the calibration zig-zag: two),
@@ -37,7 +43,7 @@ blocks of `BLOCK_S` seconds (a block never spans two stretches), `RESAMPLES`
 resamples of the blocks with replacement, the fit repeated on each, the
 spread of the fitted key.  What differs between stretches (EKF3's variance
 has slow dynamics of its own, its velocity states, which a scalar belief
-lacks: on the zig-zag the two stretches fit 4.5 and 3.1 m/sqrt(s)) it does
+lacks: on the zig-zag the two stretches fit 4.5 and 3.1 m/s/sqrt(s)) it does
 not see; each stretch is therefore also fitted alone, and the spread of
 those fits over sqrt(n) is the standard error of their mean (n - 1 degrees
 of freedom, itself rough for few stretches).  The SE stated is the larger
@@ -59,12 +65,12 @@ from scipy.optimize import minimize_scalar
 from ..formats.flight_log import PositionFixes, hold_previous
 
 MAX_FIX_GAP_S = 3.0  # fixes further apart than this end an aided stretch
-SKIP_S = 5.0  # the first seconds of a stretch, not scored (the module docstring)
+SKIP_S = 10.0  # the first seconds of a stretch, not scored (the module docstring)
 SAMPLE_S = 1.0  # the fit's samples: block means over this many seconds
 MIN_SAMPLES = 5  # a stretch with fewer scored samples is not used
 BLOCK_S = 10.0  # the bootstrap's blocks
 RESAMPLES = 400
-Q_RANGE_M2_PER_S = (1e-6, 1e4)  # q_a searched in this range: the key from 0.001 to 100 m/sqrt(s)
+Q_RANGE_M2_PER_S3 = (1e-6, 1e2)  # q_a searched in this range: the key from 0.001 to 10 m/s/sqrt(s)
 COARSE_POINTS = 81  # the coarse grid over log(q_a)
 BOOT_HALF_WIDTH = 3.0  # the bootstrap's grid: log(q_a) within this of the fit, in steps of BOOT_STEP
 BOOT_STEP = 0.005
@@ -80,22 +86,22 @@ class NotFitted(Exception):
 class Stretch:
     """One aided stretch: its fixes, its scored samples and its own fit."""
 
-    start_s: float  # the replay's first fix (after the skip)
+    start_s: float  # its first scored fix (after the skip)
     end_s: float  # its last fix
     fixes: int  # all of the stretch's, the skipped ones too
     samples: int
-    noise_m_per_sqrt_s: float  # this stretch's own fit
+    noise_mps_per_sqrt_s: float  # this stretch's own fit
     median_sigma_ratio: float  # replayed over logged sigma, with the flight's fit
 
 
 @dataclass(frozen=True)
 class BeliefFit:
-    """The fit of ``autopilot_position_noise_m_per_sqrt_s`` to one log (the module docstring)."""
+    """The fit of ``autopilot_velocity_noise_mps_per_sqrt_s`` to one log (the module docstring)."""
 
-    noise_m_per_sqrt_s: float  # sqrt(q_a): the key
-    se_m_per_sqrt_s: float  # the larger of the two below; NaN where neither is (one stretch of one block)
-    se_bootstrap_m_per_sqrt_s: float  # block bootstrap over BLOCK_S blocks; NaN for fewer than MIN_BLOCKS
-    se_stretches_m_per_sqrt_s: float  # the stretches' own fits' spread / sqrt(n); NaN for one stretch
+    noise_mps_per_sqrt_s: float  # sqrt(q_a): the key
+    se_mps_per_sqrt_s: float  # the larger of the two below; NaN where neither is (one stretch of one block)
+    se_bootstrap_mps_per_sqrt_s: float  # block bootstrap over BLOCK_S blocks; NaN for fewer than MIN_BLOCKS
+    se_stretches_mps_per_sqrt_s: float  # the stretches' own fits' spread / sqrt(n); NaN for one stretch
     stretches: tuple[Stretch, ...]
     samples: int
     rms_log_ratio: float  # rms of log(replayed / logged sigma) over the samples
@@ -104,55 +110,71 @@ class BeliefFit:
     skip_s: float
 
     @property
-    def q_m2_per_s(self) -> float:
-        return self.noise_m_per_sqrt_s ** 2
+    def q_m2_per_s3(self) -> float:
+        return self.noise_mps_per_sqrt_s ** 2
 
     def text(self) -> str:
-        """'3.907 +- 0.779 m/sqrt(s) (SE)', or without an SE where the samples give none."""
-        if math.isfinite(self.se_m_per_sqrt_s):
-            return f"{self.noise_m_per_sqrt_s:.3f} +- {self.se_m_per_sqrt_s:.3f} m/sqrt(s) (SE)"
-        return f"{self.noise_m_per_sqrt_s:.3f} m/sqrt(s) (no SE: one stretch of under {BLOCK_S * MIN_BLOCKS:g} s)"
+        """'3.907 +- 0.779 m/s/sqrt(s) (SE)', or without an SE where the samples give none."""
+        if math.isfinite(self.se_mps_per_sqrt_s):
+            return f"{self.noise_mps_per_sqrt_s:.3f} +- {self.se_mps_per_sqrt_s:.3f} m/s/sqrt(s) (SE)"
+        return f"{self.noise_mps_per_sqrt_s:.3f} m/s/sqrt(s) (no SE: one stretch of under {BLOCK_S * MIN_BLOCKS:g} s)"
 
     def as_dict(self) -> dict:
-        return {"estimate": round(self.noise_m_per_sqrt_s, 4), "se": _round(self.se_m_per_sqrt_s),
-                "se_bootstrap": _round(self.se_bootstrap_m_per_sqrt_s),
-                "se_stretches": _round(self.se_stretches_m_per_sqrt_s),
-                "q_m2_per_s": round(self.q_m2_per_s, 4), "stretches": len(self.stretches),
+        return {"estimate": round(self.noise_mps_per_sqrt_s, 4), "se": _round(self.se_mps_per_sqrt_s),
+                "se_bootstrap": _round(self.se_bootstrap_mps_per_sqrt_s),
+                "se_stretches": _round(self.se_stretches_mps_per_sqrt_s),
+                "q_m2_per_s3": round(self.q_m2_per_s3, 4), "stretches": len(self.stretches),
                 "samples": self.samples, "rms_log_ratio": round(self.rms_log_ratio, 4),
                 "median_sigma_ratio": round(self.median_sigma_ratio, 4),
                 "logged_sigma_p50_m": round(self.logged_sigma_p50_m, 3), "skip_s": self.skip_s,
                 "per_stretch": [{"start_s": round(s.start_s, 2), "end_s": round(s.end_s, 2), "fixes": s.fixes,
-                                 "samples": s.samples, "estimate": round(s.noise_m_per_sqrt_s, 4),
+                                 "samples": s.samples, "estimate": round(s.noise_mps_per_sqrt_s, 4),
                                  "median_sigma_ratio": round(s.median_sigma_ratio, 4)} for s in self.stretches]}
 
 
-def replay_variance(fix_time_s: np.ndarray, fix_accuracy_m: np.ndarray, p0_m2: float, q_m2_per_s,
-                    at_s: np.ndarray, start_s: float | None = None) -> np.ndarray:
-    """The belief ``p`` at the instants `at_s` (>= the first fix), for each of the growth rates `q_m2_per_s`.
+def replay_variance(fix_time_s: np.ndarray, fix_accuracy_m: np.ndarray, p0_m2: float, q_m2_per_s3,
+                    at_s: np.ndarray, start_s: float | None = None, after_gap_s: float | None = None) -> np.ndarray:
+    """The belief's position variance ``pp`` at the instants `at_s` (>= the first fix), for each of the
+    velocity random walks `q_m2_per_s3`.
 
-    `fix_time_s` (m,) increasing [s], `fix_accuracy_m` (m,) > 0 [m]; `p0_m2` is the belief at `start_s`
-    (<= the first fix; default: just before it); `q_m2_per_s` a scalar or (k,).  A fix at an instant of
-    `at_s` counts at it.  Returns (k, n) [m^2] (k = 1 for a scalar q)."""
+    `fix_time_s` (m,) increasing [s], `fix_accuracy_m` (m,) > 0 [m]; `p0_m2` is the position variance at
+    `start_s` (<= the first fix; default: just before it), the velocity known; or, with `after_gap_s`, the
+    belief just before the first fix is what the model grows from nothing over a gap of that many seconds
+    (as after a long gap, whatever the belief was before it).  `q_m2_per_s3` a scalar or (k,).  A fix at an
+    instant of `at_s` counts at it.  Returns (k, n) [m^2] (k = 1 for a scalar q)."""
     f = np.asarray(fix_time_s, dtype=float)
     a2 = np.asarray(fix_accuracy_m, dtype=float) ** 2
     at = np.asarray(at_s, dtype=float)
-    q = np.atleast_1d(np.asarray(q_m2_per_s, dtype=float))
+    q = np.atleast_1d(np.asarray(q_m2_per_s3, dtype=float))
     if f.ndim != 1 or f.shape != a2.shape or f.size == 0:
         raise ValueError(f"fix_time_s {f.shape} and fix_accuracy_m {a2.shape} must be the same (m,), m >= 1")
     if at.ndim != 1 or (at.size and at.min() < f[0]):
         raise ValueError("at_s must be (n,) instants at or after the first fix")
     if start_s is not None and start_s > f[0]:
         raise ValueError(f"start_s {start_s} is after the first fix {f[0]}")
-    post = np.empty((q.size, f.size))
-    p = np.full(q.size, float(p0_m2))
-    prev = f[0] if start_s is None else float(start_s)
+    post = np.empty((3, q.size, f.size))  # pp, pv, vv after each fix
+    zero = np.zeros(q.size)
+    if after_gap_s is None:
+        pp, pv, vv = np.full(q.size, float(p0_m2)), zero, zero
+        prev = f[0] if start_s is None else float(start_s)
+    else:
+        pp, pv, vv = _grown(zero, zero, zero, q, float(after_gap_s))
+        prev = f[0]
     for j in range(f.size):
-        p = p + q * (f[j] - prev)
-        p = p * a2[j] / (p + a2[j])  # (1 - g) p, g = p / (p + a^2)
-        post[:, j] = p
+        pp, pv, vv = _grown(pp, pv, vv, q, f[j] - prev)
+        s = pp + a2[j]
+        gain = pp / s
+        pp, pv, vv = pp - gain * pp, pv - gain * pv, vv - pv * pv / s
+        post[:, :, j] = pp, pv, vv
         prev = f[j]
     last = np.searchsorted(f, at, side="right") - 1
-    return post[:, last] + q[:, None] * (at - f[last])[None, :]
+    grown, _, _ = _grown(post[0][:, last], post[1][:, last], post[2][:, last], q[:, None], (at - f[last])[None, :])
+    return grown
+
+
+def _grown(pp, pv, vv, q, dt):
+    """The belief [pp, pv, vv] grown over dt by the constant-velocity model (velocity random walk q)."""
+    return (pp + 2.0 * pv * dt + vv * dt * dt + q * dt ** 3 / 3.0, pv + vv * dt + 0.5 * q * dt * dt, vv + q * dt)
 
 
 def aided_stretches(fix_time_s: np.ndarray, fix_accuracy_m: np.ndarray,
@@ -186,6 +208,8 @@ class _Part:
     fix_accuracy_m: np.ndarray
     p0_m2: float
     p0_time_s: float  # the logged row p0 is, the last before the first fix
+    after_gap_s: float | None  # or: the replay starts at the stretch's first fix, after a gap this long
+    scored_from_s: float  # the first scored fix (after the skip)
     row_time_s: np.ndarray  # the logged rows scored
     sample_of_row: np.ndarray  # their sample
     sample_time_s: np.ndarray  # each sample's start, from the replay's start
@@ -195,7 +219,7 @@ class _Part:
     def log_ratio(self, q: np.ndarray) -> np.ndarray:
         """(k, samples): log(replayed / logged sigma) for each q."""
         rep = replay_variance(self.fix_time_s, self.fix_accuracy_m, self.p0_m2, q, self.row_time_s,
-                              start_s=self.p0_time_s)
+                              start_s=self.p0_time_s, after_gap_s=self.after_gap_s)
         n = self.logged_m2.size
         count = np.bincount(self.sample_of_row, minlength=n).astype(float)
         mean = np.stack([np.bincount(self.sample_of_row, r, n) for r in rep]) / count
@@ -214,13 +238,19 @@ def _parts(fixes: PositionFixes, skip_s: float) -> list[_Part]:
         first = int(np.searchsorted(f, f[0] + skip_s, side="left"))
         if first >= f.size:
             continue
-        before = np.searchsorted(t_var, f[first], side="left") - 1  # the last row before that fix: its prior
-        if before < 0:
-            continue
-        first = int(np.searchsorted(f, t_var[before], side="right"))  # every fix after that row is replayed
-        f, acc = f[first:], acc[first:]
+        scored_from = f[first]
+        gap = float(f[0] - fixes.fix_time_s[i0 - 1]) if i0 > 0 else None
+        if gap is None:  # the first stretch: from the logged variance of the row before its first scored fix
+            before = np.searchsorted(t_var, f[first], side="left") - 1
+            if before < 0:
+                continue
+            first = int(np.searchsorted(f, t_var[before], side="right"))  # every fix after that row is replayed
+            f, acc = f[first:], acc[first:]
+            p0, p0_t = float(var[before]), float(t_var[before])
+        else:  # after a gap: from its first fix, the belief grown over the gap
+            p0, p0_t = math.nan, float(f[0])
         end = f[-1] + SAMPLE_S
-        rows = (t_var >= f[0]) & (t_var < end)
+        rows = (t_var >= scored_from) & (t_var < end)
         t_rows = t_var[rows]
         if t_rows.size == 0:
             continue
@@ -232,13 +262,13 @@ def _parts(fixes: PositionFixes, skip_s: float) -> list[_Part]:
         count = np.bincount(sample, minlength=n).astype(float)
         logged = np.bincount(sample, var[rows], n) / count
         start_of = np.bincount(sample, t_rows - f[0], n) / count
-        parts.append(_Part(f, acc, float(var[before]), float(t_var[before]), t_rows, sample, start_of, logged, i1 - i0 + 1))
+        parts.append(_Part(f, acc, p0, p0_t, gap, float(scored_from), t_rows, sample, start_of, logged, i1 - i0 + 1))
     return parts
 
 
 def _fit(parts: list[_Part]) -> float:
     """log(q_a) minimising the sum of squared log ratios over `parts`: a coarse grid, then bounded Brent."""
-    lo, hi = math.log(Q_RANGE_M2_PER_S[0]), math.log(Q_RANGE_M2_PER_S[1])
+    lo, hi = math.log(Q_RANGE_M2_PER_S3[0]), math.log(Q_RANGE_M2_PER_S3[1])
     grid = np.linspace(lo, hi, COARSE_POINTS)
     cost = sum(np.sum(p.log_ratio(np.exp(grid)) ** 2, axis=1) for p in parts)
     k = int(np.argmin(cost))
@@ -254,7 +284,7 @@ def _fit(parts: list[_Part]) -> float:
 
 def fit_autopilot_noise(fixes: PositionFixes, skip_s: float = SKIP_S, rng: np.random.Generator | None = None,
                         flying: tuple[np.ndarray, np.ndarray] | None = None) -> BeliefFit:
-    """Fit ``autopilot_position_noise_m_per_sqrt_s`` to a log's variances and fixes (the module docstring).
+    """Fit ``autopilot_velocity_noise_mps_per_sqrt_s`` to a log's variances and fixes (the module docstring).
 
     `rng` draws the bootstrap's resamples (default: seeded, so the SE is reproducible).  `flying`:
     (time_s (N,) increasing, airborne (N,) bool): only the fixes while airborne count (a stretch starts
@@ -280,24 +310,24 @@ def fit_autopilot_noise(fixes: PositionFixes, skip_s: float = SKIP_S, rng: np.ra
         raise NotFitted(f"no aided stretch holds {MIN_SAMPLES} s of fixes (no more than {MAX_FIX_GAP_S:g} s "
                         f"apart) after its first {skip_s:g} s")
     x = _fit(parts)
-    lo, hi = (math.log(q) for q in Q_RANGE_M2_PER_S)
+    lo, hi = (math.log(q) for q in Q_RANGE_M2_PER_S3)
     if min(x - lo, hi - x) < EDGE:
-        raise NotFitted(f"the fit ran to the edge of its range ({math.exp(x / 2.0):.3g} m/sqrt(s)): the logged "
+        raise NotFitted(f"the fit ran to the edge of its range ({math.exp(x / 2.0):.3g} m/s/sqrt(s)): the logged "
                         "variance does not behave as the belief does")
     r = np.concatenate([p.log_ratio(np.exp([x]))[0] for p in parts])
     logged_sigma = np.sqrt(np.concatenate([p.logged_m2 for p in parts]))
     stretches = []
     for p in parts:
         own = _fit([p])
-        stretches.append(Stretch(float(p.fix_time_s[0]), float(p.fix_time_s[-1]), p.fixes_total,
+        stretches.append(Stretch(p.scored_from_s, float(p.fix_time_s[-1]), p.fixes_total,
                                  int(p.logged_m2.size), math.exp(own / 2.0),
                                  float(np.median(np.exp(p.log_ratio(np.exp([x]))[0])))))
     se_boot = _bootstrap_se(parts, x, rng if rng is not None else np.random.default_rng(0))
-    own_fits = np.array([s.noise_m_per_sqrt_s for s in stretches])
+    own_fits = np.array([s.noise_mps_per_sqrt_s for s in stretches])
     se_between = float(np.std(own_fits, ddof=1) / math.sqrt(own_fits.size)) if own_fits.size >= 2 else math.nan
     se = float(np.nanmax([se_boot, se_between])) if np.isfinite([se_boot, se_between]).any() else math.nan
-    return BeliefFit(noise_m_per_sqrt_s=math.exp(x / 2.0), se_m_per_sqrt_s=se, se_bootstrap_m_per_sqrt_s=se_boot,
-                     se_stretches_m_per_sqrt_s=se_between, stretches=tuple(stretches),
+    return BeliefFit(noise_mps_per_sqrt_s=math.exp(x / 2.0), se_mps_per_sqrt_s=se, se_bootstrap_mps_per_sqrt_s=se_boot,
+                     se_stretches_mps_per_sqrt_s=se_between, stretches=tuple(stretches),
                      samples=int(r.size), rms_log_ratio=math.sqrt(float(np.mean(r ** 2))),
                      median_sigma_ratio=float(np.median(np.exp(r))),
                      logged_sigma_p50_m=float(np.median(logged_sigma)), skip_s=float(skip_s))

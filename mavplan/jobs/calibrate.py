@@ -64,7 +64,7 @@ when its estimate is more than 2 standard errors above 0 (jackknife over
 the legs); otherwise the key is written as 0 (the wind's random walk) or
 left to the scenario (speed, gyro), and the report says so.
 
-**The autopilot's fix gain** (`autopilot_position_noise_m_per_sqrt_s`) is
+**The autopilot's fix gain** (`autopilot_velocity_noise_mps_per_sqrt_s`) is
 fitted from the same log where it holds the autopilot's position variances
 and the fixes' accuracy (`mavplan.jobs.autopilot_belief`: in the aided
 stretches, not the windows); where it does not, the key is left out with a
@@ -193,7 +193,7 @@ class Calibration:
         if self.gyro_noise.determined:
             out["gyro_noise_deg_per_sqrt_s"] = _ceil(self.gyro_noise.value, 4)
         if self.autopilot_noise is not None:
-            out["autopilot_position_noise_m_per_sqrt_s"] = round(self.autopilot_noise.noise_m_per_sqrt_s, 3)
+            out["autopilot_velocity_noise_mps_per_sqrt_s"] = round(self.autopilot_noise.noise_mps_per_sqrt_s, 3)
             out.setdefault("fixes", "gps_input")
         return out
 
@@ -221,7 +221,7 @@ class Calibration:
             "speed_noise_m_per_sqrt_s": self.speed_noise.as_dict(4),
             "gyro_noise_deg_per_sqrt_s": self.gyro_noise.as_dict(4),
             "residual_rms_mps": _round(self.residual_rms_mps, 3),
-            "autopilot_position_noise_m_per_sqrt_s": dict(self.autopilot_noise.as_dict(), fitted=True)
+            "autopilot_velocity_noise_mps_per_sqrt_s": dict(self.autopilot_noise.as_dict(), fitted=True)
             if self.autopilot_noise is not None else {"fitted": False, "note": self.autopilot_noise_note},
             "navigation": self.navigation(),
         }
@@ -264,7 +264,7 @@ def navigation_yaml(cal: Calibration) -> str:
                      f"({ap.samples} s): {ap.text()}, replayed/logged sigma median {ap.median_sigma_ratio:.3f}, "
                      f"rms log ratio {ap.rms_log_ratio:.3f}")
     else:
-        lines.append(f"# autopilot_position_noise_m_per_sqrt_s: not fitted: {cal.autopilot_noise_note}")
+        lines.append(f"# autopilot_velocity_noise_mps_per_sqrt_s: not fitted: {cal.autopilot_noise_note}")
     lines.append("# Put these keys in a scenario's navigation: block; its other keys (the bound, dt_s, ...) stay.")
     lines.append("navigation:")
     lines += [f"  {key}: {value:g}" if isinstance(value, float) else f"  {key}: {value}"

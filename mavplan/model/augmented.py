@@ -358,13 +358,44 @@ def predict_cov_lead(P, F, Q, lead, fp, col):
             P[j, i] = col[i, j]
 
 
+# the autopilot's belief (docs/model.md "The autopilot's own gain"): per axis, its position and velocity
+# variance and their covariance, [pp, pv, vv]; pp < 0 marks the optimal gain (no belief)
+N_BELIEF = 3
+
+
+@njit(inline="always", **_JIT)
+def autopilot_belief(belief, sigma0_m, q_velocity):
+    """The belief at launch, in place: position variance ``sigma0_m^2``, velocity known (at rest on a
+    surveyed start); with ``q_velocity <= 0`` (the optimal gain) no belief (pp = -1)."""
+    belief[0] = sigma0_m * sigma0_m if q_velocity > 0.0 else -1.0
+    belief[1] = 0.0
+    belief[2] = 0.0
+
+
+@njit(inline="always", **_JIT)
+def autopilot_predict(belief, q_velocity, dt):
+    """The belief over one step of ``dt`` [s], in place: a constant-velocity model whose velocity is a
+    random walk of density ``q_velocity`` [m^2/s^3] (no-op without a belief)."""
+    if belief[0] < 0.0:
+        return
+    pp, pv, vv = belief[0], belief[1], belief[2]
+    belief[0] = pp + 2.0 * pv * dt + vv * dt * dt + q_velocity * dt * dt * dt / 3.0
+    belief[1] = pv + vv * dt + 0.5 * q_velocity * dt * dt
+    belief[2] = vv + q_velocity * dt
+
+
 @njit(inline="always", **_JIT)
 def autopilot_gain(belief, a2):
-    """The autopilot's gain on a position fix of variance ``a2`` [m^2], and its belief (per-axis position
-    variance [m^2]) after it: ``g = p / (p + a^2)``, ``p <- (1 - g) p`` (docs/model.md "The autopilot's
-    own gain")."""
-    gain = belief / (belief + a2)
-    return gain, (1.0 - gain) * belief
+    """The autopilot's gain on the position from a position fix of variance ``a2`` [m^2] per axis,
+    ``g = pp / (pp + a^2)``, and its belief after the fix, in place (the Kalman update of [pp, pv, vv]
+    with that fix)."""
+    pp, pv, vv = belief[0], belief[1], belief[2]
+    s = pp + a2
+    gain = pp / s
+    belief[0] = pp - gain * pp
+    belief[1] = pv - gain * pv
+    belief[2] = vv - pv * pv / s
+    return gain
 
 
 @njit(inline="always", **_JIT)
@@ -373,8 +404,8 @@ def augmented_fixes(P, e, n, step, q_start, q_end, cell_towers, towers, last_fix
     """The fixes of one step at (e, n) on the augmented P, in place, from the candidate towers
     ``cell_towers[q_start:q_end]``: each tower's range and bearing in turn, or with `gps_input` the step's
     one position fix (``H_pos``, ``R_pos = a^2 I_2`` of `position_fix_arrays`, withheld when
-    ``a > max_fix_accuracy_m``).  ``belief`` (1,): the autopilot's own position variance when it weighs
-    the fix by it (`autopilot_gain`, updated in place), negative for the optimal gain.  ``last_fix[j]``
+    ``a > max_fix_accuracy_m``).  ``belief`` (N_BELIEF,): the autopilot's own belief when it weighs the
+    fix by it (`autopilot_gain`, updated in place), ``belief[0] < 0`` for the optimal gain.  ``last_fix[j]``
     records each tower's step (as `mavplan.model.estimation.fixes_sym`, the 3-state model's); scratch
     of `work_arrays`.  Returns the towers fused."""
     if gps_input:
@@ -384,7 +415,7 @@ def augmented_fixes(P, e, n, step, q_start, q_end, cell_towers, towers, last_fix
             R_pos[1, 1] = a2
             gain = -1.0
             if belief[0] >= 0.0:
-                gain, belief[0] = autopilot_gain(belief[0], a2)
+                gain = autopilot_gain(belief, a2)
             joseph_update(P, H_pos, R_pos, estimated, g, kg, w, s_work, gain)
             return count
         return 0

@@ -23,9 +23,12 @@ from numba import njit
 
 from ..common.errors import ScenarioError
 from .augmented import (
+    N_BELIEF,
     N_MOVING_ROWS,
     AugmentedLayout,
     augmented_fixes,
+    autopilot_belief,
+    autopilot_predict,
     initial_covariance,
     position_fix_arrays,
     position_sigma,
@@ -45,15 +48,15 @@ class CovarianceTrack:
     """covariance (N, 3, 3) and sigma_m (N,) after each row's fixes; fixes (N,) per row;
     last_fix_step (T,) int: step of each tower's last fix (very negative if none);
     full_covariance (N, n, n): the augmented EKF's whole covariance (airframe error sources), or None;
-    autopilot_variance_m2 (N,): the autopilot's own position variance that weighs its fixes (docs/model.md
-    "The autopilot's own gain"), or None (the optimal gain)."""
+    autopilot_belief (N, 3): the autopilot's own belief that weighs its fixes, [pp, pv, vv] per axis
+    (docs/model.md "The autopilot's own gain"), or None (the optimal gain)."""
 
     covariance: np.ndarray
     sigma_m: np.ndarray
     fixes: np.ndarray
     last_fix_step: np.ndarray
     full_covariance: np.ndarray | None = None
-    autopilot_variance_m2: np.ndarray | None = None
+    autopilot_belief: np.ndarray | None = None
 
 
 def covariance_along_states(
@@ -62,7 +65,7 @@ def covariance_along_states(
     cov0: np.ndarray | None = None,
     last_fix_step: np.ndarray | None = None,
     first_step: int = 0,
-    autopilot_variance0_m2: float | None = None,
+    autopilot_belief0=None,
 ) -> CovarianceTrack:
     """Covariance along `states` (N, 3): east_m, north_m, psi_rad, one row per step.
 
@@ -70,8 +73,8 @@ def covariance_along_states(
     the rollout's start).  cov0 (3, 3): the covariance of row 0 *after* its
     fixes; row 0 is taken as is.  last_fix_step (T,): per-tower step of the
     last fix, for `fix_interval_steps`; first_step: the step number of row 0;
-    autopilot_variance0_m2: with the autopilot's own gain and cov0, its variance at row 0 (after row 0's
-    fixes; without cov0 it starts at initial_sigma_m^2 as P0 does).
+    autopilot_belief0 (3,): with the autopilot's own gain and cov0, its belief at row 0 (after row 0's
+    fixes, `CovarianceTrack.autopilot_belief`; without cov0 it starts at launch as P0 does).
     """
     s = np.ascontiguousarray(states, dtype=np.float64)
     if s.ndim != 2 or s.shape[1] != 3 or s.shape[0] == 0 or not np.all(np.isfinite(s)):
@@ -84,7 +87,7 @@ def covariance_along_states(
         if last.shape != (n_towers,):
             raise ScenarioError(f"last_fix_step must have shape ({n_towers},), got {last.shape}")
     if params.runs_augmented:
-        return _augmented_track(params, s, cov0, last, first_step, autopilot_variance0_m2)
+        return _augmented_track(params, s, cov0, last, first_step, autopilot_belief0)
     if cov0 is None:
         p6 = initial_sym(params.initial_sigma_m, params.initial_heading_sigma_rad)
         fix_row0 = True
@@ -109,7 +112,7 @@ def covariance_along_states(
 
 
 def _augmented_track(params: ModelParams, s: np.ndarray, cov0, last: np.ndarray, first_step: int,
-                     autopilot_variance0_m2: float | None) -> CovarianceTrack:
+                     autopilot_belief0) -> CovarianceTrack:
     """`covariance_along_states` with the augmented EKF; cov0, when given, is the whole (n, n) covariance."""
     layout = AugmentedLayout.of(params)
     n = layout.n_state
@@ -123,17 +126,15 @@ def _augmented_track(params: ModelParams, s: np.ndarray, cov0, last: np.ndarray,
         if not np.all(np.isfinite(P)):
             raise ScenarioError(f"cov0 must be a finite ({n}, {n}) array (the augmented covariance, "
                                 f"CovarianceTrack.full_covariance), got shape {np.shape(cov0)}")
-    belief = np.full(1, -1.0)  # the autopilot's own variance; negative: the optimal gain
-    if params.has_autopilot_gain:
-        if cov0 is None:
-            belief[0] = params.initial_sigma_m ** 2
-        elif autopilot_variance0_m2 is None or not (math.isfinite(autopilot_variance0_m2)
-                                                    and autopilot_variance0_m2 >= 0.0):
-            raise ScenarioError("with the autopilot's own gain and cov0, autopilot_variance0_m2 must be a finite "
-                                f"number >= 0 (CovarianceTrack.autopilot_variance_m2), got {autopilot_variance0_m2!r}")
-        else:
-            belief[0] = float(autopilot_variance0_m2)
-    variance = np.empty(s.shape[0])
+    belief = np.empty(N_BELIEF)  # the autopilot's own (augmented.autopilot_belief); none: the optimal gain
+    autopilot_belief(belief, params.initial_sigma_m, params.autopilot_velocity_psd_m2_per_s3)
+    if params.has_autopilot_gain and cov0 is not None:
+        b0 = np.asarray(autopilot_belief0 if autopilot_belief0 is not None else np.nan, dtype=float)
+        if b0.shape != (N_BELIEF,) or not np.all(np.isfinite(b0)) or b0[0] < 0.0:
+            raise ScenarioError("with the autopilot's own gain and cov0, autopilot_belief0 must be its finite (3,) "
+                                f"belief at row 0 (CovarianceTrack.autopilot_belief), got {autopilot_belief0!r}")
+        belief[:] = b0
+    beliefs = np.empty((s.shape[0], N_BELIEF))
     full = np.empty((s.shape[0], n, n))
     sigma = np.empty(s.shape[0])
     fixes = np.zeros(s.shape[0], dtype=np.int64)
@@ -142,20 +143,20 @@ def _augmented_track(params: ModelParams, s: np.ndarray, cov0, last: np.ndarray,
                      params.towers, np.int64(params.fix_interval_steps), last, np.int64(layout.i_wind),
                      np.int64(layout.i_scale), np.int64(layout.i_bias), np.ascontiguousarray(layout.estimated),
                      full, sigma, fixes, params.fix_source == FIX_GPS_INPUT, params.max_fix_accuracy_m,
-                     np.arange(params.n_towers, dtype=np.int64), belief, params.autopilot_position_psd_m2_per_s,
-                     variance)
+                     np.arange(params.n_towers, dtype=np.int64), belief, params.autopilot_velocity_psd_m2_per_s3,
+                     beliefs)
     sigma[~np.all(np.isfinite(full.reshape(s.shape[0], -1)), axis=1)] = np.inf
     return CovarianceTrack(covariance=full[:, :3, :3].copy(), sigma_m=sigma, fixes=fixes, last_fix_step=last,
-                           full_covariance=full, autopilot_variance_m2=variance if params.has_autopilot_gain else None)
+                           full_covariance=full, autopilot_belief=beliefs if params.has_autopilot_gain else None)
 
 
 @njit(**_JIT)
 def _track_augmented(states, P, fix_row0, first_step, v, dt, qv, qw, q_wind, q_b, towers, fix_interval, last_fix,
                      i_wind, i_scale, i_bias, estimated, full, sigma, fixes, gps_input, max_fix_accuracy_m,
-                     all_towers, belief, q_autopilot, variance):
+                     all_towers, belief, q_autopilot, beliefs):
     """The rollout's augmented covariance steps (mavplan.model.rollout_augmented) along given states,
-    every tower a candidate (`all_towers`, arange(T)); belief (1,) the autopilot's own variance (negative:
-    the optimal gain), grown by q_autopilot dt a step, recorded in variance (N,)."""
+    every tower a candidate (`all_towers`, arange(T)); belief (3,) the autopilot's own
+    (augmented.autopilot_predict with q_autopilot), recorded in beliefs (N, 3)."""
     n_state = P.shape[0]
     F, Q, fp, col, H, R, g, kg, w, s_work = work_arrays(n_state)
     H_pos, R_pos = position_fix_arrays(n_state)
@@ -167,13 +168,12 @@ def _track_augmented(states, P, fix_row0, first_step, v, dt, qv, qw, q_wind, q_b
             psi = states[t - 1, 2]
             process_heading_terms(F, Q, math.cos(psi), math.sin(psi), v, dt, qv, q_wind, i_scale, i_bias)
             predict_cov_lead(P, F, Q, N_MOVING_ROWS, fp, col)
-            if belief[0] >= 0.0:
-                belief[0] += q_autopilot * dt
+            autopilot_predict(belief, q_autopilot, dt)
         if t > 0 or fix_row0:
             fixes[t] = augmented_fixes(P, e, n, first_step + t, 0, towers.shape[0], all_towers, towers, last_fix,
                                        fix_interval, gps_input, max_fix_accuracy_m, i_bias, estimated, H, R, H_pos,
                                        R_pos, g, kg, w, s_work, belief)
-        variance[t] = belief[0]
+        beliefs[t, :] = belief
         full[t, :, :] = P
         sigma[t] = position_sigma(P)
 

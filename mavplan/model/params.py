@@ -78,9 +78,9 @@ class ModelParams:
     (the last four: docs/model.md "Airframe error sources: the augmented EKF"; all 0 = the 3-state model)
     fix_source              FIX_RANGE_BEARING (0) or FIX_GPS_INPUT (1): what a fix is (navigation.fixes)
     max_fix_accuracy_m      FIX_GPS_INPUT: a fix whose accuracy sqrt(lambda_max) exceeds this is withheld [m]
-    autopilot_position_psd_m2_per_s  FIX_GPS_INPUT: q_a = autopilot_position_noise_m_per_sqrt_s^2, the growth
-                            of the autopilot's own position variance that sets its gain (docs/model.md "The
-                            autopilot's own gain"); 0 = the optimal gain [m^2/s]
+    autopilot_velocity_psd_m2_per_s3  FIX_GPS_INPUT: autopilot_velocity_noise_mps_per_sqrt_s^2, the velocity
+                            random walk of the autopilot's own belief that sets its gain (docs/model.md "The
+                            autopilot's own gain"); 0 = the optimal gain [m^2/s^3]
     """
 
     speed_mps: float
@@ -115,7 +115,7 @@ class ModelParams:
     heading_bias_sigma_rad: float = 0.0
     fix_source: int = FIX_RANGE_BEARING
     max_fix_accuracy_m: float = 100.0
-    autopilot_position_psd_m2_per_s: float = 0.0
+    autopilot_velocity_psd_m2_per_s3: float = 0.0
 
     def __post_init__(self) -> None:
         positive = (
@@ -136,7 +136,7 @@ class ModelParams:
         )
         non_negative = ("speed_psd_m2_per_s", "gyro_psd_rad2_per_s", "navl1_xtrack_i", "wind_psd_m2_per_s",
                         "wind_error_sigma_mps", "wind_error_psd_m2_per_s3", "airspeed_scale_sigma",
-                        "heading_bias_sigma_rad", "autopilot_position_psd_m2_per_s")
+                        "heading_bias_sigma_rad", "autopilot_velocity_psd_m2_per_s3")
         for name in ("wind_e_mps", "wind_n_mps"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
@@ -164,8 +164,8 @@ class ModelParams:
         if isinstance(self.fix_source, bool) or self.fix_source not in FIX_SOURCES.values():
             raise ScenarioError(f"ModelParams.fix_source must be a FIX_* id (0 or 1), got {self.fix_source!r}")
         object.__setattr__(self, "fix_source", int(self.fix_source))
-        if self.autopilot_position_psd_m2_per_s > 0.0 and self.fix_source != FIX_GPS_INPUT:
-            raise ScenarioError("ModelParams.autopilot_position_psd_m2_per_s needs fix_source FIX_GPS_INPUT")
+        if self.autopilot_velocity_psd_m2_per_s3 > 0.0 and self.fix_source != FIX_GPS_INPUT:
+            raise ScenarioError("ModelParams.autopilot_velocity_psd_m2_per_s3 needs fix_source FIX_GPS_INPUT")
         if self.guidance_law > 1:
             raise ScenarioError(f"ModelParams.guidance_law must be a LAW_* id (0 or 1), got {self.guidance_law}")
         if not self.roll_limit_rad < 0.5 * math.pi:
@@ -245,7 +245,7 @@ class ModelParams:
             heading_bias_sigma_rad=math.radians(nav.heading_bias_sigma_deg),
             fix_source=FIX_SOURCES[nav.fixes],
             max_fix_accuracy_m=nav.max_fix_accuracy_m,
-            autopilot_position_psd_m2_per_s=nav.autopilot_position_noise_m_per_sqrt_s**2,
+            autopilot_velocity_psd_m2_per_s3=nav.autopilot_velocity_noise_mps_per_sqrt_s**2,
         )
 
     @property
@@ -261,7 +261,7 @@ class ModelParams:
     @property
     def has_autopilot_gain(self) -> bool:
         """True when a gps_input fix is weighed by the autopilot's own variance, not optimally."""
-        return self.autopilot_position_psd_m2_per_s > 0.0
+        return self.autopilot_velocity_psd_m2_per_s3 > 0.0
 
     @property
     def runs_augmented(self) -> bool:

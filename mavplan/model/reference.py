@@ -224,29 +224,31 @@ def converted_fix_covariance(e: float, n: float, tower: np.ndarray) -> np.ndarra
 
 
 def gps_input_fix(P: np.ndarray, e: float, n: float, fused: list[np.ndarray], max_accuracy_m: float,
-                  estimated: np.ndarray, autopilot_variance_m2: float | None = None
-                  ) -> tuple[np.ndarray, bool, float | None]:
+                  estimated: np.ndarray, autopilot_belief: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, bool, np.ndarray | None]:
     """The gps_input fix of the towers in `fused` (rows of ModelParams.towers): their converted covariances
     fused by information sum, ``C = (sum C_j^-1)^-1``, ``a = sqrt(lambda_max(C))``; withheld (P unchanged,
     False) when a > max_accuracy_m, else the Joseph update with ``H = [I_2, 0]``, ``R = a^2 I_2`` and
-    the consider rows of K (``estimated == 0``) zeroed; with `autopilot_variance_m2` (the autopilot's
-    own variance p) K's position rows are ``p / (p + a^2) I_2``.  Returns P, applied, p after the fix."""
+    the consider rows of K (``estimated == 0``) zeroed; with `autopilot_belief` (the autopilot's own
+    position-velocity covariance B (2, 2), per axis) K's position rows are ``B00 / (B00 + a^2) I_2``.
+    Returns P, applied, B after the fix."""
     Y = sum(np.linalg.inv(converted_fix_covariance(e, n, tower)) for tower in fused)
     a2 = float(np.linalg.eigvalsh(np.linalg.inv(Y))[-1])
     if math.sqrt(a2) > max_accuracy_m:
-        return P, False, autopilot_variance_m2
+        return P, False, autopilot_belief
     H = np.zeros((2, P.shape[0]))
     H[0, 0] = H[1, 1] = 1.0
     R = a2 * np.eye(2)
     K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
     K[estimated == 0] = 0.0
-    if autopilot_variance_m2 is not None:  # the autopilot weighs the fix by its own variance p: K_pos = p / (p + a^2)
-        gain = autopilot_variance_m2 / (autopilot_variance_m2 + a2)
-        K[:2, :] = gain * np.eye(2)
-        autopilot_variance_m2 = (1.0 - gain) * autopilot_variance_m2
+    if autopilot_belief is not None:  # the autopilot weighs the fix by its own belief B: its Kalman gain
+        h = np.array([[1.0, 0.0]])
+        kb = autopilot_belief @ h.T / (h @ autopilot_belief @ h.T + a2)
+        K[:2, :] = kb[0, 0] * np.eye(2)
+        autopilot_belief = (np.eye(2) - kb @ h) @ autopilot_belief
     A = np.eye(P.shape[0]) - K @ H
     P = A @ P @ A.T + K @ R @ K.T
-    return 0.5 * (P + P.T), True, autopilot_variance_m2
+    return 0.5 * (P + P.T), True, autopilot_belief
 
 
 def augmented_initial(p: ModelParams, layout: AugmentedLayout) -> np.ndarray:
@@ -287,7 +289,10 @@ def reference_rollout(params: ModelParams, waypoints_en: np.ndarray) -> Trajecto
     e, n, psi = float(p.start[0]), float(p.start[1]), float(p.start[2])
     layout = AugmentedLayout.of(p) if p.runs_augmented else None
     # the autopilot's own position variance when it weighs its fixes by it, else None (the optimal gain)
-    belief = p.initial_sigma_m**2 if p.has_autopilot_gain else None
+    belief = np.diag([p.initial_sigma_m**2, 0.0]) if p.has_autopilot_gain else None
+    qv, dt = p.autopilot_velocity_psd_m2_per_s3, p.dt_s
+    F_b = np.array([[1.0, dt], [0.0, 1.0]])  # its constant-velocity model, velocity a random walk of density qv
+    Q_b = qv * np.array([[dt**3 / 3.0, dt**2 / 2.0], [dt**2 / 2.0, dt]])
     P0 = np.diag([p.initial_sigma_m**2, p.initial_sigma_m**2, p.initial_heading_sigma_rad**2])
     P = P0 if layout is None else augmented_initial(p, layout)
     gps_input = p.fix_source == FIX_GPS_INPUT
@@ -304,7 +309,7 @@ def reference_rollout(params: ModelParams, waypoints_en: np.ndarray) -> Trajecto
                 F, Q = augmented_matrices(p, layout, psi)
                 P = F @ P @ F.T + Q
             if belief is not None:
-                belief += p.autopilot_position_psd_m2_per_s * p.dt_s
+                belief = F_b @ belief @ F_b.T + Q_b
             ve = p.speed_mps * math.cos(psi) + p.wind_e_mps  # ground velocity: airspeed along psi plus the wind
             vn = p.speed_mps * math.sin(psi) + p.wind_n_mps
             e, n, psi = e + ve * p.dt_s, n + vn * p.dt_s, wrap(psi + u * p.dt_s)

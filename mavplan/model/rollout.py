@@ -331,7 +331,7 @@ def _augmented_args(params: ModelParams) -> tuple:
     return (
         np.int64(layout.n_state), np.int64(layout.i_wind), np.int64(layout.i_scale), np.int64(layout.i_bias),
         np.ascontiguousarray(layout.estimated), params.wind_error_sigma_mps, params.wind_error_psd_m2_per_s3,
-        params.airspeed_scale_sigma, params.heading_bias_sigma_rad, params.autopilot_position_psd_m2_per_s,
+        params.airspeed_scale_sigma, params.heading_bias_sigma_rad, params.autopilot_velocity_psd_m2_per_s3,
     )
 
 

@@ -22,8 +22,11 @@ import numpy as np
 from numba import njit, prange
 
 from .augmented import (
+    N_BELIEF,
     N_MOVING_ROWS,
     augmented_fixes,
+    autopilot_belief,
+    autopilot_predict,
     initial_covariance,
     position_fix_arrays,
     position_sigma,
@@ -77,7 +80,7 @@ def _make_kernel(law_id: int, fix_source: int):
         """P rollouts; the arguments of rollout._kernel, then the layout (n_state, i_wind, i_scale,
         i_bias, estimated (n,) int8), the airframe sigmas (sigma_b [m/s], q_b [m^2/s^3],
         sigma_k [-], sigma_beta [rad]) and the growth of the autopilot's own position variance that
-        weighs its fixes (q_autopilot [m^2/s], 0: the optimal gain).  rec_f (N, 4 + n*n) when `record`."""
+        weighs its fixes (q_autopilot: the velocity random walk of its belief [m^2/s^3], 0: the optimal gain).  rec_f (N, 4 + n*n) when `record`."""
         for p in prange(path_e.shape[0]):
             pe = path_e[p]
             pn = path_n[p]
@@ -86,8 +89,8 @@ def _make_kernel(law_id: int, fix_source: int):
             P = np.zeros((n_state, n_state))
             F, Q, fp, col, H, R, g, kg, w, s_work = work_arrays(n_state)
             H_pos, R_pos = position_fix_arrays(n_state)  # gps_input: the position fix, R = a^2 I_2
-            # the autopilot's own position variance (augmented.autopilot_gain); negative: the optimal gain
-            belief = np.full(1, sigma0 * sigma0 if q_autopilot > 0.0 else -1.0)
+            belief = np.empty(N_BELIEF)  # the autopilot's own (augmented.autopilot_gain)
+            autopilot_belief(belief, sigma0, q_autopilot)
             initial_covariance(P, sigma0, heading_sigma0, sigma_b, sigma_k, sigma_beta, i_wind, i_scale, i_bias)
             # F and Q once; every step rewrites only their heading terms
             process_model(F, Q, 1.0, 0.0, v, dt, qv, qw, q_wind, q_b, i_wind, i_scale, i_bias)
@@ -132,8 +135,7 @@ def _make_kernel(law_id: int, fix_source: int):
                 s = math.sin(psi)
                 process_heading_terms(F, Q, c, s, v, dt, qv, q_wind, i_scale, i_bias)
                 predict_cov_lead(P, F, Q, N_MOVING_ROWS, fp, col)
-                if q_autopilot > 0.0:
-                    belief[0] += q_autopilot * dt
+                autopilot_predict(belief, q_autopilot, dt)
                 e, n, psi = predict_state(e, n, psi, c, s, u, v, dt, wind_e, wind_n)
                 t += 1
 

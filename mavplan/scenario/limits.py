@@ -31,7 +31,7 @@ MAX_WIND_ERROR_SIGMA_MPS = 50.0  # a wind estimate off by more is no estimate
 MAX_WIND_ERROR_NOISE = 10.0  # [m/s/sqrt(s)]
 MAX_AIRSPEED_SCALE_SIGMA = 0.5  # 50% of the airspeed: past it the linearised model means nothing
 MAX_HEADING_BIAS_SIGMA_DEG = 45.0  # likewise, for the small-angle linearisation of the heading bias
-MAX_AUTOPILOT_POSITION_NOISE = 100.0  # navigation.autopilot_position_noise_m_per_sqrt_s [m/sqrt(s)]: EKF3 defaults are ~1-10
+MAX_AUTOPILOT_VELOCITY_NOISE = 10.0  # navigation.autopilot_velocity_noise_mps_per_sqrt_s [m/s/sqrt(s)]: ArduPlane SITL's ~0.8
 MIN_DT_S = 1e-3
 MIN_SPEED_MPS = 0.1
 
@@ -88,7 +88,7 @@ LIMITS: dict[str, tuple[Limit, ...]] = {
         _choice("fixes", FIX_SOURCES),
         _number("max_fix_accuracy_m", "m", gt=0.0, le=MAX_SIGMA_M),
         _number("fix_gate_m", "m", gt=0.0, le=MAX_SIGMA_M),
-        _number("autopilot_position_noise_m_per_sqrt_s", "m/sqrt(s)", ge=0.0, le=MAX_AUTOPILOT_POSITION_NOISE),
+        _number("autopilot_velocity_noise_mps_per_sqrt_s", "m/s/sqrt(s)", ge=0.0, le=MAX_AUTOPILOT_VELOCITY_NOISE),
     ),
     "towers": (
         _number("range_m", "m", gt=0.0, le=1_000_000.0),

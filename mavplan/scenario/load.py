@@ -122,9 +122,9 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
             f"{source}: navigation.fix_interval_s must be >= navigation.dt_s "
             f"({navigation.dt_s:g}), got {navigation.fix_interval_s:g}"
         )
-    if navigation.autopilot_position_noise_m_per_sqrt_s > 0.0 and navigation.fixes != "gps_input":
+    if navigation.autopilot_velocity_noise_mps_per_sqrt_s > 0.0 and navigation.fixes != "gps_input":
         raise ScenarioError(
-            f"{source}: navigation.autopilot_position_noise_m_per_sqrt_s is the gain of an autopilot fed "
+            f"{source}: navigation.autopilot_velocity_noise_mps_per_sqrt_s is the gain of an autopilot fed "
             f"position fixes: it needs navigation.fixes: gps_input, got {navigation.fixes}"
         )
 

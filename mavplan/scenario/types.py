@@ -64,9 +64,9 @@ class Navigation:
     # the largest position error the autopilot still corrects with a fix (its innovation gate); beyond it
     # the fixes are refused: the bound becomes at most fix_gate_m / FIX_GATE_SIGMAS (None: no gate) [m]
     fix_gate_m: float | None = None
-    # gps_input: the autopilot weighs a fix by its own position variance, which grows at this density
-    # between fixes (docs/model.md "The autopilot's own gain"); 0: the optimal filter [m/sqrt(s)]
-    autopilot_position_noise_m_per_sqrt_s: float = 0.0
+    # gps_input: the autopilot weighs a fix by its own belief of its position, whose velocity is a random
+    # walk of this density (docs/model.md "The autopilot's own gain"); 0: the optimal filter [m/s/sqrt(s)]
+    autopilot_velocity_noise_mps_per_sqrt_s: float = 0.0
 
     @property
     def position_bound_m(self) -> float:

@@ -38,7 +38,14 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from ..model.augmented import autopilot_gain, initial_covariance, work_arrays
+from ..model.augmented import (
+    N_BELIEF,
+    autopilot_belief,
+    autopilot_gain,
+    autopilot_predict,
+    initial_covariance,
+    work_arrays,
+)
 from ..model.estimation import cov_from_sym, first_last_fix
 from ..model.params import FIX_GPS_INPUT
 from .autopilot import guidance_command
@@ -143,8 +150,9 @@ def _fly(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arri
     q_wind = cfg[C_QWIND]
     gps_input = icfg[I_FIX_SOURCE] == FIX_GPS_INPUT
     max_fix_acc = cfg[C_MAX_FIX_ACC]
-    q_ap = cfg[C_AP_Q]  # the autopilot's own gain: its position variance grows by q_ap dt a step (0: optimal)
-    ap_var = cfg[C_SIG0] * cfg[C_SIG0]
+    q_ap = cfg[C_AP_Q]  # the autopilot's own gain: its belief's velocity random walk (0: the optimal gain)
+    belief = np.empty(N_BELIEF)
+    autopilot_belief(belief, cfg[C_SIG0], q_ap)
     xtrack_i = 0.0
     last_nu = 0.0
     last_fix = first_last_fix(n_towers, fix_interval)
@@ -201,7 +209,7 @@ def _fly(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arri
                 a2 = largest_eigenvalue(c00, c01, c11)
                 if math.sqrt(a2) <= max_fix_acc:
                     if q_ap > 0.0:
-                        gain, ap_var = autopilot_gain(ap_var, a2)
+                        gain = autopilot_gain(belief, a2)
                         update_position_augmented(x, P, z_e, z_n, a2, 0.0, a2, estimated, H, R, g, kg, wk, s_work,
                                                   gain)
                     elif aug:
@@ -267,7 +275,7 @@ def _fly(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arri
             break
         # t -> t + 1: predict at the estimate, the truth moves
         t += 1
-        ap_var += q_ap * dt
+        autopilot_predict(belief, q_ap, dt)
         if aug:
             predict_augmented(x, P, u, v, dt, qv, qw, kwe, kwn, q_wind, q_b, i_wind, i_scale, i_bias, F, Q, fp, col)
             te, tn, tp, tb_e, tb_n = truth_move_airframe(te, tn, tp, tb_e, tb_n, t_k, t_beta, u, t, key, n_towers,

@@ -112,7 +112,7 @@ class FlightModel:
         cfg[C_KSIG] = p.airspeed_scale_sigma
         cfg[C_BETA_SIG] = p.heading_bias_sigma_rad
         cfg[C_MAX_FIX_ACC] = p.max_fix_accuracy_m
-        cfg[C_AP_Q] = p.autopilot_position_psd_m2_per_s
+        cfg[C_AP_Q] = p.autopilot_velocity_psd_m2_per_s3
         return cfg
 
     def icfg(self, max_steps: int | None = None) -> np.ndarray:

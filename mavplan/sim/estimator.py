@@ -47,13 +47,16 @@ from numba import njit
 
 from ..model.angles import wrap_pi_scalar
 from ..model.augmented import (
+    N_BELIEF,
     N_FIX_ROWS,
     N_MOVING_ROWS,
     X_E,
     X_N,
     X_PSI,
     AugmentedLayout,
+    autopilot_belief,
     autopilot_gain,
+    autopilot_predict,
     joseph_update,
     position_sigma,
     predict_cov_lead,
@@ -325,9 +328,9 @@ class AugmentedEstimator(Estimator):
 
     ``layout`` (`mavplan.model.augmented.AugmentedLayout`) places b, k, beta after [e, n, psi]; x0 (3,)
     is the start, their estimates start at 0 with P0 = `initial_covariance_aug` of the sigmas.  With
-    ``autopilot_position_psd > 0`` (q_a [m^2/s], set by the caller) a position fix is weighed by the
-    autopilot's own variance `autopilot_variance_m2` (`mavplan.model.augmented.autopilot_gain`, the fix's
-    variance its covariance's largest eigenvalue), which grows by q_a dt a predict."""
+    ``autopilot_velocity_psd > 0`` (set by the caller, [m^2/s^3]) a position fix is weighed by the
+    autopilot's own belief `autopilot_belief` (`mavplan.model.augmented.autopilot_gain`, the fix's
+    variance its covariance's largest eigenvalue), which each predict grows."""
 
     def __init__(self, x0, layout: AugmentedLayout, sigma0_m: float, heading_sigma0_rad: float,
                  wind_error_sigma_mps: float, scale_sigma: float, bias_sigma_rad: float) -> None:
@@ -345,8 +348,15 @@ class AugmentedEstimator(Estimator):
         self._g, self._k, self._w = (np.zeros((n, N_FIX_ROWS)) for _ in range(3))
         self._s = np.zeros((N_FIX_ROWS, N_FIX_ROWS))
         self.wind_error_psd = 0.0  # q_b [m^2/s^3]: set by the caller (SimulatedFlight) from the params
-        self.autopilot_position_psd = 0.0  # q_a [m^2/s]: likewise; 0: the optimal gain
-        self.autopilot_variance_m2 = sigma0_m * sigma0_m
+        self.autopilot_velocity_psd = 0.0  # [m^2/s^3]: `weigh_fixes_by_belief`; 0: the optimal gain
+        self.autopilot_belief = np.full(N_BELIEF, -1.0)
+        self._sigma0_m = float(sigma0_m)
+
+    def weigh_fixes_by_belief(self, velocity_psd: float) -> None:
+        """From launch on, weigh position fixes by the autopilot's own belief, whose velocity is a random walk
+        of density `velocity_psd` [m^2/s^3] (docs/model.md "The autopilot's own gain")."""
+        self.autopilot_velocity_psd = float(velocity_psd)
+        autopilot_belief(self.autopilot_belief, self._sigma0_m, self.autopilot_velocity_psd)
 
     def predict(self, u_rad_s: float, speed_mps: float, dt_s: float, speed_psd: float, gyro_psd: float,
                 wind_e_mps: float = 0.0, wind_n_mps: float = 0.0, wind_psd: float = 0.0) -> None:
@@ -354,8 +364,7 @@ class AugmentedEstimator(Estimator):
         predict_augmented(self.x, self.P, u_rad_s, speed_mps, dt_s, speed_psd, gyro_psd, wind_e_mps, wind_n_mps,
                           wind_psd, self.wind_error_psd, lay.i_wind, lay.i_scale, lay.i_bias, self._F, self._Q,
                           self._fp, self._col)
-        if self.autopilot_position_psd > 0.0:
-            self.autopilot_variance_m2 += self.autopilot_position_psd * dt_s
+        autopilot_predict(self.autopilot_belief, self.autopilot_velocity_psd, dt_s)
 
     def range_bearing(self, tower_e_m: float, tower_n_m: float, range_sigma_m: float, bearing_sigma_rad: float,
                       range_m: float, bearing_rad: float) -> bool:
@@ -368,8 +377,7 @@ class AugmentedEstimator(Estimator):
         if c.shape != (2, 2) or not np.all(np.isfinite(c)) or c[0, 0] <= 0 or c[0, 0] * c[1, 1] <= c[0, 1] ** 2:
             raise ValueError(f"a position fix's covariance must be a finite positive definite (2, 2), got {c}")
         gain = -1.0
-        if self.autopilot_position_psd > 0.0:
-            gain, self.autopilot_variance_m2 = autopilot_gain(self.autopilot_variance_m2,
-                                                              float(np.linalg.eigvalsh(0.5 * (c + c.T))[-1]))
+        if self.autopilot_belief[0] >= 0.0:
+            gain = autopilot_gain(self.autopilot_belief, float(np.linalg.eigvalsh(0.5 * (c + c.T))[-1]))
         update_position_augmented(self.x, self.P, east_m, north_m, c[0, 0], 0.5 * (c[0, 1] + c[1, 0]), c[1, 1],
                                   self._estimated, self._H, self._R, self._g, self._k, self._w, self._s, gain)
