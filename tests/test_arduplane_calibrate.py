@@ -73,6 +73,12 @@ def test_calibrate_finds_arduplane_sitl_built_in_airspeed_error(calm_flight, tmp
     # against SIM), within 3 SE of the fit and no tighter than 0.3 deg
     b = fit["heading_bias_deg"]
     assert abs(b["estimate"] - fit["logged_heading_bias_deg"]) <= max(3.0 * b["se"], 0.3), fit
+    # the autopilot's fix gain: the model's belief replayed on the firmware's own fixes follows EKF3's logged
+    # variance (six SITL zig-zag logs: median ratio 0.93-1.02, rms log ratio 0.12-0.27)
+    ap = fit["autopilot_velocity_noise_mps_per_sqrt_s"]
+    assert ap["fitted"] and ap["stretches"] >= 2, ap
+    assert 0.8 <= ap["median_sigma_ratio"] <= 1.25 and ap["rms_log_ratio"] < 0.35, ap
+    assert 0.05 < ap["estimate"] < 3.0 and block["fixes"] == "gps_input", ap
 
 
 WIND_INJECTED = {"SIM_WIND_SPD": 6.0, "SIM_WIND_DIR": 300.0}  # the simulator's steady wind, not in the plan
