@@ -259,3 +259,36 @@ def test_a_path_that_never_arrives_is_reported_as_such(tmp_path, capsys):
     assert "never reaches the goal ball" in err and not (tmp_path / "x.waypoints").exists()
     code, out, err = run(capsys, path)
     assert code == 4 and re.search(r"arrival time\s+never", out)
+
+
+def test_a_final_loiter_outside_the_goal_ball_is_warned_of(tmp_path, capsys, two_towns_run):
+    """ArduPlane flies the loiter item's radius widened by EAS2TAS^2: 140 m at two_towns' 920 m is a 155 m
+    circle, outside the 150 m ball (the vehicle on it is never inside); the bundled 120 m (147 m flown) is
+    inside, and PX4 flies the radius as given."""
+    import yaml
+
+    from mavplan.mission.build import eas2tas, flown_loiter_radius_m
+
+    data = yaml.safe_load(pathlib.Path(TWO_TOWNS).read_text())
+    data.setdefault("mission", {})["loiter_radius_m"] = 140.0
+    path = tmp_path / "wide_loiter.yaml"
+    path.write_text(yaml.safe_dump(data))
+    code, out, err = run(capsys, path, "-q")
+    assert code == 0 and out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mavplan: warning: ") and "wide_loiter.yaml" in lines[0]
+    scenario = load_scenario(str(path))
+    flown = flown_loiter_radius_m(scenario)
+    assert flown == pytest.approx(140.0 * eas2tas(scenario) ** 2) and flown > 150.0
+    assert f"{flown:.0f} m (140 m widened by EAS2TAS^2" in lines[0]
+    assert "warning" not in two_towns_run[2]  # the bundled plan: 120 m, flown inside
+    data["mission"]["autopilot"] = "px4"
+    assert flown_loiter_radius_m(load_scenario_from(data, tmp_path)) == 140.0
+
+
+def load_scenario_from(data: dict, folder: pathlib.Path):
+    import yaml
+
+    path = folder / "s.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return load_scenario(str(path))

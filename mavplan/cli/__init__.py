@@ -18,7 +18,7 @@ import threading
 import time
 import warnings
 
-from ..common.errors import MavplanError, MissionFileWarning, TerminatedError
+from ..common.errors import MavplanError, MissionFileWarning, PlanWarning, TerminatedError
 from ..common.textfile import one_line
 from .options import add_common_options, cli_flag  # noqa: F401  (add_common_options: re-exported)
 
@@ -105,6 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("always", MissionFileWarning)
+            warnings.simplefilter("always", PlanWarning)
             warnings.showwarning = _print_warning
             args = build_parser().parse_args(_joined_coordinates(sys.argv[1:] if argv is None else argv))
             code = int(args.func(args) or 0)

@@ -196,6 +196,26 @@ def format_summary(d: dict, verbose: int = 0) -> str:
     return "\n".join(lines)
 
 
+def _warn_loiter_outside_goal(scenario) -> None:
+    """A final loiter whose circle, as the autopilot flies it, is not inside the goal ball: the vehicle on it is
+    never inside (`mavplan fly` ends the flight on that circle), whatever its error."""
+    import warnings
+
+    from ..common.errors import PlanWarning
+    from ..mission.build import flown_loiter_radius_m
+
+    flown = flown_loiter_radius_m(scenario)
+    if flown is None or flown < scenario.goal_radius_m:
+        return
+    m = scenario.mission
+    given = m.loiter_radius_m if m.loiter_radius_m is not None else scenario.vehicle.min_turn_radius_m
+    how = f" ({given:g} m widened by EAS2TAS^2, as ArduPlane does)" if m.autopilot == "ardupilot" else ""
+    warnings.warn(PlanWarning(
+        f"{scenario.source}: the final loiter's circle, {flown:.0f} m{how}, is not inside the goal ball "
+        f"(goal.radius_m {scenario.goal_radius_m:g}): on it the vehicle is never inside; lower "
+        "mission.loiter_radius_m or raise goal.radius_m"), stacklevel=2)
+
+
 def run(args) -> int:
     from ..common.atomic import check_writable, refuse_overwriting_inputs, write_atomic_all
     from ..common.progress import progress_for
@@ -233,6 +253,7 @@ def run(args) -> int:
         scenario = fitted.scenario
     else:
         scenario = load_scenario(args.scenario)
+    _warn_loiter_outside_goal(scenario)
     with progress_for(args, "plan") as bar:
         result = plan_scenario(scenario, seed=args.seed, progress=bar.update)
 

@@ -191,6 +191,11 @@ class NonFiniteCovarianceError(ScenarioError):
     """
 
 
+class PlanWarning(UserWarning):
+    """A plan was made, but something in it will not do what the scenario asks (e.g. a final loiter's circle
+    outside the goal ball).  The CLI prints it as one ``mavplan: warning: ...`` line on stderr."""
+
+
 class MissionFileWarning(UserWarning):
     """A mission file was read, but not as written (e.g. its seq column was renumbered).
 

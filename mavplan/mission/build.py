@@ -166,6 +166,17 @@ def mission_items(scenario: Scenario, waypoints_en: np.ndarray) -> list[MissionI
     return items
 
 
+def flown_loiter_radius_m(scenario: Scenario) -> float | None:
+    """The radius of the circle the autopilot flies at the final loiter (None: the mission does not end in one):
+    the item's radius (``mission.loiter_radius_m``, else ``vehicle.min_turn_radius_m``), which ArduPlane widens
+    by EAS2TAS squared; PX4 flies it as given."""
+    opts = scenario.mission
+    if opts.end != "loiter":
+        return None
+    radius = opts.loiter_radius_m if opts.loiter_radius_m is not None else scenario.vehicle.min_turn_radius_m
+    return radius * eas2tas(scenario) ** 2 if opts.autopilot == "ardupilot" else radius
+
+
 def eas2tas(scenario: Scenario) -> float:
     """TAS / EAS at the cruise altitude: ``vehicle.eas2tas``, else the standard atmosphere's."""
     try:
