@@ -45,6 +45,27 @@ def test_primary_core_position_variances(tmp_path):
     np.testing.assert_allclose(v.sigma_m, np.sqrt(np.maximum(np.arange(1, 8) ** 2, 2.0 * np.arange(1, 8))))
 
 
+XKF4_TYPE = 201
+
+
+def test_a_lane_switch_follows_the_new_primary_core(tmp_path):
+    """XKF4's PI names the primary core: after a lane switch (PI 0 -> 1 at 7.5 s) the variances are core 1's, as
+    the autopilot's own position then is."""
+    path = tmp_path / "switch.bin"
+    rows = [(1_000_000 * i, core, 10.0 * core + i, 10.0 * core + i) for i in range(1, 8) for core in (0, 1)]
+    _log(path, rows)
+    data = path.read_bytes() + _fmt(XKF4_TYPE, 3 + 8 + 1 + 1, "XKF4", "QBB", "TimeUS,C,PI")
+    data += b"\xa3\x95" + bytes([XKF4_TYPE]) + struct.pack("<QBB", 7_500_000, 0, 1)
+    later = [(1_000_000 * i, core, 10.0 * core + i, 10.0 * core + i) for i in range(8, 10) for core in (0, 1)]
+    for t_us, core, var_n, var_e in later:
+        values = [0.0] * 7 + [var_n, var_e] + [0.0] * 3
+        data += b"\xa3\x95" + bytes([XKV1_TYPE]) + struct.pack("<QB12f", t_us, core, *values)
+    path.write_bytes(data)
+    v = read_ekf_variances(path)
+    np.testing.assert_allclose(v.time_s, np.arange(1, 10))
+    np.testing.assert_allclose(v.var_n_m2, list(range(1, 8)) + [18.0, 19.0])  # core 0 up to 7 s, core 1 after
+
+
 def test_against_the_flight(tmp_path):
     path = tmp_path / "a.bin"
     _log(path, [(1_000_000 * i, 0, 100.0, 25.0) for i in range(0, 20)])  # sigma 10 m throughout

@@ -3,7 +3,8 @@
 An ArduPilot autopilot logs its EKF3 state variances in ``XKV1`` (states
 0-11) and ``XKV2`` (12-23), one row per EKF core ``C`` about once a
 second; the horizontal position is states 7 (north) and 8 (east), in m^2.
-`read_ekf_variances` keeps the primary core's (C = 0) position variances
+`read_ekf_variances` keeps the primary core's position variances (``EK3_PRIMARY``,
+default 0, and after a lane switch the core ``XKF4``'s ``PI`` names)
 against the log's time since boot (``TimeUS``, the clock of the vehicle's
 ``time_boot_ms``).  A path that is a directory is a SITL or SD-card
 ``logs/`` folder: the log ``LASTLOG.TXT`` names, else the newest ``.BIN``.
@@ -62,6 +63,7 @@ from .flight_log import (
 __all__ = ["MAX_LOG_BYTES", "EkfVariances", "dataflash_path", "read_dataflash_flight", "read_ekf_variances"]
 POS_N_VAR, POS_E_VAR = "V07", "V08"
 PRIMARY_CORE = 0
+MAX_CORES = 16  # an XKF4 PI beyond this is not a core index
 
 
 @dataclass(frozen=True, eq=False)
@@ -123,16 +125,29 @@ def dataflash_path(path: str | os.PathLike) -> str:
 
 
 def read_ekf_variances(path: str | os.PathLike) -> EkfVariances:
-    """The primary EKF3 core's position variances from a DataFlash log (the module docstring)."""
+    """The primary EKF3 core's position variances from a DataFlash log (the module docstring): the core
+    ``EK3_PRIMARY`` names (default 0) until an ``XKF4`` row's ``PI`` says another is primary (a lane switch),
+    then that one's, as the autopilot's own position follows it."""
     p, q, log = _open(path)
     t, vn, ve = [], [], []
+    primary = PRIMARY_CORE
     try:
         while len(t) < MAX_ROWS:
             with contextlib.redirect_stdout(io.StringIO()):  # DFReader prints what it cannot parse on stdout
-                m = log.recv_match(type="XKV1")
+                m = log.recv_match(type=["XKV1", "XKF4", "PARM"])
             if m is None:
                 break
-            if int(getattr(m, "C", 0)) != PRIMARY_CORE:
+            kind = m.get_type()
+            if kind == "PARM":
+                if getattr(m, "Name", "") == "EK3_PRIMARY" and math.isfinite(float(getattr(m, "Value", math.nan))):
+                    primary = int(m.Value)
+                continue
+            if kind == "XKF4":
+                index = getattr(m, "PI", None)
+                if index is not None and 0 <= int(index) < MAX_CORES:
+                    primary = int(index)
+                continue
+            if int(getattr(m, "C", 0)) != primary:
                 continue
             row = (float(m.TimeUS) * 1e-6, float(getattr(m, POS_N_VAR)), float(getattr(m, POS_E_VAR)))
             if all(math.isfinite(x) for x in row):
