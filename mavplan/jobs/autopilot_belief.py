@@ -19,16 +19,16 @@ XKV1: the mean of its north and east variances), in the *aided stretches*
 only: runs of fixes no more than `MAX_FIX_GAP_S` apart, while the aircraft
 flies (where the caller says when it flies: on the ground before take-off
 EKF3 holds its variance otherwise: with the random-walk belief first tried,
-0.8 m/sqrt(s) against 2.9 in flight on one SITL log).  Each stretch's replay
-starts from the logged variance of the last row before its first scored fix
-(its velocity taken as known, grown from there to the fix), so what
-the autopilot did in the gaps (EKF3 resets its position variance a few
-seconds after the fixes stop) does not enter.  The first `SKIP_S` seconds of
-a stretch are not scored, and the replay starts after them: on its first
-fixes after a gap EKF3's variance falls by what its whole covariance says
-(attitude, wind, biases), and the belief's own velocity variance, unknown at
-the replay's start, settles within a few fixes.  The
-samples are `SAMPLE_S` block means of the logged and of the replayed
+0.8 m/sqrt(s) against 2.9 in flight on one SITL log).  The first stretch's
+replay starts from the logged variance of the last row before its first
+scored fix (its velocity taken as known, grown from there to the fix); a
+stretch after a gap starts at its first fix from what the belief grows
+over the gap from nothing, as the model's belief does (EKF3's own variance
+in a gap, reset a few seconds after the fixes stop, is not the model's).
+The first `SKIP_S` seconds of a stretch are not scored: on its first fixes
+after a gap EKF3's variance falls by what its whole covariance says
+(attitude, wind, biases).  The samples are `SAMPLE_S` block means of the
+logged and of the replayed
 variance at the logged rows' instants; the residual of a sample is the log
 ratio of the replayed to the logged sigma.  ``q_a`` minimises the sum of
 their squares, one-dimensional over ``log q_a`` (a coarse grid over the
@@ -41,10 +41,9 @@ to sample (the logged sawtooth's phase, the autopilot's velocity states).
 A block bootstrap sees the noise within the stretches: the samples cut in
 blocks of `BLOCK_S` seconds (a block never spans two stretches), `RESAMPLES`
 resamples of the blocks with replacement, the fit repeated on each, the
-spread of the fitted key.  What differs between stretches (EKF3's variance
-has slow dynamics of its own, its velocity states, which a scalar belief
-lacks: on the zig-zag the two stretches fit 4.5 and 3.1 m/s/sqrt(s)) it does
-not see; each stretch is therefore also fitted alone, and the spread of
+spread of the fitted key.  What differs between stretches (EKF3 is not the
+belief: on the zig-zag the stretch after take-off fits 0.64, the one after
+its gap 0.14 m/s/sqrt(s)) it does not see; each stretch is therefore also fitted alone, and the spread of
 those fits over sqrt(n) is the standard error of their mean (n - 1 degrees
 of freedom, itself rough for few stretches).  The SE stated is the larger
 of the two.
