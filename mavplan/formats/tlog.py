@@ -111,7 +111,10 @@ def read_tlog_flight(path: str | os.PathLike) -> FlightLog:
 def _read(p: str, q: str) -> dict[str, np.ndarray]:
     """Per message type, (N, width) rows of [time s, fields...] of the vehicle, sorted by time."""
     try:
-        conn = mavutil.mavlink_connection(p, dialect="ardupilotmega", robust_parsing=True)
+        # the plain log reader, not mavlink_connection's memory-mapped one: that one parses the whole file in its
+        # constructor, and when the file is junk it raises there and leaves the file open
+        mavutil.set_dialect("ardupilotmega")
+        conn = mavutil.mavlogfile(p, robust_parsing=True)
     except Exception as exc:  # the file is untrusted: whatever its parser raises
         raise MissionFormatError(f"{q}: not a readable telemetry log ({type(exc).__name__})") from None
     rows: dict[str, list[tuple[float, ...]]] = {name: [] for name in _TYPES}
