@@ -10,7 +10,10 @@ writes it; default: the block fitted from ArduPlane SITL's calibration
 zig-zag, docs/calibrate.md), one source at a time and all together, and
 prints the path's max sigma under each.  Then it plans again with all the
 sources: the best path's max sigma, and for an infeasible one the smallest
-bound a path is known to meet (the certificate's figure).  No flight here: the flown errors
+bound a path is known to meet (the certificate's figure).  With a block that
+has ``fixes`` and ``autopilot_velocity_noise_mps_per_sqrt_s`` (calibrate
+writes both) one more column: the fixes as the autopilot gets them, weighed
+by its own gain (docs/model.md "The autopilot's own gain").  No flight here: the flown errors
 are benchmarks/bench_denied.py's.
 """
 
@@ -35,7 +38,10 @@ ROOT = Path(__file__).resolve().parents[1]
 SITL_FIT = {"wind_error_sigma_mps": 1.506, "wind_error_noise_mps_per_sqrt_s": 0.0, "airspeed_scale_sigma": 0.0834,
             "heading_bias_sigma_deg": 2.33}
 SOURCES = (("wind error", ("wind_error_sigma_mps", "wind_error_noise_mps_per_sqrt_s")),
-           ("airspeed scale", ("airspeed_scale_sigma",)), ("heading bias", ("heading_bias_sigma_deg",)))
+           ("airspeed scale", ("airspeed_scale_sigma",)), ("heading bias", ("heading_bias_sigma_deg",)),
+           # the fixes the autopilot gets (one GPS_INPUT position a step) and its own gain on them: a block
+           # without these keys leaves the column at the paper model's
+           ("gps_input + gain", ("fixes", "autopilot_velocity_noise_mps_per_sqrt_s")))
 BUNDLED = ("two_towns", "latlon", "cell_route", "tower_chain")
 
 
