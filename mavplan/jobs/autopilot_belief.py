@@ -62,6 +62,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from ..formats.flight_log import PositionFixes, hold_previous
+from ..model.augmented import N_BELIEF, autopilot_replay
 
 MAX_FIX_GAP_S = 3.0  # fixes further apart than this end an aided stretch
 SKIP_S = 10.0  # the first seconds of a stretch, not scored (the module docstring)
@@ -151,29 +152,15 @@ def replay_variance(fix_time_s: np.ndarray, fix_accuracy_m: np.ndarray, p0_m2: f
         raise ValueError("at_s must be (n,) instants at or after the first fix")
     if start_s is not None and start_s > f[0]:
         raise ValueError(f"start_s {start_s} is after the first fix {f[0]}")
-    post = np.empty((3, q.size, f.size))  # pp, pv, vv after each fix
-    zero = np.zeros(q.size)
-    if after_gap_s is None:
-        pp, pv, vv = np.full(q.size, float(p0_m2)), zero, zero
-        prev = f[0] if start_s is None else float(start_s)
-    else:
-        pp, pv, vv = _grown(zero, zero, zero, q, float(after_gap_s))
-        prev = f[0]
-    for j in range(f.size):
-        pp, pv, vv = _grown(pp, pv, vv, q, f[j] - prev)
-        s = pp + a2[j]
-        gain = pp / s
-        pp, pv, vv = pp - gain * pp, pv - gain * pv, vv - pv * pv / s
-        post[:, :, j] = pp, pv, vv
-        prev = f[j]
+    if after_gap_s is None:  # p0 at start_s, the velocity known
+        belief0, start = np.array([float(p0_m2), 0.0, 0.0]), f[0] if start_s is None else float(start_s)
+    else:  # grown from nothing over the gap: from zero at its start
+        belief0, start = np.zeros(N_BELIEF), f[0] - float(after_gap_s)
     last = np.searchsorted(f, at, side="right") - 1
-    grown, _, _ = _grown(post[0][:, last], post[1][:, last], post[2][:, last], q[:, None], (at - f[last])[None, :])
-    return grown
-
-
-def _grown(pp, pv, vv, q, dt):
-    """The belief [pp, pv, vv] grown over dt by the constant-velocity model (velocity random walk q)."""
-    return (pp + 2.0 * pv * dt + vv * dt * dt + q * dt ** 3 / 3.0, pv + vv * dt + 0.5 * q * dt * dt, vv + q * dt)
+    out = np.empty((q.size, at.size))
+    for k in range(q.size):
+        autopilot_replay(f, a2, belief0.copy(), start, float(q[k]), last, at, out[k])
+    return out
 
 
 def aided_stretches(fix_time_s: np.ndarray, fix_accuracy_m: np.ndarray,

@@ -398,6 +398,26 @@ def autopilot_gain(belief, a2):
     return gain
 
 
+@njit(**_JIT)
+def autopilot_replay(fix_time_s, fix_a2, belief, start_s, q_velocity, last, at_s, out):
+    """The belief (N_BELIEF,) replayed in place from its state at ``start_s`` (<= the first fix) over position
+    fixes at ``fix_time_s`` (increasing [s]) of variances ``fix_a2`` [m^2]: `autopilot_predict` to each fix,
+    then `autopilot_gain`; ``out[i]`` its position variance at ``at_s[i]``, grown from the fix ``last[i]``
+    (the last at or before that instant).  What `mavplan calibrate` compares with an autopilot's log."""
+    post = np.empty((fix_time_s.shape[0], N_BELIEF))
+    prev = start_s
+    for j in range(fix_time_s.shape[0]):
+        autopilot_predict(belief, q_velocity, fix_time_s[j] - prev)
+        autopilot_gain(belief, fix_a2[j])
+        post[j, :] = belief
+        prev = fix_time_s[j]
+    grown = np.empty(N_BELIEF)
+    for i in range(at_s.shape[0]):
+        grown[:] = post[last[i]]
+        autopilot_predict(grown, q_velocity, at_s[i] - fix_time_s[last[i]])
+        out[i] = grown[0]
+
+
 @njit(inline="always", **_JIT)
 def augmented_fixes(P, e, n, step, q_start, q_end, cell_towers, towers, last_fix, fix_interval, gps_input,
                     max_fix_accuracy_m, i_bias, estimated, H, R, H_pos, R_pos, g, kg, w, s_work, belief):
