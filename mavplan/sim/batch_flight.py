@@ -208,12 +208,10 @@ def _fly(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arri
                 z_e, z_n, c00, c01, c11 = fuse_tower_positions(towers, fix_tower, fix_z, n_fix, tp + t_beta, noise)
                 a2 = largest_eigenvalue(c00, c01, c11)
                 if math.sqrt(a2) <= max_fix_acc:
-                    if q_ap > 0.0:
-                        gain = autopilot_gain(belief, a2)
+                    if aug or q_ap > 0.0:  # the augmented update, weighed by the autopilot's belief if it has one
+                        gain = autopilot_gain(belief, a2) if q_ap > 0.0 else -1.0
                         update_position_augmented(x, P, z_e, z_n, a2, 0.0, a2, estimated, H, R, g, kg, wk, s_work,
                                                   gain)
-                    elif aug:
-                        update_position_augmented(x, P, z_e, z_n, a2, 0.0, a2, estimated, H, R, g, kg, wk, s_work)
                     else:
                         update_position(x, P, z_e, z_n, a2, 0.0, a2, h, work)
                     used = n_fix
