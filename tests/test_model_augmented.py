@@ -34,7 +34,7 @@ def _kernel_matrices(p, layout, psi):
     n = layout.n_state
     F, Q = np.empty((n, n)), np.empty((n, n))
     aug.process_jacobian(F, math.cos(psi), math.sin(psi), p.speed_mps, p.dt_s, layout.i_wind, layout.i_scale,
-                         layout.i_bias)
+                         layout.i_bias, layout.i_vel)
     aug.process_noise(Q, math.cos(psi), math.sin(psi), p.dt_s, p.speed_psd_m2_per_s, p.gyro_psd_rad2_per_s,
                       p.wind_psd_m2_per_s, p.wind_error_psd_m2_per_s3, layout.i_wind)
     return F, Q

@@ -52,6 +52,7 @@ class AugmentedLayout:
     i_scale         index of k, or -1
     i_bias          index of beta, or -1
     estimated       (n_state,) int8: 1 = updated by fixes, 0 = a consider state (never updated)
+    i_vel           index of u_e (u_n follows), the autopilot's own velocity error, or -1
     """
 
     n_state: int
@@ -59,6 +60,7 @@ class AugmentedLayout:
     i_scale: int
     i_bias: int
     estimated: np.ndarray
+    i_vel: int = -1
 
     @classmethod
     def of(cls, params: ModelParams) -> AugmentedLayout:
@@ -67,19 +69,24 @@ class AugmentedLayout:
         All three are *consider* states, never corrected by fixes: k and beta are the airframe's
         own constant errors, which fixes do not teach the autopilot (docs/calibrate.md),
         and `mavplan calibrate`'s wind error is the one left *when dead reckoning starts*, after
-        the autopilot's own fixes: the model's fixes must not shrink it again."""
+        the autopilot's own fixes: the model's fixes must not shrink it again.  u, the autopilot's own
+        velocity error, is there when it weighs fixes by its own belief (`ModelParams.has_autopilot_gain`):
+        its rows of K are the belief's velocity gain, never the optimal one (docs/model.md "The autopilot's
+        own velocity")."""
         n = 3
-        i_wind = i_scale = i_bias = -1
+        i_wind = i_scale = i_bias = i_vel = -1
         if params.wind_error_sigma_mps > 0.0 or params.wind_error_psd_m2_per_s3 > 0.0:
             i_wind, n = n, n + 2
         if params.airspeed_scale_sigma > 0.0:
             i_scale, n = n, n + 1
         if params.heading_bias_sigma_rad > 0.0:
             i_bias, n = n, n + 1
+        if params.has_autopilot_gain:
+            i_vel, n = n, n + 2
         estimated = np.zeros(n, dtype=np.int8)
         estimated[:3] = 1
         estimated.setflags(write=False)
-        return cls(n, i_wind, i_scale, i_bias, estimated)
+        return cls(n, i_wind, i_scale, i_bias, estimated, i_vel)
 
 
 @dataclass(frozen=True, eq=False)
@@ -154,14 +161,18 @@ def _position_noise(Q, q00, q01, q11, q_wind_dt):
 
 
 @njit(**_JIT)
-def process_jacobian(F, c, s, v, dt, i_wind, i_scale, i_bias):
-    """F (n, n) in place at heading cos/sin (c, s), airspeed v [m/s], step dt [s]."""
+def process_jacobian(F, c, s, v, dt, i_wind, i_scale, i_bias, i_vel):
+    """F (n, n) in place at heading cos/sin (c, s), airspeed v [m/s], step dt [s]; the autopilot's velocity
+    error u moves the position as b does (its relaxation in a gap is `relax_autopilot_velocity`)."""
     F[:, :] = 0.0
     for i in range(F.shape[0]):
         F[i, i] = 1.0
     if i_wind >= 0:
         F[X_E, i_wind] = dt
         F[X_N, i_wind + 1] = dt
+    if i_vel >= 0:
+        F[X_E, i_vel] = dt
+        F[X_N, i_vel + 1] = dt
     a, b, _, _, _ = heading_terms(c, s, v, dt, 0.0)
     _heading_columns(F, a, b, i_scale, i_bias)
 
@@ -179,9 +190,9 @@ def process_noise(Q, c, s, dt, qv, qw, q_wind, q_b, i_wind):
 
 
 @njit(inline="always", **_JIT)
-def process_model(F, Q, c, s, v, dt, qv, qw, q_wind, q_b, i_wind, i_scale, i_bias):
+def process_model(F, Q, c, s, v, dt, qv, qw, q_wind, q_b, i_wind, i_scale, i_bias, i_vel):
     """F and Q (n, n) in place at heading cos/sin (c, s): `process_jacobian` and `process_noise`."""
-    process_jacobian(F, c, s, v, dt, i_wind, i_scale, i_bias)
+    process_jacobian(F, c, s, v, dt, i_wind, i_scale, i_bias, i_vel)
     process_noise(Q, c, s, dt, qv, qw, q_wind, q_b, i_wind)
 
 
@@ -259,13 +270,14 @@ def _times_ht(A, H, out):
 
 
 @njit(**_JIT)
-def joseph_update(P, H, R, estimated, g, k, w, s, position_gain=-1.0):
+def joseph_update(P, H, R, estimated, g, k, w, s, position_gain=-1.0, velocity_gain=0.0, i_vel=-1):
     """Joseph update in place: P <- (I - K H) P (I - K H)^T + K R K^T with K = P H^T S^-1, S = H P H^T + R,
     and K's rows of consider states (``estimated[i] == 0``) zeroed.
 
     ``position_gain >= 0`` (a position fix, H = [I_2, 0]): the autopilot's own gain on the position,
     K's rows e, n = ``position_gain`` x I_2, the other rows as above (docs/model.md "The autopilot's own
-    gain"); the Joseph form is the error covariance for that K.
+    gain"), and with ``i_vel >= 0`` the rows of the autopilot's velocity error u = ``velocity_gain`` x I_2
+    ("The autopilot's own velocity"); the Joseph form is the error covariance for that K.
 
     P (n, n) symmetric, H (m, n), R (m, m) symmetric positive definite; scratch g, k, w (n, m), s (m, m).
     Evaluated as ``M = P - K G^T`` (G = P H^T), ``M - (M H^T) K^T + K R K^T``: the first product is
@@ -307,6 +319,11 @@ def joseph_update(P, H, R, estimated, g, k, w, s, position_gain=-1.0):
         k[X_E, 1] = 0.0
         k[X_N, 0] = 0.0
         k[X_N, 1] = position_gain
+        if i_vel >= 0:
+            k[i_vel, 0] = velocity_gain
+            k[i_vel, 1] = 0.0
+            k[i_vel + 1, 0] = 0.0
+            k[i_vel + 1, 1] = velocity_gain
     for i in range(n):  # M = P - K G^T, in P (not symmetric until the end)
         for j in range(n):
             acc = 0.0
@@ -385,6 +402,35 @@ def autopilot_predict(belief, q_velocity, dt):
 
 
 @njit(inline="always", **_JIT)
+def autopilot_velocity_gain(belief, a2):
+    """The autopilot's gain on its velocity from a position fix of variance ``a2`` [m^2] per axis,
+    ``pv / (pp + a^2)``, before the fix (`autopilot_gain` then updates the belief)."""
+    return belief[1] / (belief[0] + a2)
+
+
+# EKF3's velocity error relaxes to its dead reckoning's (airspeed and wind) within ~2 s of the last fix
+# (docs/model.md "The autopilot's own velocity"): u decays with this time constant in a gap
+AUTOPILOT_VELOCITY_RELAX_S = 1.0
+
+
+def velocity_relax_factor(dt_s: float) -> float:
+    """u's factor over one step of ``dt_s`` [s] in a gap: exp(-dt / AUTOPILOT_VELOCITY_RELAX_S)."""
+    return math.exp(-dt_s / AUTOPILOT_VELOCITY_RELAX_S)
+
+
+@njit(inline="always", **_JIT)
+def relax_autopilot_velocity(P, i_vel, factor):
+    """u <- factor u on P in place (rows and columns i_vel, i_vel + 1): a step of a gap, after the predict."""
+    n = P.shape[0]
+    for j in range(n):
+        P[i_vel, j] *= factor
+        P[i_vel + 1, j] *= factor
+    for i in range(n):
+        P[i, i_vel] *= factor
+        P[i, i_vel + 1] *= factor
+
+
+@njit(inline="always", **_JIT)
 def autopilot_gain(belief, a2):
     """The autopilot's gain on the position from a position fix of variance ``a2`` [m^2] per axis,
     ``g = pp / (pp + a^2)``, and its belief after the fix, in place (the Kalman update of [pp, pv, vv]
@@ -420,12 +466,13 @@ def autopilot_replay(fix_time_s, fix_a2, belief, start_s, q_velocity, last, at_s
 
 @njit(inline="always", **_JIT)
 def augmented_fixes(P, e, n, step, q_start, q_end, cell_towers, towers, last_fix, fix_interval, gps_input,
-                    max_fix_accuracy_m, i_bias, estimated, H, R, H_pos, R_pos, g, kg, w, s_work, belief):
+                    max_fix_accuracy_m, i_bias, estimated, H, R, H_pos, R_pos, g, kg, w, s_work, belief, i_vel):
     """The fixes of one step at (e, n) on the augmented P, in place, from the candidate towers
     ``cell_towers[q_start:q_end]``: each tower's range and bearing in turn, or with `gps_input` the step's
     one position fix (``H_pos``, ``R_pos = a^2 I_2`` of `position_fix_arrays`, withheld when
     ``a > max_fix_accuracy_m``).  ``belief`` (N_BELIEF,): the autopilot's own belief when it weighs the
-    fix by it (`autopilot_gain`, updated in place), ``belief[0] < 0`` for the optimal gain.  ``last_fix[j]``
+    fix by it (`autopilot_gain`, updated in place; its velocity gain on the rows of u at ``i_vel``),
+    ``belief[0] < 0`` for the optimal gain.  ``last_fix[j]``
     records each tower's step (as `mavplan.model.estimation.fixes_sym`, the 3-state model's); scratch
     of `work_arrays`.  Returns the towers fused."""
     if gps_input:
@@ -434,9 +481,11 @@ def augmented_fixes(P, e, n, step, q_start, q_end, cell_towers, towers, last_fix
             R_pos[0, 0] = a2
             R_pos[1, 1] = a2
             gain = -1.0
+            velocity_gain = 0.0
             if belief[0] >= 0.0:
+                velocity_gain = autopilot_velocity_gain(belief, a2)
                 gain = autopilot_gain(belief, a2)
-            joseph_update(P, H_pos, R_pos, estimated, g, kg, w, s_work, gain)
+            joseph_update(P, H_pos, R_pos, estimated, g, kg, w, s_work, gain, velocity_gain, i_vel)
             return count
         return 0
     n_fix = 0

@@ -35,6 +35,8 @@ from .augmented import (
     predict_cov_lead,
     process_heading_terms,
     process_model,
+    relax_autopilot_velocity,
+    velocity_relax_factor,
     work_arrays,
 )
 from .estimation import cov_from_sym, fixes_sym, initial_sym, position_sigma_sym, predict_sym, store_sym
@@ -134,6 +136,9 @@ def _augmented_track(params: ModelParams, s: np.ndarray, cov0, last: np.ndarray,
             raise ScenarioError("with the autopilot's own gain and cov0, autopilot_belief0 must be its finite (3,) "
                                 f"belief at row 0 (CovarianceTrack.autopilot_belief), got {autopilot_belief0!r}")
         belief[:] = b0
+    # the last step with a position fix applied, for u's relaxation in a gap (a chained track: the towers'
+    # last fix, the steps of withheld fixes included)
+    last_position_fix = int(last.max()) if cov0 is not None and last.size else first_step - int(params.fix_interval_steps)
     beliefs = np.empty((s.shape[0], N_BELIEF))
     full = np.empty((s.shape[0], n, n))
     sigma = np.empty(s.shape[0])
@@ -144,7 +149,7 @@ def _augmented_track(params: ModelParams, s: np.ndarray, cov0, last: np.ndarray,
                      np.int64(layout.i_scale), np.int64(layout.i_bias), np.ascontiguousarray(layout.estimated),
                      full, sigma, fixes, params.fix_source == FIX_GPS_INPUT, params.max_fix_accuracy_m,
                      np.arange(params.n_towers, dtype=np.int64), belief, params.autopilot_velocity_psd_m2_per_s3,
-                     beliefs)
+                     beliefs, np.int64(layout.i_vel), velocity_relax_factor(params.dt_s), np.int64(last_position_fix))
     sigma[~np.all(np.isfinite(full.reshape(s.shape[0], -1)), axis=1)] = np.inf
     return CovarianceTrack(covariance=full[:, :3, :3].copy(), sigma_m=sigma, fixes=fixes, last_fix_step=last,
                            full_covariance=full, autopilot_belief=beliefs if params.has_autopilot_gain else None)
@@ -153,14 +158,16 @@ def _augmented_track(params: ModelParams, s: np.ndarray, cov0, last: np.ndarray,
 @njit(**_JIT)
 def _track_augmented(states, P, fix_row0, first_step, v, dt, qv, qw, q_wind, q_b, towers, fix_interval, last_fix,
                      i_wind, i_scale, i_bias, estimated, full, sigma, fixes, gps_input, max_fix_accuracy_m,
-                     all_towers, belief, q_autopilot, beliefs):
+                     all_towers, belief, q_autopilot, beliefs, i_vel, relax_factor, last_position_fix):
     """The rollout's augmented covariance steps (mavplan.model.rollout_augmented) along given states,
     every tower a candidate (`all_towers`, arange(T)); belief (3,) the autopilot's own
-    (augmented.autopilot_predict with q_autopilot), recorded in beliefs (N, 3)."""
+    (augmented.autopilot_predict with q_autopilot), recorded in beliefs (N, 3); its velocity error u at
+    i_vel (-1: none) relaxes by relax_factor a step of a gap (last_position_fix: the step of the last
+    position fix before row 0)."""
     n_state = P.shape[0]
     F, Q, fp, col, H, R, g, kg, w, s_work = work_arrays(n_state)
     H_pos, R_pos = position_fix_arrays(n_state)
-    process_model(F, Q, 1.0, 0.0, v, dt, qv, qw, q_wind, q_b, i_wind, i_scale, i_bias)
+    process_model(F, Q, 1.0, 0.0, v, dt, qv, qw, q_wind, q_b, i_wind, i_scale, i_bias, i_vel)
     for t in range(states.shape[0]):
         e = states[t, 0]
         n = states[t, 1]
@@ -168,11 +175,15 @@ def _track_augmented(states, P, fix_row0, first_step, v, dt, qv, qw, q_wind, q_b
             psi = states[t - 1, 2]
             process_heading_terms(F, Q, math.cos(psi), math.sin(psi), v, dt, qv, q_wind, i_scale, i_bias)
             predict_cov_lead(P, F, Q, N_MOVING_ROWS, fp, col)
+            if i_vel >= 0 and first_step + t - 1 - last_position_fix >= fix_interval:
+                relax_autopilot_velocity(P, i_vel, relax_factor)
             autopilot_predict(belief, q_autopilot, dt)
         if t > 0 or fix_row0:
             fixes[t] = augmented_fixes(P, e, n, first_step + t, 0, towers.shape[0], all_towers, towers, last_fix,
                                        fix_interval, gps_input, max_fix_accuracy_m, i_bias, estimated, H, R, H_pos,
-                                       R_pos, g, kg, w, s_work, belief)
+                                       R_pos, g, kg, w, s_work, belief, i_vel)
+            if fixes[t] > 0:
+                last_position_fix = first_step + t
         beliefs[t, :] = belief
         full[t, :, :] = P
         sigma[t] = position_sigma(P)

@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from .augmented import AugmentedLayout
+from .augmented import AUTOPILOT_VELOCITY_RELAX_S, AugmentedLayout
 from .params import FIX_GPS_INPUT, ModelParams
 from .rollout import Trajectory, check_waypoints
 
@@ -178,6 +178,8 @@ def augmented_matrices(p: ModelParams, layout: AugmentedLayout, psi: float) -> t
         F[:2, layout.i_scale] = vdt * np.array([c, s])
     if layout.i_bias >= 0:  # a heading error: the same column as psi's
         F[:2, layout.i_bias] = vdt * np.array([-s, c])
+    if layout.i_vel >= 0:  # the autopilot's velocity error u moves the position: dt I
+        F[:2, layout.i_vel:layout.i_vel + 2] += p.dt_s * np.eye(2)
     G = np.zeros((n, 2))
     G[:3] = [[c, 0.0], [s, 0.0], [0.0, 1.0]]
     Q = G @ np.diag([p.speed_psd_m2_per_s, p.gyro_psd_rad2_per_s]) @ G.T * p.dt_s
@@ -224,13 +226,14 @@ def converted_fix_covariance(e: float, n: float, tower: np.ndarray) -> np.ndarra
 
 
 def gps_input_fix(P: np.ndarray, e: float, n: float, fused: list[np.ndarray], max_accuracy_m: float,
-                  estimated: np.ndarray, autopilot_belief: np.ndarray | None = None
+                  estimated: np.ndarray, autopilot_belief: np.ndarray | None = None, i_vel: int = -1
                   ) -> tuple[np.ndarray, bool, np.ndarray | None]:
     """The gps_input fix of the towers in `fused` (rows of ModelParams.towers): their converted covariances
     fused by information sum, ``C = (sum C_j^-1)^-1``, ``a = sqrt(lambda_max(C))``; withheld (P unchanged,
     False) when a > max_accuracy_m, else the Joseph update with ``H = [I_2, 0]``, ``R = a^2 I_2`` and
     the consider rows of K (``estimated == 0``) zeroed; with `autopilot_belief` (the autopilot's own
-    position-velocity covariance B (2, 2), per axis) K's position rows are ``B00 / (B00 + a^2) I_2``.
+    position-velocity covariance B (2, 2), per axis) K's position rows are ``B00 / (B00 + a^2) I_2`` and,
+    with ``i_vel >= 0``, the rows of its velocity error u ``B01 / (B00 + a^2) I_2``.
     Returns P, applied, B after the fix."""
     Y = sum(np.linalg.inv(converted_fix_covariance(e, n, tower)) for tower in fused)
     a2 = float(np.linalg.eigvalsh(np.linalg.inv(Y))[-1])
@@ -245,6 +248,8 @@ def gps_input_fix(P: np.ndarray, e: float, n: float, fused: list[np.ndarray], ma
         h = np.array([[1.0, 0.0]])
         kb = autopilot_belief @ h.T / (h @ autopilot_belief @ h.T + a2)
         K[:2, :] = kb[0, 0] * np.eye(2)
+        if i_vel >= 0:
+            K[i_vel:i_vel + 2, :] = kb[1, 0] * np.eye(2)
         autopilot_belief = (np.eye(2) - kb @ h) @ autopilot_belief
     A = np.eye(P.shape[0]) - K @ H
     P = A @ P @ A.T + K @ R @ K.T
@@ -297,6 +302,9 @@ def reference_rollout(params: ModelParams, waypoints_en: np.ndarray) -> Trajecto
     P = P0 if layout is None else augmented_initial(p, layout)
     gps_input = p.fix_source == FIX_GPS_INPUT
     estimated = np.ones(3, dtype=np.int8) if layout is None else np.asarray(layout.estimated)
+    i_vel = -1 if layout is None else layout.i_vel
+    relax = math.exp(-dt / AUTOPILOT_VELOCITY_RELAX_S)  # u over a step of a gap
+    last_position_fix = -p.fix_interval_steps
     rows: dict[str, list] = {k: [] for k in ("e", "n", "psi", "sigma", "fixes", "segment", "cov")}
     arrival_step: int | None = None
     u = 0.0  # the turn rate guidance sets at every row; flown from row 1 on
@@ -308,6 +316,10 @@ def reference_rollout(params: ModelParams, waypoints_en: np.ndarray) -> Trajecto
             else:
                 F, Q = augmented_matrices(p, layout, psi)
                 P = F @ P @ F.T + Q
+                if i_vel >= 0 and t - 1 - last_position_fix >= p.fix_interval_steps:  # a gap: u relaxes
+                    D = np.eye(layout.n_state)
+                    D[i_vel, i_vel] = D[i_vel + 1, i_vel + 1] = relax
+                    P = D @ P @ D
             if belief is not None:
                 belief = F_b @ belief @ F_b.T + Q_b
             ve = p.speed_mps * math.cos(psi) + p.wind_e_mps  # ground velocity: airspeed along psi plus the wind
@@ -327,8 +339,10 @@ def reference_rollout(params: ModelParams, waypoints_en: np.ndarray) -> Trajecto
                     fixes += 1
                 last_fix_step[j] = t
         if fused:
-            P, applied, belief = gps_input_fix(P, e, n, fused, p.max_fix_accuracy_m, estimated, belief)
+            P, applied, belief = gps_input_fix(P, e, n, fused, p.max_fix_accuracy_m, estimated, belief, i_vel)
             fixes = len(fused) if applied else 0
+            if applied:
+                last_position_fix = t
         u = guidance.turn_rate(e, n, psi)
         for key, value in zip(rows, (e, n, psi, _sigma(P), fixes, guidance.segment, P.copy())):
             rows[key].append(value)

@@ -33,6 +33,7 @@ from .augmented import (
     predict_cov_lead,
     process_heading_terms,
     process_model,
+    relax_autopilot_velocity,
     work_arrays,
 )
 from .estimation import first_last_fix, predict_state
@@ -75,12 +76,15 @@ def _make_kernel(law_id: int, fix_source: int):
         towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
         fix_interval, max_steps, climb_pt, wind_e, wind_n, q_wind, l1_cfg, max_fix_accuracy_m,
         n_state, i_wind, i_scale, i_bias, estimated, sigma_b, q_b, sigma_k, sigma_beta, q_autopilot,
+        i_vel, relax_factor,
         record, rec_f, rec_i, out_arrival_step, out_max_sigma, out_steps,
     ):
         """P rollouts; the arguments of rollout._kernel, then the layout (n_state, i_wind, i_scale,
         i_bias, estimated (n,) int8), the airframe sigmas (sigma_b [m/s], q_b [m^2/s^3],
         sigma_k [-], sigma_beta [rad]) and the growth of the autopilot's own position variance that
-        weighs its fixes (q_autopilot: the velocity random walk of its belief [m^2/s^3], 0: the optimal gain).  rec_f (N, 4 + n*n) when `record`."""
+        weighs its fixes (q_autopilot: the velocity random walk of its belief [m^2/s^3], 0: the optimal gain),
+        the index of its velocity error u (i_vel, -1: none) and u's factor over a step of a gap
+        (relax_factor, augmented.velocity_relax_factor).  rec_f (N, 4 + n*n) when `record`."""
         for p in prange(path_e.shape[0]):
             pe = path_e[p]
             pn = path_n[p]
@@ -93,7 +97,8 @@ def _make_kernel(law_id: int, fix_source: int):
             autopilot_belief(belief, sigma0, q_autopilot)
             initial_covariance(P, sigma0, heading_sigma0, sigma_b, sigma_k, sigma_beta, i_wind, i_scale, i_bias)
             # F and Q once; every step rewrites only their heading terms
-            process_model(F, Q, 1.0, 0.0, v, dt, qv, qw, q_wind, q_b, i_wind, i_scale, i_bias)
+            process_model(F, Q, 1.0, 0.0, v, dt, qv, qw, q_wind, q_b, i_wind, i_scale, i_bias, i_vel)
+            last_position_fix = -fix_interval  # u is zero at launch: its relaxation does not matter there
             e = start_e
             n = start_n
             psi = start_psi
@@ -109,7 +114,9 @@ def _make_kernel(law_id: int, fix_source: int):
                 if cell >= 0:
                     n_fix = augmented_fixes(P, e, n, t, cell_start[cell], cell_start[cell + 1], cell_towers, towers,
                                             last_fix, fix_interval, gps_input, max_fix_accuracy_m, i_bias, estimated,
-                                            H, R, H_pos, R_pos, g, kg, w, s_work, belief)
+                                            H, R, H_pos, R_pos, g, kg, w, s_work, belief, i_vel)
+                    if n_fix > 0:
+                        last_position_fix = t
                 sigma = position_sigma(P)
                 if sigma > max_sigma:
                     max_sigma = sigma
@@ -135,6 +142,8 @@ def _make_kernel(law_id: int, fix_source: int):
                 s = math.sin(psi)
                 process_heading_terms(F, Q, c, s, v, dt, qv, q_wind, i_scale, i_bias)
                 predict_cov_lead(P, F, Q, N_MOVING_ROWS, fp, col)
+                if i_vel >= 0 and t - last_position_fix >= fix_interval:
+                    relax_autopilot_velocity(P, i_vel, relax_factor)
                 autopilot_predict(belief, q_autopilot, dt)
                 e, n, psi = predict_state(e, n, psi, c, s, u, v, dt, wind_e, wind_n)
                 t += 1

@@ -39,9 +39,11 @@ import numpy as np
 from numba import njit, prange
 
 from ..model.augmented import (
+    AUTOPILOT_VELOCITY_RELAX_S,
     N_BELIEF,
     autopilot_belief,
     autopilot_gain,
+    autopilot_velocity_gain,
     autopilot_predict,
     initial_covariance,
     work_arrays,
@@ -89,6 +91,7 @@ from .layout import (
     I_FIX_INTERVAL,
     I_FIX_SOURCE,
     I_I_BIAS,
+    I_I_VEL,
     I_I_SCALE,
     I_I_WIND,
     I_MAX_STEPS,
@@ -168,6 +171,9 @@ def _fly(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arri
     i_wind = icfg[I_I_WIND]
     i_scale = icfg[I_I_SCALE]
     i_bias = icfg[I_I_BIAS]
+    i_vel = icfg[I_I_VEL]  # the autopilot's velocity correction (its own gain), -1: none
+    relax_factor = math.exp(-dt / AUTOPILOT_VELOCITY_RELAX_S)  # that correction over a step of a gap
+    last_position_fix = -fix_interval
     tb_e, tb_n, t_k, t_beta = initial_airframe(key, cfg) if aug else (0.0, 0.0, 0.0, 0.0)
     q_b = cfg[C_WERR_Q]
     x = np.zeros(n_state)
@@ -209,9 +215,13 @@ def _fly(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arri
                 a2 = largest_eigenvalue(c00, c01, c11)
                 if math.sqrt(a2) <= max_fix_acc:
                     if aug or q_ap > 0.0:  # the augmented update, weighed by the autopilot's belief if it has one
-                        gain = autopilot_gain(belief, a2) if q_ap > 0.0 else -1.0
+                        gain, velocity_gain = -1.0, 0.0
+                        if q_ap > 0.0:
+                            velocity_gain = autopilot_velocity_gain(belief, a2)
+                            gain = autopilot_gain(belief, a2)
                         update_position_augmented(x, P, z_e, z_n, a2, 0.0, a2, estimated, H, R, g, kg, wk, s_work,
-                                                  gain)
+                                                  gain, velocity_gain, i_vel)
+                        last_position_fix = t
                     else:
                         update_position(x, P, z_e, z_n, a2, 0.0, a2, h, work)
                     used = n_fix
@@ -272,10 +282,12 @@ def _fly(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arri
         if t >= max_steps or phase == PHASE_LANDED:
             break
         # t -> t + 1: predict at the estimate, the truth moves
+        relax = relax_factor if t - last_position_fix >= fix_interval else 1.0  # a gap: the velocity relaxes
         t += 1
         autopilot_predict(belief, q_ap, dt)
         if aug:
-            predict_augmented(x, P, u, v, dt, qv, qw, kwe, kwn, q_wind, q_b, i_wind, i_scale, i_bias, F, Q, fp, col)
+            predict_augmented(x, P, u, v, dt, qv, qw, kwe, kwn, q_wind, q_b, i_wind, i_scale, i_bias, i_vel, relax,
+                              F, Q, fp, col)
             te, tn, tp, tb_e, tb_n = truth_move_airframe(te, tn, tp, tb_e, tb_n, t_k, t_beta, u, t, key, n_towers,
                                                          cfg)
         else:

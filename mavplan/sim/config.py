@@ -48,6 +48,7 @@ from .layout import (
     I_FIX_INTERVAL,
     I_FIX_SOURCE,
     I_I_BIAS,
+    I_I_VEL,
     I_I_SCALE,
     I_I_WIND,
     I_LAW,
@@ -127,6 +128,7 @@ class FlightModel:
         icfg[I_I_WIND] = layout.i_wind
         icfg[I_I_SCALE] = layout.i_scale
         icfg[I_I_BIAS] = layout.i_bias
+        icfg[I_I_VEL] = layout.i_vel
         icfg[I_FIX_SOURCE] = self.params.fix_source
         return icfg
 

@@ -57,10 +57,13 @@ from ..model.augmented import (
     autopilot_belief,
     autopilot_gain,
     autopilot_predict,
+    autopilot_velocity_gain,
     joseph_update,
     position_sigma,
     predict_cov_lead,
     process_model,
+    relax_autopilot_velocity,
+    velocity_relax_factor,
 )
 from ..model.augmented import fix_jacobian as fix_jacobian_aug
 from ..model.augmented import initial_covariance as initial_covariance_aug
@@ -222,15 +225,25 @@ def position_nees(de, dn, P):
 
 
 @njit(**_JIT)
-def predict_augmented(x, P, u, v, dt, qv, qw, wind_e, wind_n, q_wind, q_b, i_wind, i_scale, i_bias, F, Q, fp, col):
+def predict_augmented(x, P, u, v, dt, qv, qw, wind_e, wind_n, q_wind, q_b, i_wind, i_scale, i_bias, i_vel,
+                      relax_factor, F, Q, fp, col):
     """`predict` with the augmented state (mavplan.model.augmented's layout, indices -1 when absent):
     x moves by (1 + k) v along psi + beta plus the known wind and b (their estimates, 0 for the model's
-    consider states); P <- F P F^T + Q of docs/model.md "Airframe error sources".  F, Q, fp (n, n),
-    col (n, 2): scratch."""
+    consider states) and the autopilot's velocity correction x[i_vel:i_vel + 2] (u's estimate, the
+    correction its fixes taught it); P <- F P F^T + Q of docs/model.md "Airframe error sources"; then,
+    with ``relax_factor < 1`` (a step of a gap), that correction and u's rows of P relax by it ("The
+    autopilot's own velocity").  F, Q, fp (n, n), col (n, 2): scratch."""
     c = math.cos(x[X_PSI])
     s = math.sin(x[X_PSI])
-    process_model(F, Q, c, s, v, dt, qv, qw, q_wind, q_b, i_wind, i_scale, i_bias)
+    process_model(F, Q, c, s, v, dt, qv, qw, q_wind, q_b, i_wind, i_scale, i_bias, i_vel)
     predict_cov_lead(P, F, Q, N_MOVING_ROWS, fp, col)
+    if i_vel >= 0:
+        x[X_E] += x[i_vel] * dt
+        x[X_N] += x[i_vel + 1] * dt
+        if relax_factor < 1.0:
+            relax_autopilot_velocity(P, i_vel, relax_factor)
+            x[i_vel] *= relax_factor
+            x[i_vel + 1] *= relax_factor
     k = x[i_scale] if i_scale >= 0 else 0.0
     beta = x[i_bias] if i_bias >= 0 else 0.0
     b_e = x[i_wind] if i_wind >= 0 else 0.0
@@ -268,10 +281,12 @@ def update_range_bearing_augmented(x, P, tower_e, tower_n, range_sigma_m, bearin
 
 
 @njit(**_JIT)
-def update_position_augmented(x, P, z_e, z_n, r_ee, r_en, r_nn, estimated, H, R, g, k, w, s, position_gain=-1.0):
+def update_position_augmented(x, P, z_e, z_n, r_ee, r_en, r_nn, estimated, H, R, g, k, w, s, position_gain=-1.0,
+                              velocity_gain=0.0, i_vel=-1):
     """A position fix (z_e, z_n) [m], covariance [[r_ee, r_en], [r_en, r_nn]], on the augmented state
     (one joint Joseph update, consider states never corrected); ``position_gain >= 0``: the autopilot's
-    own gain on the position (`mavplan.model.augmented.joseph_update`)."""
+    own gain on the position, and ``velocity_gain`` on its velocity correction at ``i_vel``
+    (`mavplan.model.augmented.joseph_update`)."""
     H[:, :] = 0.0
     H[0, X_E] = 1.0
     H[1, X_N] = 1.0
@@ -281,7 +296,7 @@ def update_position_augmented(x, P, z_e, z_n, r_ee, r_en, r_nn, estimated, H, R,
     R[1, 1] = r_nn
     y_e = z_e - x[X_E]
     y_n = z_n - x[X_N]
-    joseph_update(P, H, R, estimated, g, k, w, s, position_gain)
+    joseph_update(P, H, R, estimated, g, k, w, s, position_gain, velocity_gain, i_vel)
     for i in range(x.shape[0]):
         x[i] += k[i, 0] * y_e + k[i, 1] * y_n
     x[X_PSI] = wrap_pi_scalar(x[X_PSI])
@@ -330,7 +345,8 @@ class AugmentedEstimator(Estimator):
     is the start, their estimates start at 0 with P0 = `initial_covariance_aug` of the sigmas.  With
     ``autopilot_velocity_psd > 0`` (set by the caller, [m^2/s^3]) a position fix is weighed by the
     autopilot's own belief `autopilot_belief` (`mavplan.model.augmented.autopilot_gain`, the fix's
-    variance its covariance's largest eigenvalue), which each predict grows."""
+    variance its covariance's largest eigenvalue), which each predict grows, and its velocity follows the
+    fixes too (the layout's u, docs/model.md "The autopilot's own velocity"), relaxing in a gap."""
 
     def __init__(self, x0, layout: AugmentedLayout, sigma0_m: float, heading_sigma0_rad: float,
                  wind_error_sigma_mps: float, scale_sigma: float, bias_sigma_rad: float) -> None:
@@ -351,19 +367,25 @@ class AugmentedEstimator(Estimator):
         self.autopilot_velocity_psd = 0.0  # [m^2/s^3]: `weigh_fixes_by_belief`; 0: the optimal gain
         self.autopilot_belief = np.full(N_BELIEF, -1.0)
         self._sigma0_m = float(sigma0_m)
+        self._fix_interval_steps = 1  # `weigh_fixes_by_belief`: a gap is a step this many after the last fix
+        self._steps_since_fix = 1
 
-    def weigh_fixes_by_belief(self, velocity_psd: float) -> None:
+    def weigh_fixes_by_belief(self, velocity_psd: float, fix_interval_steps: int = 1) -> None:
         """From launch on, weigh position fixes by the autopilot's own belief, whose velocity is a random walk
-        of density `velocity_psd` [m^2/s^3] (docs/model.md "The autopilot's own gain")."""
+        of density `velocity_psd` [m^2/s^3] (docs/model.md "The autopilot's own gain"); a step
+        `fix_interval_steps` or more after the last position fix is a gap (its velocity correction relaxes)."""
         self.autopilot_velocity_psd = float(velocity_psd)
         autopilot_belief(self.autopilot_belief, self._sigma0_m, self.autopilot_velocity_psd)
+        self._fix_interval_steps = self._steps_since_fix = max(int(fix_interval_steps), 1)
 
     def predict(self, u_rad_s: float, speed_mps: float, dt_s: float, speed_psd: float, gyro_psd: float,
                 wind_e_mps: float = 0.0, wind_n_mps: float = 0.0, wind_psd: float = 0.0) -> None:
         lay = self.layout
+        gap = self._steps_since_fix >= self._fix_interval_steps
         predict_augmented(self.x, self.P, u_rad_s, speed_mps, dt_s, speed_psd, gyro_psd, wind_e_mps, wind_n_mps,
-                          wind_psd, self.wind_error_psd, lay.i_wind, lay.i_scale, lay.i_bias, self._F, self._Q,
-                          self._fp, self._col)
+                          wind_psd, self.wind_error_psd, lay.i_wind, lay.i_scale, lay.i_bias, lay.i_vel,
+                          velocity_relax_factor(dt_s) if gap else 1.0, self._F, self._Q, self._fp, self._col)
+        self._steps_since_fix += 1
         autopilot_predict(self.autopilot_belief, self.autopilot_velocity_psd, dt_s)
 
     def range_bearing(self, tower_e_m: float, tower_n_m: float, range_sigma_m: float, bearing_sigma_rad: float,
@@ -376,8 +398,12 @@ class AugmentedEstimator(Estimator):
         c = np.asarray(cov_m2, dtype=float)
         if c.shape != (2, 2) or not np.all(np.isfinite(c)) or c[0, 0] <= 0 or c[0, 0] * c[1, 1] <= c[0, 1] ** 2:
             raise ValueError(f"a position fix's covariance must be a finite positive definite (2, 2), got {c}")
-        gain = -1.0
+        gain, velocity_gain = -1.0, 0.0
         if self.autopilot_belief[0] >= 0.0:
-            gain = autopilot_gain(self.autopilot_belief, float(np.linalg.eigvalsh(0.5 * (c + c.T))[-1]))
+            a2 = float(np.linalg.eigvalsh(0.5 * (c + c.T))[-1])
+            velocity_gain = autopilot_velocity_gain(self.autopilot_belief, a2)
+            gain = autopilot_gain(self.autopilot_belief, a2)
         update_position_augmented(self.x, self.P, east_m, north_m, c[0, 0], 0.5 * (c[0, 1] + c[1, 0]), c[1, 1],
-                                  self._estimated, self._H, self._R, self._g, self._k, self._w, self._s, gain)
+                                  self._estimated, self._H, self._R, self._g, self._k, self._w, self._s, gain,
+                                  velocity_gain, self.layout.i_vel)
+        self._steps_since_fix = 0

@@ -34,11 +34,11 @@ PHASE_LANDED = 2
 N_CFG = 33
 N_L1 = 4  # cfg[C_L1_PERIOD:C_L1_PERIOD + N_L1] is the guidance's l1_cfg
 # int config vector; I_CLIMB_PT: index of the climb-out point in the plan's path, or -1;
-# I_N_STATE .. I_I_BIAS: the augmented EKF's layout (mavplan.model.augmented.AugmentedLayout; 3 and -1s: none);
-# I_FIX_SOURCE: ModelParams.fix_source (mavplan.model.params.FIX_RANGE_BEARING or FIX_GPS_INPUT)
+# I_N_STATE .. I_I_BIAS, I_I_VEL: the augmented EKF's layout (mavplan.model.augmented.AugmentedLayout; 3 and
+# -1s: none); I_FIX_SOURCE: ModelParams.fix_source (mavplan.model.params.FIX_RANGE_BEARING or FIX_GPS_INPUT)
 (I_END, I_MAX_STEPS, I_FIX_INTERVAL, I_LAW, I_CLIMB_PT, I_N_STATE, I_I_WIND, I_I_SCALE, I_I_BIAS,
- I_FIX_SOURCE) = range(10)
-N_ICFG = 10
+ I_FIX_SOURCE, I_I_VEL) = range(11)
+N_ICFG = 11
 
 # record columns of `fly_record`
 (R_TRUE_E, R_TRUE_N, R_TRUE_PSI, R_EST_E, R_EST_N, R_EST_PSI,
