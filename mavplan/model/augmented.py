@@ -1,11 +1,13 @@
 """The augmented EKF of docs/model.md ("Airframe error sources: the augmented EKF"): generic small-matrix kernels.
 
-State ``x = [e, n, psi, (b_e, b_n), (k), (beta)]``: position [m], heading
-[rad], then only the airframe error states whose sigma is nonzero
+State ``x = [e, n, psi, (b_e, b_n), (k), (beta), (u_e, u_n)]``: position [m],
+heading [rad], then only the airframe error states whose sigma is nonzero
 (`AugmentedLayout`): the wind-estimate error ``b`` [m/s] (true wind less the
 believed one), the airspeed scale ``k`` [-] (true airspeed = (1 + k) x
 believed) and the heading bias ``beta`` [rad] (true air heading = psi +
-beta, psi counter-clockwise).  The true velocity is
+beta, psi counter-clockwise); with the autopilot's own gain, its own velocity
+error ``u`` [m/s] (docs/model.md "The autopilot's own velocity": d(e, n)/du =
+dt I, K's rows the belief's velocity gain, relaxing in a gap).  The true velocity is
 ``(1 + k) v [cos(psi + beta), sin(psi + beta)] + w + b``; linearised about
 ``k = beta = 0``, ``b = 0`` and discretised with the model's Euler step::
 
