@@ -22,7 +22,11 @@ over 1, 2, 3 x the plan's sigma (the promise: at most 1% over 3 sigma), the
 largest ratio, the true miss against the goal radius.  ``--keep DIR``: the
 scenario, the mission, each flight's report (JSON), track (``mavplan fly
 --track`` CSV: truth, estimate, plan's sigma by time) and DataFlash log
-(``flightN.BIN``) are written there.
+(``flightN.BIN``) are written there.  ``--verify-runs N`` (default 200, 0:
+none): the same plan flown N times by ``mavplan verify`` (the model's own
+Monte Carlo, the same error sources), printed beside the flights: its share
+of flight steps beyond 3 sigma and its NEES mean, against each flight's
+NEES mean against the plan's covariance (2 for a consistent 2-D error).
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -69,6 +74,20 @@ def smallest_bound_m(name: str, out: Path, nav: dict, fixes: str, eas2tas: float
     return math.ceil(float(b) / 10.0) * 10.0
 
 
+def monte_carlo(scenario: Path, waypoints: Path, runs: int) -> dict:
+    """`mavplan verify` of the plan: the model's own Monte Carlo of it (success, steps over 3 sigma, NEES)."""
+    cmd = [sys.executable, "-m", "mavplan", "verify", str(waypoints), "--scenario", str(scenario), "--runs",
+           str(runs), "--workers", "1", "--json", "--yes"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
+    try:
+        d = json.loads(r.stdout)
+    except json.JSONDecodeError:
+        return {"exit": r.returncode, "error": r.stderr.strip()[-300:]}
+    return {"exit": r.returncode, "runs": d.get("runs"), "success_rate": d.get("success_rate"),
+            "over_3sigma_fraction": d.get("over_3sigma_fraction"), "nees_mean": d.get("nees_mean"),
+            "goal_miss_p99_m": d.get("goal_miss_p99_m")}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="two_towns")
@@ -79,6 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--eas2tas", type=float, default=None, help="the plan's TAS/EAS (default: the SITL's own)")
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--keep", default=None, help="write the scenario, mission, reports and tracks here")
+    ap.add_argument("--verify-runs", type=int, default=200, help="mavplan verify's flights of the same plan (0: none)")
     a = ap.parse_args(argv)
     why = arduplane.skip_reason()
     if why:
@@ -102,6 +122,8 @@ def main(argv: list[str] | None = None) -> int:
             keep.mkdir(parents=True, exist_ok=True)
             for f in (scenario, waypoints):
                 (keep / f.name).write_bytes(f.read_bytes())
+        if a.verify_runs > 0:
+            print(json.dumps({"verify": monte_carlo(scenario, waypoints, a.verify_runs)}), flush=True)
         for i in range(a.repeat):
             r = arduplane.run_driver(arduplane_flights.__file__, "fly_denied",
                                      {"scenario_path": str(scenario), "waypoints_path": str(waypoints),
@@ -118,6 +140,7 @@ def main(argv: list[str] | None = None) -> int:
                               "goal_radius_m": rep.get("goal_radius_m"), "planned_s": rep.get("planned_time_s"),
                               "flown_s": rep.get("flight_time_s"), "error_m": e,
                               "share_over": vs.get("share_over"), "max_ratio": vs.get("max_ratio"),
+                              "nees_mean": vs.get("nees_mean"),
                               "fixes": rep.get("fixes"), "outside_coverage": r.get("gps_fix_rows_outside_coverage")}),
                   flush=True)
     return 0

@@ -131,6 +131,27 @@ def test_the_report_is_the_cli_summary(denied_flight, capsys):
     assert json.loads(json.dumps(d, allow_nan=False)) == d
     assert d["fixes"]["sent_in_flight"] == report.fixes["sent_in_flight"]
     assert set(d["vs_plan_sigma"]["share_over"]) == {"1", "2", "3"}
+    assert "NEES mean" in text and 0.0 < d["vs_plan_sigma"]["nees_mean"] < 1e6
+
+
+def test_the_nees_is_the_errors_against_the_plans_covariance():
+    """position_nees: d^T P^-1 d with P's entries interpolated in time, against numpy's inverse."""
+    from mavplan.jobs.denied_flight import position_nees
+
+    rng = np.random.default_rng(5)
+    plan_t = np.arange(0.0, 50.0)
+    A = rng.normal(size=(50, 2, 2)) * 20.0
+    cov = A @ np.transpose(A, (0, 2, 1)) + 4.0 * np.eye(2)
+    t = np.sort(rng.uniform(0.0, 49.0, 300))
+    d = rng.normal(size=(300, 2)) * 30.0
+    got = position_nees(t, d, plan_t, cov)
+    for i in range(300):
+        j = int(np.floor(t[i]))
+        w = t[i] - j
+        P = (1 - w) * cov[j] + w * cov[min(j + 1, 49)]
+        assert got[i] == pytest.approx(float(d[i] @ np.linalg.inv(P) @ d[i]), rel=1e-9)
+    singular = np.zeros((50, 2, 2))
+    assert np.all(np.isinf(position_nees(t, d, plan_t, singular)))
 
 
 def test_mavplan_fly_tower_fixes_on_the_stub(tmp_path, capsys):

@@ -184,7 +184,8 @@ def format_denied(r) -> str:
         "(truth against the autopilot's GLOBAL_POSITION_INT)",
         f"  vs plan sigma(t)    over 1/2/3 sigma {' / '.join(_pct(v) for v in share.values())} of the time (a "
         f"Gaussian at most {gauss}%); largest {r.vs_plan.max_ratio:.1f} x at {r.vs_plan.max_ratio_time_s:.0f} s; plan "
-        f"max sigma {r.planned_max_sigma_m:.1f} m, bound {r.bound_m:g} m",
+        f"max sigma {r.planned_max_sigma_m:.1f} m, bound {r.bound_m:g} m; NEES mean {r.vs_plan.nees_mean:.2f} against "
+        "the plan's covariance (consistent: 2)",
         f"  fixes sent          {f['sent_in_flight']} tower fixes and {f['no_fix_in_flight']} \"no fix\" in flight "
         f"({f['withheld_too_coarse']} withheld: accuracy over {f['max_accuracy_m']:g} m); "
         f"{f['sent_on_ground']} surveyed on the ground",

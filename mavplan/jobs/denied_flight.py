@@ -147,19 +147,38 @@ class ErrorAgainstSigma:
     share_over: dict[float, float]  # k -> share of the flight's rows with error > k sigma
     max_ratio: float
     max_ratio_time_s: float  # since the start of the mission
+    nees_mean: float = math.nan  # mean of e^T P^-1 e over the rows (2 for a consistent 2-D error), P the plan's
 
     def as_dict(self) -> dict:
         return {"rows": self.rows, "share_over": {f"{k:g}": round(v, 4) for k, v in self.share_over.items()},
-                "max_ratio": _num(self.max_ratio), "max_ratio_time_s": _num(self.max_ratio_time_s)}
+                "max_ratio": _num(self.max_ratio), "max_ratio_time_s": _num(self.max_ratio_time_s),
+                "nees_mean": _num(self.nees_mean)}
 
 
-def error_against_sigma(t_s: np.ndarray, error_m: np.ndarray, sigma_m: np.ndarray) -> ErrorAgainstSigma:
+def error_against_sigma(t_s: np.ndarray, error_m: np.ndarray, sigma_m: np.ndarray,
+                        nees: np.ndarray | None = None) -> ErrorAgainstSigma:
+    """The shares of rows over k sigma, the largest ratio and, given each row's NEES against the plan's
+    position covariance, their mean."""
     ratio = error_m / sigma_m
     if ratio.size == 0:
         return ErrorAgainstSigma(0, {k: math.nan for k in SIGMA_LEVELS}, math.nan, math.nan)
     i = int(np.argmax(ratio))
     return ErrorAgainstSigma(int(ratio.size), {k: float(np.mean(ratio > k)) for k in SIGMA_LEVELS},
-                             float(ratio[i]), float(t_s[i]))
+                             float(ratio[i]), float(t_s[i]),
+                             float(np.mean(nees)) if nees is not None and nees.size else math.nan)
+
+
+def position_nees(t_s: np.ndarray, error_en_m: np.ndarray, plan_t_s: np.ndarray, plan_cov_m2: np.ndarray
+                  ) -> np.ndarray:
+    """Each row's NEES ``d^T P^-1 d`` of the true error ``d`` (N, 2) [m] against the plan's position
+    covariance (plan rows (M, 2, 2) at ``plan_t_s``), its entries interpolated in time (a convex
+    combination of covariances is one); a singular P gives +inf."""
+    c00, c01, c11 = (np.interp(t_s, plan_t_s, plan_cov_m2[:, a, b]) for a, b in ((0, 0), (0, 1), (1, 1)))
+    de, dn = error_en_m[:, 0], error_en_m[:, 1]
+    det = c00 * c11 - c01 * c01
+    with np.errstate(divide="ignore", invalid="ignore"):
+        nees = (c11 * de * de - 2.0 * c01 * de * dn + c00 * dn * dn) / det
+    return np.where(det > 0.0, nees, np.inf)
 
 
 @dataclass(frozen=True)
@@ -277,7 +296,9 @@ def denied_flight_report(scenario, outcome: FlightOutcome, log: FeedLog, source:
     t_rel = t_est - start
     sigma_plan = np.interp(t_rel, planned.t_s, planned.sigma_m)
     ok = np.isfinite(err)
-    vs_plan = error_against_sigma(t_rel[ok], err[ok], sigma_plan[ok])
+    nees = position_nees(t_rel[ok], np.column_stack([te - ee, tn - en])[ok], planned.t_s,
+                         planned.covariance[:, :2, :2])
+    vs_plan = error_against_sigma(t_rel[ok], err[ok], sigma_plan[ok], nees)
     g_e, g_n = scenario.goal_east_m, scenario.goal_north_m
     miss = math.nan
     if math.isfinite(end) and tt.size >= 2:
