@@ -6,8 +6,9 @@
 The scenario (a bundled one, which the calibration zig-zag never flew) is
 copied for ArduPlane SITL (`testkit.arduplane_flights.bundled_copy`, calm),
 its navigation block takes the fitted keys (``--nav``: a ``navigation:``
-block written by ``mavplan calibrate``; default the calm zig-zag's fit,
-`bench_error_budget.SITL_FIT`) and ``navigation.fixes`` (default gps_input:
+block written by ``mavplan calibrate``; default the SITL's fitted block,
+missions/arduplane-sitl-navigation.yaml, fitted on a zig-zag flown with
+missions/arduplane-sitl-airspeed.parm) and ``navigation.fixes`` (default gps_input:
 the one isotropic position per step ArduPlane is fed, nothing coarser than
 100 m).  With ``--bound-m auto`` the bound is the smallest one a path meets
 under that model (``mavplan plan`` says it when the scenario's own bound
@@ -33,45 +34,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 import yaml
-from bench_error_budget import SITL_FIT
 
 from mavplan.scenario.load import load_scenario
 from testkit import arduplane, arduplane_flights
 
 REPO = arduplane.REPO
 FLIGHT_WALL_S = 3600.0
-
-
-def fitted_copy(name: str, out: Path, nav: dict, fixes: str, bound_m: float | None,
-                eas2tas: float | None = None) -> Path:
-    """The bundled scenario `name` for the SITL with the fitted keys, the fix model, the bound and the
-    TAS/EAS (None: the SITL's own)."""
-    path = arduplane_flights.bundled_copy(REPO / "missions" / f"{name}.yaml", out, "calm", bound_m)
-    data = yaml.safe_load(path.read_text())
-    if eas2tas is not None:
-        data["vehicle"]["eas2tas"] = eas2tas
-    data["navigation"].update(nav)
-    data["navigation"]["fixes"] = fixes
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-    return path
-
-
-def smallest_bound_m(name: str, out: Path, nav: dict, fixes: str, eas2tas: float | None) -> float:
-    """The smallest bound a path meets under the fitted model, rounded up to 10 m (the scenario's own when met)."""
-    code, _, summary = arduplane_flights.plan(fitted_copy(name, out, nav, fixes, None, eas2tas))
-    if code == 0:
-        return float(summary["bound_m"]) if "bound_m" in summary else math.nan
-    b = summary.get("min_feasible_bound_m")
-    if b is None:
-        raise SystemExit(f"bench_fitted: plan failed without a smallest bound: {summary}")
-    return math.ceil(float(b) / 10.0) * 10.0
 
 
 def monte_carlo(scenario: Path, waypoints: Path, runs: int) -> dict:
@@ -104,12 +78,13 @@ def main(argv: list[str] | None = None) -> int:
     if why:
         print(f"bench_fitted: cannot run ArduPlane SITL: {why}", file=sys.stderr)
         return 1
-    nav = dict(SITL_FIT) if a.nav is None else yaml.safe_load(Path(a.nav).read_text())["navigation"]
+    nav_path = arduplane_flights.SITL_NAVIGATION if a.nav is None else Path(a.nav)
+    nav = yaml.safe_load(nav_path.read_text())["navigation"]
     with tempfile.TemporaryDirectory(prefix="bench-fitted-") as tmp:
         out = Path(tmp)
-        bound = (smallest_bound_m(a.scenario, out, nav, a.fixes, a.eas2tas) if a.bound_m == "auto"
+        bound = (arduplane_flights.smallest_bound_m(a.scenario, out, nav, a.fixes, a.eas2tas) if a.bound_m == "auto"
                  else float(a.bound_m))
-        scenario = fitted_copy(a.scenario, out, nav, a.fixes, bound, a.eas2tas)
+        scenario = arduplane_flights.fitted_copy(a.scenario, out, nav, a.fixes, bound, a.eas2tas)
         code, waypoints, summary = arduplane_flights.plan(scenario)
         print(f"{a.scenario}: navigation {json.dumps(nav)}, fixes {a.fixes}, bound {bound:g} m: plan exit {code}, "
               f"{summary.get('arrival_time_s')} s, max sigma {summary.get('max_sigma_m')} m", flush=True)

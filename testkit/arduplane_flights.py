@@ -91,6 +91,40 @@ def bundled_copy(src: Path, out_dir: Path, case: str, bound_m: float | None) -> 
                          eas2tas=standard)
 
 
+# ArduPlane SITL's fitted navigation block and its airspeed calibration (missions/: what they were fitted on)
+SITL_NAVIGATION = arduplane.REPO / "missions" / "arduplane-sitl-navigation.yaml"
+SITL_AIRSPEED_PARM = arduplane.REPO / "missions" / "arduplane-sitl-airspeed.parm"
+CALIBRATED_EAS2TAS = 1.052  # the TAS/EAS ArduPlane SITL flies with its airspeed sensor calibrated (standard)
+
+
+def fitted_copy(name: str, out: Path, nav: dict, fixes: str, bound_m: float | None,
+                eas2tas: float | None = None) -> Path:
+    """The bundled scenario `name` for the SITL (calm) with the fitted navigation keys `nav`, the fix model,
+    the bound (None: the scenario's own) and the TAS/EAS (None: the SITL's own)."""
+    import yaml
+
+    path = bundled_copy(arduplane.REPO / "missions" / f"{name}.yaml", out, "calm", bound_m)
+    data = yaml.safe_load(path.read_text())
+    if eas2tas is not None:
+        data["vehicle"]["eas2tas"] = eas2tas
+    data["navigation"].update(nav)
+    data["navigation"]["fixes"] = fixes
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def smallest_bound_m(name: str, out: Path, nav: dict, fixes: str, eas2tas: float | None) -> float:
+    """The smallest bound a path meets under the fitted model (``mavplan plan`` says it when the scenario's own
+    bound is not met), rounded up to 10 m; the scenario's own when it is met."""
+    code, _, summary = plan(fitted_copy(name, out, nav, fixes, None, eas2tas))
+    if code == 0:
+        return float(summary["bound_m"]) if "bound_m" in summary else math.nan
+    b = summary.get("min_feasible_bound_m")
+    if b is None:
+        raise RuntimeError(f"the plan failed without a smallest bound: {summary}")
+    return math.ceil(float(b) / 10.0) * 10.0
+
+
 def plan(scenario_path: Path) -> tuple[int, Path, dict]:
     """``mavplan plan SCENARIO -o SCENARIO.waypoints --json``: (exit code, the mission's path, the summary)."""
     out = Path(scenario_path).with_suffix(".waypoints")
