@@ -75,17 +75,36 @@ def test_the_kernels_fix_is_the_plain_numpy_update_and_the_fix_sources_accuracy(
         scale = np.sqrt(np.diag(want))
         np.testing.assert_allclose(_full(got[:6]) / np.outer(scale, scale), want / np.outer(scale, scale),
                                    rtol=0, atol=1e-9)
-        # the accuracy the fix source hands the autopilot for the same (noise-free) measurements
-        fix = combine(towers, [TowerMeasurement(j, math.hypot(t[0] - e, t[1] - n), math.atan2(t[1] - n, t[0] - e))
-                               for j, t in enumerate(towers)], 0.0)
+        # the model's accuracy: the towers' converted covariances at the true position, fused
+        a2 = float(np.linalg.eigvalsh(np.linalg.inv(sum(np.linalg.inv(converted_fix_covariance(e, n, t))
+                                                        for t in towers)))[-1])
+        # the fix source's for the same (noise-free) measurements: one tower's at its measurement (the true
+        # one); two or more fused again with the covariances at their first fusion's position, which the
+        # debiasing puts a few metres beyond the truth: the model's accuracy there exactly, and within 5%
+        # of the model's at the truth (at most 2% in these draws, bearings of 0.2-8 deg)
+        ms = [TowerMeasurement(j, math.hypot(t[0] - e, t[1] - n), math.atan2(t[1] - n, t[0] - e))
+              for j, t in enumerate(towers)]
+        fix = combine(towers, ms, 0.0)
         assert fix is not None
-        assert applied == (fix.accuracy_m <= max_acc) or abs(fix.accuracy_m - max_acc) < 1e-6 * max_acc
+        if count == 1:
+            assert fix.accuracy_m == pytest.approx(math.sqrt(a2), rel=1e-9)
+        else:
+            # the first pass: the information fusion with the covariances at the measurements
+            info = sum(np.linalg.inv(tower_position(t, m.range_m, m.bearing_rad)[1]) for t, m in zip(towers, ms))
+            vec = sum(np.linalg.inv(tower_position(t, m.range_m, m.bearing_rad)[1])
+                      @ tower_position(t, m.range_m, m.bearing_rad)[0] for t, m in zip(towers, ms))
+            x1 = np.linalg.solve(info, vec)
+            at_x1 = float(np.linalg.eigvalsh(np.linalg.inv(sum(np.linalg.inv(converted_fix_covariance(x1[0], x1[1], t))
+                                                                 for t in towers)))[-1])
+            assert fix.accuracy_m == pytest.approx(math.sqrt(at_x1), rel=1e-9)
+            assert fix.accuracy_m == pytest.approx(math.sqrt(a2), rel=0.05)
+        assert applied == (math.sqrt(a2) <= max_acc) or abs(math.sqrt(a2) - max_acc) < 1e-6 * max_acc
         if applied:
             post = _full(gps_input_fix_sym(*_sym(P), e, n, 7, 0, count, np.arange(count), towers,
                                            np.full(count, -1, dtype=np.int64), 1, 1e9)[:6])
             H = np.zeros((2, 3))
             H[0, 0] = H[1, 1] = 1.0
-            R = fix.accuracy_m ** 2 * np.eye(2)
+            R = a2 * np.eye(2)
             K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
             np.testing.assert_allclose(post[:2, :2], ((np.eye(3) - K @ H) @ P)[:2, :2], rtol=1e-7, atol=1e-9)
 

@@ -68,24 +68,37 @@ def test_noise_has_the_towers_statistics(tower):
     assert abs(np.corrcoef(dr, db)[0, 1]) < 0.05
 
 
-def test_combined_fix_is_the_least_squares_of_the_towers():
-    """Fused one at a time by the estimator = the information-form combination computed directly."""
-    ms = [TowerMeasurement(0, 1800.0, 0.3), TowerMeasurement(1, 2100.0, -2.0), TowerMeasurement(2, 900.0, 1.1)]
-    heading = 0.25
-    fix = combine(TOWERS, ms, heading)
+def _information_fusion(converted):
     info = np.zeros((2, 2))
     vec = np.zeros(2)
-    for m in ms:
-        p, c = tower_position(TOWERS[m.tower], m.range_m, m.bearing_rad + heading)
+    for p, c in converted:
         ci = np.linalg.inv(c)
         info += ci
         vec += ci @ p
     cov = np.linalg.inv(info)
-    np.testing.assert_allclose([fix.east_m, fix.north_m], cov @ vec, rtol=0, atol=1e-6)
-    assert not np.allclose(np.array(fix.cov_m2), tower_position(TOWERS[0], 1800.0, 0.55)[1])
+    return cov @ vec, cov
+
+
+def test_combined_fix_is_the_least_squares_of_the_towers():
+    """Fused one at a time by the estimator = the information-form combination computed directly: first
+    with each tower's covariance at its measurement, then (two towers or more) again with each tower's
+    covariance at the first fusion's position."""
+    ms = [TowerMeasurement(0, 1800.0, 0.3), TowerMeasurement(1, 2100.0, -2.0), TowerMeasurement(2, 900.0, 1.1)]
+    heading = 0.25
+    fix = combine(TOWERS, ms, heading)
+    converted = [tower_position(TOWERS[m.tower], m.range_m, m.bearing_rad + heading) for m in ms]
+    first, _ = _information_fusion(converted)
+    at_first = []
+    for (p, _), m in zip(converted, ms):
+        t = TOWERS[m.tower]
+        at_first.append((p, tower_position(t, math.hypot(t[0] - first[0], t[1] - first[1]),
+                                           math.atan2(t[1] - first[1], t[0] - first[0]))[1]))
+    want, cov = _information_fusion(at_first)
+    np.testing.assert_allclose([fix.east_m, fix.north_m], want, rtol=0, atol=1e-6)
     np.testing.assert_allclose(np.array(fix.cov_m2), cov, rtol=1e-9)
-    assert fix.towers == (0, 1, 2)
-    assert fix.accuracy_m == pytest.approx(math.sqrt(np.linalg.eigvalsh(cov).max()))
+    one = combine(TOWERS, ms[:1], heading)  # one tower: its own conversion, nothing to weigh
+    np.testing.assert_allclose([one.east_m, one.north_m], converted[0][0], atol=1e-9)
+    np.testing.assert_allclose(np.array(one.cov_m2), converted[0][1], rtol=1e-12)
 
 
 def test_one_tower_position_inverts_the_measurement():
@@ -129,18 +142,63 @@ def test_one_tower_fix_is_unbiased_and_consistent(range_sigma_m, bearing_sigma_d
     assert 1.9 < np.mean(nees) < 2.1
 
 
+def _true_conversion_covariance(row, r, b):
+    """The debiased conversion's covariance at the *true* range and bearing, from its moments:
+    x = r_m cos(b_m) / lambda, E[r_m^2] = r^2 + sr^2, E[cos 2 b_m] = lambda^4 cos 2b (independent of
+    `tower_position`'s formula, which is the form for *measured* values)."""
+    sr, sb = row[3], row[4]
+    lam = math.exp(-0.5 * sb * sb)
+    q = (r * r + sr * sr) / (2.0 * lam * lam)
+    c2, s2 = math.cos(2 * b), math.sin(2 * b)
+    c, s = math.cos(b), math.sin(b)
+    return np.array([[q * (1 + lam**4 * c2) - r * r * c * c, q * lam**4 * s2 - r * r * c * s],
+                     [q * lam**4 * s2 - r * r * c * s, q * (1 - lam**4 * c2) - r * r * s * s]])
+
+
 def test_fix_errors_are_consistent_with_their_covariance():
-    """Over many steps the combined fix's 2-D NEES averages about 2 (chi-square, 2 dof) where two towers
-    cover: never over-confident, at most 10% cautious (the converted covariances are evaluated at the
-    measured range, and the fusion weights by them)."""
+    """Over many steps the combined fix is unbiased and its 2-D NEES averages what the fusion's weights make
+    it: each tower weighed by `tower_position`'s covariance at about the true position (the form for
+    measured values, on the cautious side there), the actual spread the conversion's own at the truth.
+    Never over-confident (under the chi-square 2 of an exact covariance)."""
     e, n, psi = 1800.0, 1800.0, -0.7  # inside towers 0 and 2
-    assert list(np.flatnonzero(_in_coverage(e, n))) == [0, 2]
+    covering = list(np.flatnonzero(_in_coverage(e, n)))
+    assert covering == [0, 2]
+    W, actual = [], []
+    for j in covering:
+        t = TOWERS[j]
+        r, b = math.hypot(t[0] - e, t[1] - n), math.atan2(t[1] - n, t[0] - e)
+        W.append(np.linalg.inv(tower_position(t, r, b)[1]))
+        actual.append(_true_conversion_covariance(t, r, b))
+    C = np.linalg.inv(sum(W))
+    spread = C @ sum(w @ a @ w for w, a in zip(W, actual)) @ C
+    expected = float(np.trace(np.linalg.solve(C, spread)))
     src = TowerFixSource(TOWERS, dt_s=1.0, fix_interval_steps=1, key=99)
-    nees = []
+    nees, err = [], []
     for step in range(3000):
         fix = src.fix(e, n, psi, step)
         d = np.array([fix.east_m - e, fix.north_m - n])
+        err.append(d)
         nees.append(d @ np.linalg.solve(np.array(fix.cov_m2), d))
-    nees = np.array(nees)
-    lo, hi = stats.chi2.ppf([0.001, 0.999], 2 * len(nees)) / len(nees)
-    assert 0.9 * lo <= nees.mean() <= hi
+    nees, err = np.array(nees), np.array(err)
+    assert np.all(np.abs(err.mean(axis=0)) < 4.5 * err.std(axis=0) / math.sqrt(len(err)))
+    assert nees.mean() == pytest.approx(expected, rel=0.08)
+    _, hi = stats.chi2.ppf([0.001, 0.999], 2 * len(nees)) / len(nees)
+    assert expected < 2.0 and nees.mean() <= hi
+
+
+def test_two_far_towers_on_either_side_give_an_unbiased_fix():
+    """Two towers ~3 km away on either side of the vehicle, their ellipses long and nearly parallel (as
+    tower_chain's): weighed by covariances taken at their own measurements the fused fix was biased by 19 m
+    (its sigma across ~105 m) the same way at every step; taken at the first fusion's position it is not."""
+    towers = np.array([[6240.0, 3080.0, 4500.0, 15.0, math.radians(3.0)],
+                       [13330.0, 5560.0, 5000.0, 15.0, math.radians(3.0)]])
+    e, n, psi = 9000.0, 4400.0, 0.3
+    src = TowerFixSource(towers, dt_s=1.0, fix_interval_steps=1, key=17)
+    err = []
+    for step in range(4000):
+        fix = src.fix(e, n, psi, step)
+        assert fix is not None and len(fix.towers) == 2
+        err.append((fix.east_m - e, fix.north_m - n))
+    err = np.array(err)
+    sem = err.std(axis=0) / math.sqrt(len(err))
+    assert np.all(np.abs(err.mean(axis=0)) < 4.5 * sem) and np.hypot(*err.mean(axis=0)) < 5.0, (err.mean(axis=0), sem)

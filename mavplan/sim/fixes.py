@@ -55,17 +55,32 @@ def measure_fixes(e, n, psi, t, key, towers, last_fix, fix_interval, noise_scale
     return count
 
 
-@njit(**_JIT)
-def fuse_tower_positions(towers, fix_tower, fix_z, count, nose_psi, noise_scale):
-    """The `count` measurements of `measure_fixes` (fix_tower, fix_z) as one position fix, as
-    `mavplan.sim.tower_fixes.combine` makes it: each tower's unbiased converted position and its
-    covariance (`tower_position`, the relative bearing turned by the nose heading `nose_psi` [rad]),
-    fused by information (the least-squares combination).  Returns (east, north, c_ee, c_en, c_nn)
-    [m, m^2]; needs count >= 1.
+@njit(inline="always", **_JIT)
+def _converted_cov(r, b, sr, sb):
+    """The unbiased converted measurement's covariance (`mavplan.sim.tower_fixes.tower_position`) at range r
+    [m] and absolute bearing b [rad] of a tower with sigmas sr [m], sb [rad]: (c_ee, c_en, c_nn) [m^2]."""
+    c = math.cos(b)
+    s = math.sin(b)
+    lam = math.exp(-0.5 * sb * sb)
+    k = (lam ** -2 - 2.0) * r * r
+    m = 0.5 * (r * r + sr * sr)
+    lam4 = lam ** 4
+    c2 = math.cos(2.0 * b)
+    s2 = math.sin(2.0 * b)
+    a00 = k * c * c + m * (1.0 + lam4 * c2)
+    a01 = k * c * s + m * lam4 * s2
+    a11 = k * s * s + m * (1.0 - lam4 * c2)
+    if not (a00 > 0 and a00 * a11 > a01 * a01):  # rounding at tiny sigmas: linearise (as tower_position)
+        a00 = c * c * sr * sr + r * r * s * s * sb * sb
+        a01 = c * s * sr * sr - r * r * s * c * sb * sb
+        a11 = s * s * sr * sr + r * r * c * c * sb * sb
+    return a00, a01, a11
 
-    The position is debiased for the bearing noise the flight draws (``noise_scale`` x the tower's
-    sigma: with 1, exactly `combine`; with the noise off, the exact position), the covariance is the
-    tower's stated one, as the filter assumes."""
+
+@njit(inline="always", **_JIT)
+def _fuse_pass(towers, fix_tower, fix_z, count, nose_psi, noise_scale, at_e, at_n, at_fix):
+    """One information fusion of the towers' converted positions, each weighed by its covariance taken at
+    its own measurement (``at_fix``) or at the point (at_e, at_n).  Returns (east, north, c_ee, c_en, c_nn)."""
     y00 = 0.0
     y01 = 0.0
     y11 = 0.0
@@ -77,24 +92,15 @@ def fuse_tower_positions(towers, fix_tower, fix_z, count, nose_psi, noise_scale)
         sr = towers[j, 3]
         sb = towers[j, 4]
         b = fix_z[q, 1] + nose_psi
-        c = math.cos(b)
-        s = math.sin(b)
-        lam = math.exp(-0.5 * sb * sb)
         lam_drawn = math.exp(-0.5 * (noise_scale * sb) ** 2)
-        pe = towers[j, 0] - r * c / lam_drawn
-        pn = towers[j, 1] - r * s / lam_drawn
-        k = (lam ** -2 - 2.0) * r * r
-        m = 0.5 * (r * r + sr * sr)
-        lam4 = lam ** 4
-        c2 = math.cos(2.0 * b)
-        s2 = math.sin(2.0 * b)
-        a00 = k * c * c + m * (1.0 + lam4 * c2)
-        a01 = k * c * s + m * lam4 * s2
-        a11 = k * s * s + m * (1.0 - lam4 * c2)
-        if not (a00 > 0 and a00 * a11 > a01 * a01):  # rounding at tiny sigmas: linearise (as tower_position)
-            a00 = c * c * sr * sr + r * r * s * s * sb * sb
-            a01 = c * s * sr * sr - r * r * s * c * sb * sb
-            a11 = s * s * sr * sr + r * r * c * c * sb * sb
+        pe = towers[j, 0] - r * math.cos(b) / lam_drawn
+        pn = towers[j, 1] - r * math.sin(b) / lam_drawn
+        if at_fix:
+            a00, a01, a11 = _converted_cov(r, b, sr, sb)
+        else:
+            de = towers[j, 0] - at_e
+            dn = towers[j, 1] - at_n
+            a00, a01, a11 = _converted_cov(math.sqrt(de * de + dn * dn), math.atan2(dn, de), sr, sb)
         inv_det = 1.0 / (a00 * a11 - a01 * a01)
         i00 = a11 * inv_det
         i01 = -a01 * inv_det
@@ -109,6 +115,24 @@ def fuse_tower_positions(towers, fix_tower, fix_z, count, nose_psi, noise_scale)
     c01 = -y01 * inv_det
     c11 = y00 * inv_det
     return c00 * b0 + c01 * b1, c01 * b0 + c11 * b1, c00, c01, c11
+
+
+@njit(**_JIT)
+def fuse_tower_positions(towers, fix_tower, fix_z, count, nose_psi, noise_scale):
+    """The `count` measurements of `measure_fixes` (fix_tower, fix_z) as one position fix, as
+    `mavplan.sim.tower_fixes.combine` makes it: each tower's unbiased converted position and its
+    covariance (`tower_position`, the relative bearing turned by the nose heading `nose_psi` [rad]),
+    fused by information (the least-squares combination); with two towers or more, fused again with
+    each tower's covariance taken at the first fusion's position (`combine` says why).  Returns (east,
+    north, c_ee, c_en, c_nn) [m, m^2]; needs count >= 1.
+
+    The position is debiased for the bearing noise the flight draws (``noise_scale`` x the tower's
+    sigma: with 1, exactly `combine`; with the noise off, the exact position), the covariance is the
+    tower's stated one, as the filter assumes."""
+    e, n, c00, c01, c11 = _fuse_pass(towers, fix_tower, fix_z, count, nose_psi, noise_scale, 0.0, 0.0, True)
+    if count >= 2:
+        e, n, c00, c01, c11 = _fuse_pass(towers, fix_tower, fix_z, count, nose_psi, noise_scale, e, n, False)
+    return e, n, c00, c01, c11
 
 
 @njit(inline="always", **_JIT)

@@ -18,7 +18,16 @@ measurements are combined into one fix with its covariance (`combine`):
 * the first tower's position is the prior and the others are fused one at
   a time by the vehicle's own estimator (`mavplan.sim.estimator.Estimator`,
   its linear position update), which is the least-squares combination of
-  the towers' positions.
+  the towers' positions;
+* with two towers or more, fused again with each tower's covariance taken
+  at the first fusion's position, not at its own measurement. A covariance
+  computed from the measured range and bearing turns with the bearing's own
+  noise, and two long ellipses nearly parallel (two towers ~3 km away on
+  either side of the route, as tower_chain has them) are then weighed by
+  their own errors: the fused fix came out biased by up to 30 m (about half
+  its stated sigma), the same way at every step, so that a filter averaging
+  fixes grew over-confident (`mavplan verify` on tower_chain: NEES 6.9). At
+  the first fusion's position the bias is 2-3 m and the spread smaller.
 
 The heading used is the simulator's true one: the fix then carries exactly
 the noise the scenario states for its towers.  A real companion computer
@@ -95,23 +104,37 @@ def tower_position(tower_row, range_m: float, bearing_rad: float) -> tuple[np.nd
     return pos, cov
 
 
+def _fuse(converted: list[tuple[np.ndarray, np.ndarray]]) -> Estimator:
+    """The towers' converted positions fused by the vehicle's own estimator: the first is the prior."""
+    pos, cov = converted[0]
+    P0 = np.zeros((3, 3))
+    P0[:2, :2] = cov
+    P0[2, 2] = HEADING_PRIOR_SIGMA_RAD ** 2
+    est = Estimator(np.array([pos[0], pos[1], 0.0]), P0)
+    for pos, cov in converted[1:]:
+        est.position(pos[0], pos[1], cov)
+    return est
+
+
+def _covariance_at(tower_row, east_m: float, north_m: float) -> np.ndarray:
+    """A tower's converted-measurement covariance for a vehicle at (east_m, north_m)."""
+    de, dn = float(tower_row[0]) - east_m, float(tower_row[1]) - north_m
+    return tower_position(tower_row, math.hypot(de, dn), math.atan2(dn, de))[1]
+
+
 def combine(towers: np.ndarray, measurements: list[TowerMeasurement], heading_rad: float) -> PositionFix | None:
     """The measurements of one step as one position fix (the module docstring), None without any.
 
     ``heading_rad``: the vehicle's heading (math convention) that turns relative bearings absolute."""
     if not measurements:
         return None
-    est = None
-    for m in measurements:
-        pos, cov = tower_position(towers[m.tower], m.range_m, wrap_pi_scalar(m.bearing_rad + heading_rad))
-        if est is None:
-            P0 = np.zeros((3, 3))
-            P0[:2, :2] = cov
-            P0[2, 2] = HEADING_PRIOR_SIGMA_RAD ** 2
-            est = Estimator(np.array([pos[0], pos[1], 0.0]), P0)
-        else:
-            est.position(pos[0], pos[1], cov)
-    assert est is not None
+    converted = [tower_position(towers[m.tower], m.range_m, wrap_pi_scalar(m.bearing_rad + heading_rad))
+                 for m in measurements]
+    est = _fuse(converted)
+    if len(measurements) >= 2:  # again, each tower's covariance taken at the first fusion's position
+        e, n = float(est.x[0]), float(est.x[1])
+        converted = [(pos, _covariance_at(towers[m.tower], e, n)) for (pos, _), m in zip(converted, measurements)]
+        est = _fuse(converted)
     P = est.P
     return PositionFix(float(est.x[0]), float(est.x[1]), ((float(P[0, 0]), float(P[0, 1])),
                                                           (float(P[1, 0]), float(P[1, 1]))),
