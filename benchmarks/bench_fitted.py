@@ -7,7 +7,7 @@ The scenario (a bundled one, which the calibration zig-zag never flew) is
 copied for ArduPlane SITL (`testkit.arduplane_flights.bundled_copy`, calm),
 its navigation block takes the fitted keys (``--nav``: a ``navigation:``
 block written by ``mavplan calibrate``; default the SITL's fitted block,
-missions/arduplane-sitl-navigation.yaml, fitted on a zig-zag flown with
+missions/navigation/arduplane-sitl.yaml, fitted on a zig-zag flown with
 missions/arduplane-sitl-airspeed.parm) and ``navigation.fixes`` (default gps_input:
 the one isotropic position per step ArduPlane is fed, nothing coarser than
 100 m).  With ``--bound-m auto`` the bound is the smallest one a path meets

@@ -92,7 +92,7 @@ def bundled_copy(src: Path, out_dir: Path, case: str, bound_m: float | None) -> 
 
 
 # ArduPlane SITL's fitted navigation block and its airspeed calibration (missions/: what they were fitted on)
-SITL_NAVIGATION = arduplane.REPO / "missions" / "arduplane-sitl-navigation.yaml"
+SITL_NAVIGATION = arduplane.REPO / "missions" / "navigation" / "arduplane-sitl.yaml"
 SITL_AIRSPEED_PARM = arduplane.REPO / "missions" / "arduplane-sitl-airspeed.parm"
 CALIBRATED_EAS2TAS = 1.052  # the TAS/EAS ArduPlane SITL flies with its airspeed sensor calibrated (standard)
 

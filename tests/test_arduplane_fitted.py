@@ -1,7 +1,7 @@
 """The promise on the firmware: a plan made with the fitted model, flown GPS-denied by ArduPlane SITL.
 
 cell_route (which the calibration zig-zag never flew) takes ArduPlane SITL's
-fitted navigation block (missions/arduplane-sitl-navigation.yaml: what
+fitted navigation block (missions/navigation/arduplane-sitl.yaml: what
 `mavplan calibrate` fitted on the zig-zag, the fixes as the autopilot gets
 them, its own gain), is planned at the smallest bound a path meets under
 that model (rounded up to 10 m), and is flown by ArduPlane with its
