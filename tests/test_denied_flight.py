@@ -132,6 +132,21 @@ def test_the_report_is_the_cli_summary(denied_flight, capsys):
     assert d["fixes"]["sent_in_flight"] == report.fixes["sent_in_flight"]
     assert set(d["vs_plan_sigma"]["share_over"]) == {"1", "2", "3"}
     assert "NEES mean" in text and 0.0 < d["vs_plan_sigma"]["nees_mean"] < 1e6
+    assert "by route progress" in text and set(d["vs_plan_sigma_by_progress"]["share_over"]) == {"1", "2", "3"}
+
+
+def test_progress_along_the_route_maps_a_slow_flight_onto_the_plan():
+    """plan_time_by_progress: an aircraft flying the planned line at 90% of the planned speed is, at each
+    instant, where the plan was at 90% of that time; clamped at the plan's ends."""
+    from mavplan.jobs.denied_flight import plan_time_by_progress
+
+    plan_t = np.arange(0.0, 101.0)
+    plan_en = np.column_stack([18.0 * plan_t, np.zeros_like(plan_t)])
+    t = np.arange(0.0, 120.0, 0.5)
+    flown = np.column_stack([0.9 * 18.0 * t, np.zeros_like(t)])
+    got = plan_time_by_progress(flown, plan_en, plan_t)
+    np.testing.assert_allclose(got[t <= 100 / 0.9], 0.9 * t[t <= 100 / 0.9], atol=1e-6)
+    assert got[-1] == pytest.approx(100.0) and np.all(np.diff(got) >= 0)
 
 
 def test_the_nees_is_the_errors_against_the_plans_covariance():

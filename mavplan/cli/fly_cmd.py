@@ -186,6 +186,9 @@ def format_denied(r) -> str:
         f"Gaussian at most {gauss}%); largest {r.vs_plan.max_ratio:.1f} x at {r.vs_plan.max_ratio_time_s:.0f} s; plan "
         f"max sigma {r.planned_max_sigma_m:.1f} m, bound {r.bound_m:g} m; NEES mean {r.vs_plan.nees_mean:.2f} against "
         "the plan's covariance (consistent: 2)",
+        f"  by route progress  over 1/2/3 sigma {' / '.join(_pct(v) for v in r.vs_plan_by_progress.share_over.values())} "
+        f"against the plan's sigma at the same distance along the route; NEES mean "
+        f"{r.vs_plan_by_progress.nees_mean:.2f}",
         f"  fixes sent          {f['sent_in_flight']} tower fixes and {f['no_fix_in_flight']} \"no fix\" in flight "
         f"({f['withheld_too_coarse']} withheld: accuracy over {f['max_accuracy_m']:g} m); "
         f"{f['sent_on_ground']} surveyed on the ground",

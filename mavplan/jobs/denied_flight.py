@@ -26,7 +26,10 @@ mission's end and arrival by the autopilot's own estimate, the true miss
 at arrival, the true estimation error along the flight (the simulator's
 truth against the autopilot's GLOBAL_POSITION_INT, both recorded by the
 flight) beside the plan's sigma(t) (the planner's rollout of the mission,
-time from the start of the mission), the fixes sent, and, given its
+time from the start of the mission) and beside the plan's sigma at the same
+distance along the route (an aircraft slower than planned meets the plan's
+gaps later: tower_chain's 4016 s plan was flown in 4145 s), the fixes sent,
+and, given its
 DataFlash log, the autopilot's own position variance (`mavplan.formats.dataflash`).
 """
 
@@ -168,6 +171,17 @@ def error_against_sigma(t_s: np.ndarray, error_m: np.ndarray, sigma_m: np.ndarra
                              float(np.mean(nees)) if nees is not None and nees.size else math.nan)
 
 
+def plan_time_by_progress(true_en_m: np.ndarray, plan_en_m: np.ndarray, plan_t_s: np.ndarray) -> np.ndarray:
+    """For each flight row (true east, north (N, 2), in time order) the plan's time at the same distance
+    along its path as the aircraft has flown (both from the start): the plan's sigma where the aircraft is
+    on its route, when it flies slower or faster than planned.  Clamped to the plan's ends."""
+    flown = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(true_en_m, axis=0).T))]) if len(true_en_m) else \
+        np.zeros(0)
+    planned = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(plan_en_m, axis=0).T))])
+    planned = planned + np.arange(planned.size) * 1e-9  # strictly increasing for the inverse
+    return np.interp(flown, planned, plan_t_s)
+
+
 def position_nees(t_s: np.ndarray, error_en_m: np.ndarray, plan_t_s: np.ndarray, plan_cov_m2: np.ndarray
                   ) -> np.ndarray:
     """Each row's NEES ``d^T P^-1 d`` of the true error ``d`` (N, 2) [m] against the plan's position
@@ -194,7 +208,8 @@ class DeniedFlightReport:
     error_p50_m: float
     error_p95_m: float
     error_max_m: float
-    vs_plan: ErrorAgainstSigma
+    vs_plan: ErrorAgainstSigma  # against the plan's sigma at the same time since the start
+    vs_plan_by_progress: ErrorAgainstSigma  # ... at the same distance along the route (`plan_time_by_progress`)
     planned_max_sigma_m: float
     bound_m: float
     fixes: dict
@@ -211,6 +226,7 @@ class DeniedFlightReport:
                 "true_error_m": {"p50": _num(self.error_p50_m), "p95": _num(self.error_p95_m),
                                  "max": _num(self.error_max_m)},
                 "vs_plan_sigma": self.vs_plan.as_dict(),
+                "vs_plan_sigma_by_progress": self.vs_plan_by_progress.as_dict(),
                 "gaussian_share_over": {f"{k:g}": round(v, 4) for k, v in GAUSSIAN_EXCEEDANCE.items()},
                 "planned_max_sigma_m": _num(self.planned_max_sigma_m), "bound_m": self.bound_m,
                 "fixes": self.fixes, "autopilot": self.autopilot}
@@ -299,6 +315,12 @@ def denied_flight_report(scenario, outcome: FlightOutcome, log: FeedLog, source:
     nees = position_nees(t_rel[ok], np.column_stack([te - ee, tn - en])[ok], planned.t_s,
                          planned.covariance[:, :2, :2])
     vs_plan = error_against_sigma(t_rel[ok], err[ok], sigma_plan[ok], nees)
+    # the same against the plan's sigma where the aircraft is along the route (not when)
+    t_prog = plan_time_by_progress(np.column_stack([te, tn])[ok], np.column_stack([planned.east_m, planned.north_m]),
+                                   planned.t_s)
+    vs_progress = error_against_sigma(
+        t_rel[ok], err[ok], np.interp(t_prog, planned.t_s, planned.sigma_m),
+        position_nees(t_prog, np.column_stack([te - ee, tn - en])[ok], planned.t_s, planned.covariance[:, :2, :2]))
     g_e, g_n = scenario.goal_east_m, scenario.goal_north_m
     miss = math.nan
     if math.isfinite(end) and tt.size >= 2:
@@ -318,7 +340,7 @@ def denied_flight_report(scenario, outcome: FlightOutcome, log: FeedLog, source:
         flight_time_s=float(end - start) if math.isfinite(end) and math.isfinite(start) else math.nan,
         error_p50_m=float(np.percentile(err[ok], 50)) if ok.any() else math.nan,
         error_p95_m=float(np.percentile(err[ok], 95)) if ok.any() else math.nan,
-        error_max_m=float(err[ok].max()) if ok.any() else math.nan, vs_plan=vs_plan,
+        error_max_m=float(err[ok].max()) if ok.any() else math.nan, vs_plan=vs_plan, vs_plan_by_progress=vs_progress,
         planned_max_sigma_m=float(planned.max_sigma_m), bound_m=float(params.sigma_bound_m), fixes=fixes,
         autopilot=autopilot, variances=dataflash,
         track={"t_s": t_rel, "true_en": np.stack([te, tn], axis=1), "est_en": np.stack([ee, en], axis=1),
