@@ -58,11 +58,15 @@ def test_the_certificate_holds_with_airframe_error_sources(data):
 @given(st.data())
 def test_the_certificate_holds_with_the_autopilots_own_gain(data):
     """And with gps_input fixes weighed by the autopilot's own variance (docs/model.md "The autopilot's own
-    gain"): the bound drops the covariance at each fix, so no gain can undercut it."""
+    gain"), held in a gap or not ("The autopilot's belief in a gap"): the bound drops the covariance at each
+    fix, so no gain can undercut it."""
     draw = HypothesisDraw(data)
     scenario = scenario_data(draw)
     scenario["navigation"].update(fixes="gps_input",
                                   autopilot_velocity_noise_mps_per_sqrt_s=draw.choice((0.05, 0.8, 5.0)))
+    hold_m = draw.choice((None, 2.0, 20.0))
+    if hold_m is not None:
+        scenario["navigation"]["autopilot_gap_sigma_m"] = hold_m
     if draw.choice((False, True)):
         scenario["navigation"]["wind_error_sigma_mps"] = 0.3
     assert contradictions(scenario, de_iterations=15) == []

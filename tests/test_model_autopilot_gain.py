@@ -35,6 +35,7 @@ from mavplan.scenario.load import scenario_from_dict
 from fixed_plan import PLAN_WAYPOINTS  # tests/fixed_plan.py
 
 NOISE = 0.8  # m/s/sqrt(s): about what calibrate fits for ArduPlane 4.7 SITL's EKF3 (docs/calibrate.md)
+HOLD_M = 15.0  # navigation.autopilot_gap_sigma_m: the belief in a gap, passed within the fixture plan's gaps
 AIRFRAME = dict(wind_error_sigma_mps=0.3, airspeed_scale_sigma=0.01, heading_bias_sigma_deg=0.7)
 
 
@@ -92,22 +93,50 @@ def test_the_belief_is_a_constant_velocity_kalman_filter():
     for _ in range(200):
         dt = float(rng.uniform(0.1, 3.0))
         a2 = float(rng.uniform(10.0, 100.0)) ** 2 if rng.random() < 0.7 else None
-        autopilot_predict(belief, 0.64, dt)
+        autopilot_predict(belief, 0.64, dt, 0.0)
         B, k = _belief_numpy(B, 0.64, dt, a2)
         if a2 is not None:
             assert autopilot_gain(belief, a2) == pytest.approx(k, rel=1e-12)
         np.testing.assert_allclose(belief, [B[0, 0], B[0, 1], B[1, 1]], rtol=1e-10)
     autopilot_belief(belief, 5.0, 0.0)
     assert belief[0] < 0  # no belief: the optimal gain
-    autopilot_predict(belief, 0.0, 1.0)
+    autopilot_predict(belief, 0.0, 1.0, 0.0)
     assert belief[0] < 0
 
 
-@pytest.mark.parametrize("airframe", [False, True])
-def test_the_rollout_is_the_numpy_reference(scenario, airframe):
-    sc = _gain_scenario(scenario, **(AIRFRAME if airframe else {}))
+def test_in_a_gap_the_belief_stops_at_its_hold_with_its_velocity_known():
+    """autopilot_predict with a hold: the unheld step while the position variance stays under it, else
+    [hold, 0, 0]; from there the next step grows as from a known velocity."""
+    rng = np.random.default_rng(2)
+    hold = HOLD_M**2
+    for _ in range(200):
+        pp = float(rng.uniform(1.0, 2.0 * hold))
+        vv = float(rng.uniform(0.0, 4.0))
+        pv = float(rng.uniform(-1.0, 1.0)) * math.sqrt(pp * vv)
+        dt = float(rng.uniform(0.1, 3.0))
+        free = np.array([pp, pv, vv])
+        held = free.copy()
+        autopilot_predict(free, 0.64, dt, 0.0)
+        autopilot_predict(held, 0.64, dt, hold)
+        if free[0] <= hold:
+            np.testing.assert_array_equal(held, free)
+        else:
+            np.testing.assert_array_equal(held, [hold, 0.0, 0.0])
+    held = np.array([hold, 0.0, 0.0])
+    autopilot_predict(held, 0.64, 1.0, 0.0)
+    np.testing.assert_allclose(held, [hold + 0.64 / 3.0, 0.32, 0.64])
+
+
+@pytest.mark.parametrize("airframe, hold", [(False, False), (True, False), (True, True)])
+def test_the_rollout_is_the_numpy_reference(scenario, airframe, hold):
+    sc = _gain_scenario(scenario, **(AIRFRAME if airframe else {}), **({"autopilot_gap_sigma_m": HOLD_M} if hold else {}))
     params = ModelParams.from_scenario(sc)
     assert params.runs_augmented and params.has_airframe_errors == airframe
+    if hold:  # the hold binds: the belief stops at it in the plan's gaps
+        traj = rollout_trajectory(params, PLAN_WAYPOINTS)
+        states = np.column_stack([traj.east_m, traj.north_m, traj.psi_rad])
+        beliefs = covariance_along_states(params, states).autopilot_belief
+        assert beliefs is not None and np.sum(beliefs[:, 0] == HOLD_M**2) > 50
     got = rollout_trajectory(params, PLAN_WAYPOINTS)
     want = reference_rollout(params, PLAN_WAYPOINTS)
     assert np.sum(got.fixes > 0) > 100
@@ -115,7 +144,8 @@ def test_the_rollout_is_the_numpy_reference(scenario, airframe):
     np.testing.assert_allclose(got.sigma_m, want.sigma_m, rtol=1e-9, atol=1e-9)
 
 
-def test_no_gain_is_better_than_the_optimal_one(scenario):
+@pytest.mark.parametrize("hold", [None, HOLD_M])
+def test_no_gain_is_better_than_the_optimal_one(scenario, hold):
     """Riccati's order: along a fixed path the 3-state EKF is a linear Kalman filter, whose gain minimises
     the Joseph covariance at every step, and the step is monotone in P: the autopilot's sigma is never
     below the optimal filter's, and in coverage it is well above (the autopilot follows each fix).  (With
@@ -124,7 +154,8 @@ def test_no_gain_is_better_than_the_optimal_one(scenario):
     base = _nav(scenario, fixes="gps_input")
     optimal = rollout_trajectory(ModelParams.from_scenario(base), PLAN_WAYPOINTS)
     for noise in (0.05, NOISE, 5.0):  # each gain, however wrong, is no better than the optimal one
-        traj = rollout_trajectory(ModelParams.from_scenario(_gain_scenario(base, noise)), PLAN_WAYPOINTS)
+        traj = rollout_trajectory(ModelParams.from_scenario(_gain_scenario(base, noise, autopilot_gap_sigma_m=hold)),
+                                  PLAN_WAYPOINTS)
         np.testing.assert_array_equal(traj.east_m, optimal.east_m)  # the covariance does not steer
         assert np.all(traj.sigma_m >= optimal.sigma_m * (1 - 1e-9))
         if noise == NOISE:
@@ -164,10 +195,11 @@ def test_the_belief_follows_its_recursion_and_chains(scenario):
         covariance_along_states(params, states[k:], cov0=first.full_covariance[-1])
 
 
-def test_the_noise_free_flight_is_the_plan(scenario):
-    """Noise off, the simulated vehicle's covariance (its EKF weighs its fixes by the same belief) is the
-    planned one, row for row."""
-    sc = _gain_scenario(scenario)
+@pytest.mark.parametrize("hold", [None, HOLD_M])
+def test_the_noise_free_flight_is_the_plan(scenario, hold):
+    """Noise off, the simulated vehicle's covariance (its EKF weighs its fixes by the same belief, held in a
+    gap) is the planned one, row for row."""
+    sc = _gain_scenario(scenario, autopilot_gap_sigma_m=hold)
     params = ModelParams.from_scenario(sc, coverage_margin_m=0.0)
     plan = V.flight_plan_from_waypoints(params, PLAN_WAYPOINTS)
     rec = V.fly_record(V.FlightModel(params, plan, V.Drift(noise_scale=0.0)), key=7)
@@ -176,13 +208,16 @@ def test_the_noise_free_flight_is_the_plan(scenario):
     np.testing.assert_allclose(rec.covariance, traj.covariance, rtol=0, atol=1e-9 * np.abs(traj.covariance).max())
 
 
-def test_the_vehicle_errors_have_the_covariance_over_many_flights(scenario):
-    """With noise on, the vehicle's estimate is corrected with the autopilot's gain and its true errors must
-    have the Joseph covariance of that gain: NEES over 200 seeded flights inside the interval the
-    optimal filter is held to (tests/test_sim_gps_input.py), and few rows beyond 3 sigma."""
+@pytest.mark.parametrize("hold", [None, HOLD_M])
+def test_the_vehicle_errors_have_the_covariance_over_many_flights(scenario, hold):
+    """With noise on, the vehicle's estimate is corrected with the autopilot's gain (its belief held in a gap
+    or not) and its true errors must have the Joseph covariance of that gain: NEES over 200 seeded flights
+    inside the interval the optimal filter is held to (tests/test_sim_gps_input.py), and few rows beyond 3
+    sigma."""
     nav = scenario.navigation
     quiet = _gain_scenario(scenario, speed_noise_m_per_sqrt_s=0.3 * nav.speed_noise_m_per_sqrt_s,
-                           gyro_noise_deg_per_sqrt_s=0.3 * nav.gyro_noise_deg_per_sqrt_s)
+                           gyro_noise_deg_per_sqrt_s=0.3 * nav.gyro_noise_deg_per_sqrt_s,
+                           autopilot_gap_sigma_m=hold)
     spec = spec_from_mission(quiet, mission_items(quiet, PLAN_WAYPOINTS))
     report = reduce_chunks(spec, [run_chunk(spec, 4, i, n) for i, n in enumerate(chunk_sizes(200))], seed=4)
     low, high = report.nees_interval_95
@@ -199,4 +234,15 @@ def test_the_key_needs_position_fixes():
     assert ModelParams.from_scenario(sc).autopilot_velocity_psd_m2_per_s3 == pytest.approx(4.0)
     data["navigation"]["autopilot_velocity_noise_mps_per_sqrt_s"] = -1.0
     with pytest.raises(ScenarioError, match="autopilot_velocity_noise_mps_per_sqrt_s"):
+        scenario_from_dict(data, "s.yaml")
+
+
+def test_the_hold_needs_the_belief():
+    data = {**BASE, "navigation": {**BASE.get("navigation", {}), "fixes": "gps_input", "autopilot_gap_sigma_m": 20.0}}
+    with pytest.raises(ScenarioError, match="autopilot_gap_sigma_m holds the autopilot's own belief"):
+        scenario_from_dict(data, "s.yaml")
+    data["navigation"]["autopilot_velocity_noise_mps_per_sqrt_s"] = 0.5
+    assert ModelParams.from_scenario(scenario_from_dict(data, "s.yaml")).autopilot_hold_var_m2 == pytest.approx(400.0)
+    data["navigation"]["autopilot_gap_sigma_m"] = 0.0
+    with pytest.raises(ScenarioError, match="autopilot_gap_sigma_m"):
         scenario_from_dict(data, "s.yaml")

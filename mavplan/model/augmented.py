@@ -392,13 +392,21 @@ def autopilot_belief(belief, sigma0_m, q_velocity):
 
 
 @njit(inline="always", **_JIT)
-def autopilot_predict(belief, q_velocity, dt):
+def autopilot_predict(belief, q_velocity, dt, hold_var):
     """The belief over one step of ``dt`` [s], in place: a constant-velocity model whose velocity is a
-    random walk of density ``q_velocity`` [m^2/s^3] (no-op without a belief)."""
+    random walk of density ``q_velocity`` [m^2/s^3] (no-op without a belief).  ``hold_var > 0`` [m^2],
+    which the caller passes in a gap only: where the position variance would pass it, it stops there,
+    the velocity known (docs/model.md "The autopilot's belief in a gap")."""
     if belief[0] < 0.0:
         return
     pp, pv, vv = belief[0], belief[1], belief[2]
-    belief[0] = pp + 2.0 * pv * dt + vv * dt * dt + q_velocity * dt * dt * dt / 3.0
+    pp = pp + 2.0 * pv * dt + vv * dt * dt + q_velocity * dt * dt * dt / 3.0
+    if hold_var > 0.0 and pp > hold_var:
+        belief[0] = hold_var
+        belief[1] = 0.0
+        belief[2] = 0.0
+        return
+    belief[0] = pp
     belief[1] = pv + vv * dt + 0.5 * q_velocity * dt * dt
     belief[2] = vv + q_velocity * dt
 
@@ -455,14 +463,14 @@ def autopilot_replay(fix_time_s, fix_a2, belief, start_s, q_velocity, last, at_s
     post = np.empty((fix_time_s.shape[0], N_BELIEF))
     prev = start_s
     for j in range(fix_time_s.shape[0]):
-        autopilot_predict(belief, q_velocity, fix_time_s[j] - prev)
+        autopilot_predict(belief, q_velocity, fix_time_s[j] - prev, 0.0)
         autopilot_gain(belief, fix_a2[j])
         post[j, :] = belief
         prev = fix_time_s[j]
     grown = np.empty(N_BELIEF)
     for i in range(at_s.shape[0]):
         grown[:] = post[last[i]]
-        autopilot_predict(grown, q_velocity, at_s[i] - fix_time_s[last[i]])
+        autopilot_predict(grown, q_velocity, at_s[i] - fix_time_s[last[i]], 0.0)
         out[i] = grown[0]
 
 

@@ -149,7 +149,7 @@ def _augmented_track(params: ModelParams, s: np.ndarray, cov0, last: np.ndarray,
                      np.int64(layout.i_scale), np.int64(layout.i_bias), np.ascontiguousarray(layout.estimated),
                      full, sigma, fixes, params.fix_source == FIX_GPS_INPUT, params.max_fix_accuracy_m,
                      np.arange(params.n_towers, dtype=np.int64), belief, params.autopilot_velocity_psd_m2_per_s3,
-                     beliefs, np.int64(layout.i_vel), velocity_relax_factor(params.dt_s), np.int64(last_position_fix))
+                     params.autopilot_hold_var_m2, beliefs, np.int64(layout.i_vel), velocity_relax_factor(params.dt_s), np.int64(last_position_fix))
     sigma[~np.all(np.isfinite(full.reshape(s.shape[0], -1)), axis=1)] = np.inf
     return CovarianceTrack(covariance=full[:, :3, :3].copy(), sigma_m=sigma, fixes=fixes, last_fix_step=last,
                            full_covariance=full, autopilot_belief=beliefs if params.has_autopilot_gain else None)
@@ -158,12 +158,12 @@ def _augmented_track(params: ModelParams, s: np.ndarray, cov0, last: np.ndarray,
 @njit(**_JIT)
 def _track_augmented(states, P, fix_row0, first_step, v, dt, qv, qw, q_wind, q_b, towers, fix_interval, last_fix,
                      i_wind, i_scale, i_bias, estimated, full, sigma, fixes, gps_input, max_fix_accuracy_m,
-                     all_towers, belief, q_autopilot, beliefs, i_vel, relax_factor, last_position_fix):
+                     all_towers, belief, q_autopilot, hold_var, beliefs, i_vel, relax_factor, last_position_fix):
     """The rollout's augmented covariance steps (mavplan.model.rollout_augmented) along given states,
     every tower a candidate (`all_towers`, arange(T)); belief (3,) the autopilot's own
-    (augmented.autopilot_predict with q_autopilot), recorded in beliefs (N, 3); its velocity error u at
-    i_vel (-1: none) relaxes by relax_factor a step of a gap (last_position_fix: the step of the last
-    position fix before row 0)."""
+    (augmented.autopilot_predict with q_autopilot and hold_var), recorded in beliefs (N, 3); its velocity error u at
+    i_vel (-1: none) relaxes by relax_factor a step of a gap, where the belief is held at hold_var
+    (last_position_fix: the step of the last position fix before row 0)."""
     n_state = P.shape[0]
     F, Q, fp, col, H, R, g, kg, w, s_work = work_arrays(n_state)
     H_pos, R_pos = position_fix_arrays(n_state)
@@ -175,9 +175,10 @@ def _track_augmented(states, P, fix_row0, first_step, v, dt, qv, qw, q_wind, q_b
             psi = states[t - 1, 2]
             process_heading_terms(F, Q, math.cos(psi), math.sin(psi), v, dt, qv, q_wind, i_scale, i_bias)
             predict_cov_lead(P, F, Q, N_MOVING_ROWS, fp, col)
-            if i_vel >= 0 and first_step + t - 1 - last_position_fix >= fix_interval:
+            gap = first_step + t - 1 - last_position_fix >= fix_interval
+            if i_vel >= 0 and gap:
                 relax_autopilot_velocity(P, i_vel, relax_factor)
-            autopilot_predict(belief, q_autopilot, dt)
+            autopilot_predict(belief, q_autopilot, dt, hold_var if gap else 0.0)
         if t > 0 or fix_row0:
             fixes[t] = augmented_fixes(P, e, n, first_step + t, 0, towers.shape[0], all_towers, towers, last_fix,
                                        fix_interval, gps_input, max_fix_accuracy_m, i_bias, estimated, H, R, H_pos,

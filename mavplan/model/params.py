@@ -81,6 +81,9 @@ class ModelParams:
     autopilot_velocity_psd_m2_per_s3  FIX_GPS_INPUT: autopilot_velocity_noise_mps_per_sqrt_s^2, the velocity
                             random walk of the autopilot's own belief that sets its gain (docs/model.md "The
                             autopilot's own gain"); 0 = the optimal gain [m^2/s^3]
+    autopilot_hold_var_m2   the largest position variance of that belief, where it stops growing in a gap
+                            (navigation.autopilot_gap_sigma_m^2, docs/model.md "The autopilot's belief in a
+                            gap"); 0 = no limit [m^2]
     """
 
     speed_mps: float
@@ -116,6 +119,7 @@ class ModelParams:
     fix_source: int = FIX_RANGE_BEARING
     max_fix_accuracy_m: float = 100.0
     autopilot_velocity_psd_m2_per_s3: float = 0.0
+    autopilot_hold_var_m2: float = 0.0
 
     def __post_init__(self) -> None:
         positive = (
@@ -136,7 +140,7 @@ class ModelParams:
         )
         non_negative = ("speed_psd_m2_per_s", "gyro_psd_rad2_per_s", "navl1_xtrack_i", "wind_psd_m2_per_s",
                         "wind_error_sigma_mps", "wind_error_psd_m2_per_s3", "airspeed_scale_sigma",
-                        "heading_bias_sigma_rad", "autopilot_velocity_psd_m2_per_s3")
+                        "heading_bias_sigma_rad", "autopilot_velocity_psd_m2_per_s3", "autopilot_hold_var_m2")
         for name in ("wind_e_mps", "wind_n_mps"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
@@ -166,6 +170,8 @@ class ModelParams:
         object.__setattr__(self, "fix_source", int(self.fix_source))
         if self.autopilot_velocity_psd_m2_per_s3 > 0.0 and self.fix_source != FIX_GPS_INPUT:
             raise ScenarioError("ModelParams.autopilot_velocity_psd_m2_per_s3 needs fix_source FIX_GPS_INPUT")
+        if self.autopilot_hold_var_m2 > 0.0 and self.autopilot_velocity_psd_m2_per_s3 <= 0.0:
+            raise ScenarioError("ModelParams.autopilot_hold_var_m2 needs autopilot_velocity_psd_m2_per_s3 > 0")
         if self.guidance_law > 1:
             raise ScenarioError(f"ModelParams.guidance_law must be a LAW_* id (0 or 1), got {self.guidance_law}")
         if not self.roll_limit_rad < 0.5 * math.pi:
@@ -246,6 +252,7 @@ class ModelParams:
             fix_source=FIX_SOURCES[nav.fixes],
             max_fix_accuracy_m=nav.max_fix_accuracy_m,
             autopilot_velocity_psd_m2_per_s3=nav.autopilot_velocity_noise_mps_per_sqrt_s**2,
+            autopilot_hold_var_m2=(nav.autopilot_gap_sigma_m or 0.0) ** 2,
         )
 
     @property

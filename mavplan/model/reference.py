@@ -311,17 +311,20 @@ def reference_rollout(params: ModelParams, waypoints_en: np.ndarray) -> Trajecto
     for t in range(p.max_steps + 1):
         if t > 0:
             # step t-1 -> t: guidance and covariance at the state at t-1, then Euler
+            gap = t - 1 - last_position_fix >= p.fix_interval_steps  # u relaxes, the belief is held
             if layout is None:
                 P = _predict(P, psi, p)
             else:
                 F, Q = augmented_matrices(p, layout, psi)
                 P = F @ P @ F.T + Q
-                if i_vel >= 0 and t - 1 - last_position_fix >= p.fix_interval_steps:  # a gap: u relaxes
+                if i_vel >= 0 and gap:  # u relaxes
                     D = np.eye(layout.n_state)
                     D[i_vel, i_vel] = D[i_vel + 1, i_vel + 1] = relax
                     P = D @ P @ D
             if belief is not None:
                 belief = F_b @ belief @ F_b.T + Q_b
+                if gap and 0.0 < p.autopilot_hold_var_m2 < belief[0, 0]:  # held, the velocity known
+                    belief = np.diag([p.autopilot_hold_var_m2, 0.0])
             ve = p.speed_mps * math.cos(psi) + p.wind_e_mps  # ground velocity: airspeed along psi plus the wind
             vn = p.speed_mps * math.sin(psi) + p.wind_n_mps
             e, n, psi = e + ve * p.dt_s, n + vn * p.dt_s, wrap(psi + u * p.dt_s)

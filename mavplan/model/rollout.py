@@ -326,14 +326,14 @@ def rollout_trajectory(params: ModelParams, waypoints_en: np.ndarray) -> Traject
 
 
 def _augmented_args(params: ModelParams) -> tuple:
-    """The augmented kernel's extra arguments: the layout, the airframe sigmas, the autopilot's gain's q_a,
-    its velocity error's index and relaxation."""
+    """The augmented kernel's extra arguments: the layout, the airframe sigmas, the autopilot's gain's q_a
+    and its belief's hold in a gap, its velocity error's index and relaxation."""
     layout = AugmentedLayout.of(params)
     return (
         np.int64(layout.n_state), np.int64(layout.i_wind), np.int64(layout.i_scale), np.int64(layout.i_bias),
         np.ascontiguousarray(layout.estimated), params.wind_error_sigma_mps, params.wind_error_psd_m2_per_s3,
         params.airspeed_scale_sigma, params.heading_bias_sigma_rad, params.autopilot_velocity_psd_m2_per_s3,
-        np.int64(layout.i_vel), velocity_relax_factor(params.dt_s),
+        params.autopilot_hold_var_m2, np.int64(layout.i_vel), velocity_relax_factor(params.dt_s),
     )
 
 

@@ -76,15 +76,16 @@ def _make_kernel(law_id: int, fix_source: int):
         towers, grid_e0, grid_n0, grid_inv_cell, grid_nx, grid_ny, cell_start, cell_towers,
         fix_interval, max_steps, climb_pt, wind_e, wind_n, q_wind, l1_cfg, max_fix_accuracy_m,
         n_state, i_wind, i_scale, i_bias, estimated, sigma_b, q_b, sigma_k, sigma_beta, q_autopilot,
-        i_vel, relax_factor,
+        hold_var, i_vel, relax_factor,
         record, rec_f, rec_i, out_arrival_step, out_max_sigma, out_steps,
     ):
         """P rollouts; the arguments of rollout._kernel, then the layout (n_state, i_wind, i_scale,
         i_bias, estimated (n,) int8), the airframe sigmas (sigma_b [m/s], q_b [m^2/s^3],
         sigma_k [-], sigma_beta [rad]) and the growth of the autopilot's own position variance that
-        weighs its fixes (q_autopilot: the velocity random walk of its belief [m^2/s^3], 0: the optimal gain),
-        the index of its velocity error u (i_vel, -1: none) and u's factor over a step of a gap
-        (relax_factor, augmented.velocity_relax_factor).  rec_f (N, 4 + n*n) when `record`."""
+        weighs its fixes (q_autopilot: the velocity random walk of its belief [m^2/s^3], 0: the optimal gain;
+        hold_var: where its position variance stops in a gap [m^2], 0: nowhere), the index of its
+        velocity error u (i_vel, -1: none) and u's factor over a step of a gap (relax_factor,
+        augmented.velocity_relax_factor).  rec_f (N, 4 + n*n) when `record`."""
         for p in prange(path_e.shape[0]):
             pe = path_e[p]
             pn = path_n[p]
@@ -142,9 +143,10 @@ def _make_kernel(law_id: int, fix_source: int):
                 s = math.sin(psi)
                 process_heading_terms(F, Q, c, s, v, dt, qv, q_wind, i_scale, i_bias)
                 predict_cov_lead(P, F, Q, N_MOVING_ROWS, fp, col)
-                if i_vel >= 0 and t - last_position_fix >= fix_interval:
+                gap = t - last_position_fix >= fix_interval
+                if i_vel >= 0 and gap:
                     relax_autopilot_velocity(P, i_vel, relax_factor)
-                autopilot_predict(belief, q_autopilot, dt)
+                autopilot_predict(belief, q_autopilot, dt, hold_var if gap else 0.0)
                 e, n, psi = predict_state(e, n, psi, c, s, u, v, dt, wind_e, wind_n)
                 t += 1
 

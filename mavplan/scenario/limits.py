@@ -89,6 +89,7 @@ LIMITS: dict[str, tuple[Limit, ...]] = {
         _number("max_fix_accuracy_m", "m", gt=0.0, le=MAX_SIGMA_M),
         _number("fix_gate_m", "m", gt=0.0, le=MAX_SIGMA_M),
         _number("autopilot_velocity_noise_mps_per_sqrt_s", "m/s/sqrt(s)", ge=0.0, le=MAX_AUTOPILOT_VELOCITY_NOISE),
+        _number("autopilot_gap_sigma_m", "m", ge=MIN_SIGMA_M, le=MAX_SIGMA_M),
     ),
     "towers": (
         _number("range_m", "m", gt=0.0, le=1_000_000.0),

@@ -127,6 +127,12 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
             f"{source}: navigation.autopilot_velocity_noise_mps_per_sqrt_s is the gain of an autopilot fed "
             f"position fixes: it needs navigation.fixes: gps_input, got {navigation.fixes}"
         )
+    if navigation.autopilot_gap_sigma_m is not None and navigation.autopilot_velocity_noise_mps_per_sqrt_s <= 0.0:
+        raise ScenarioError(
+            f"{source}: navigation.autopilot_gap_sigma_m holds the autopilot's own belief in a gap: it needs "
+            f"navigation.autopilot_velocity_noise_mps_per_sqrt_s > 0 (the belief), got "
+            f"{navigation.autopilot_velocity_noise_mps_per_sqrt_s:g}"
+        )
 
     towers = _towers(top, origin, source)
 

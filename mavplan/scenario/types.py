@@ -67,6 +67,9 @@ class Navigation:
     # gps_input: the autopilot weighs a fix by its own belief of its position, whose velocity is a random
     # walk of this density (docs/model.md "The autopilot's own gain"); 0: the optimal filter [m/s/sqrt(s)]
     autopilot_velocity_noise_mps_per_sqrt_s: float = 0.0
+    # that belief's position sigma stops growing here in a long gap (docs/model.md "The autopilot's belief
+    # in a gap"; `mavplan calibrate` fits it); None: it grows without limit [m]
+    autopilot_gap_sigma_m: float | None = None
 
     @property
     def position_bound_m(self) -> float:

@@ -69,6 +69,7 @@ from .estimator import (
 )
 from .fixes import fuse_tower_positions, largest_eigenvalue, measure_fixes
 from .layout import (
+    C_AP_HOLD,
     C_AP_Q,
     C_BETA_SIG,
     C_DT,
@@ -154,6 +155,7 @@ def _fly(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arri
     gps_input = icfg[I_FIX_SOURCE] == FIX_GPS_INPUT
     max_fix_acc = cfg[C_MAX_FIX_ACC]
     q_ap = cfg[C_AP_Q]  # the autopilot's own gain: its belief's velocity random walk (0: the optimal gain)
+    hold_ap = cfg[C_AP_HOLD]  # where that belief's position variance stops in a gap (0: nowhere)
     belief = np.empty(N_BELIEF)
     autopilot_belief(belief, cfg[C_SIG0], q_ap)
     xtrack_i = 0.0
@@ -282,9 +284,10 @@ def _fly(key, path_e, path_n, seg_len, accept_m, towers, cfg, icfg, stop_at_arri
         if t >= max_steps or phase == PHASE_LANDED:
             break
         # t -> t + 1: predict at the estimate, the truth moves
-        relax = relax_factor if t - last_position_fix >= fix_interval else 1.0  # a gap: the velocity relaxes
+        gap = t - last_position_fix >= fix_interval  # a gap: the velocity relaxes, the belief is held
+        relax = relax_factor if gap else 1.0
         t += 1
-        autopilot_predict(belief, q_ap, dt)
+        autopilot_predict(belief, q_ap, dt, hold_ap if gap else 0.0)
         if aug:
             predict_augmented(x, P, u, v, dt, qv, qw, kwe, kwn, q_wind, q_b, i_wind, i_scale, i_bias, i_vel, relax,
                               F, Q, fp, col)

@@ -10,6 +10,7 @@ from ..common.errors import ScenarioError
 from ..model.augmented import AugmentedLayout
 from ..model.params import ModelParams
 from .layout import (
+    C_AP_HOLD,
     C_AP_Q,
     C_BETA_SIG,
     C_BIAS,
@@ -114,6 +115,7 @@ class FlightModel:
         cfg[C_BETA_SIG] = p.heading_bias_sigma_rad
         cfg[C_MAX_FIX_ACC] = p.max_fix_accuracy_m
         cfg[C_AP_Q] = p.autopilot_velocity_psd_m2_per_s3
+        cfg[C_AP_HOLD] = p.autopilot_hold_var_m2
         return cfg
 
     def icfg(self, max_steps: int | None = None) -> np.ndarray:

@@ -366,15 +366,18 @@ class AugmentedEstimator(Estimator):
         self.wind_error_psd = 0.0  # q_b [m^2/s^3]: set by the caller (SimulatedFlight) from the params
         self.autopilot_velocity_psd = 0.0  # [m^2/s^3]: `weigh_fixes_by_belief`; 0: the optimal gain
         self.autopilot_belief = np.full(N_BELIEF, -1.0)
+        self.autopilot_hold_var = 0.0  # [m^2]: `weigh_fixes_by_belief`; 0: the belief grows without limit
         self._sigma0_m = float(sigma0_m)
         self._fix_interval_steps = 1  # `weigh_fixes_by_belief`: a gap is a step this many after the last fix
         self._steps_since_fix = 1
 
-    def weigh_fixes_by_belief(self, velocity_psd: float, fix_interval_steps: int = 1) -> None:
+    def weigh_fixes_by_belief(self, velocity_psd: float, fix_interval_steps: int = 1, hold_var: float = 0.0) -> None:
         """From launch on, weigh position fixes by the autopilot's own belief, whose velocity is a random walk
-        of density `velocity_psd` [m^2/s^3] (docs/model.md "The autopilot's own gain"); a step
-        `fix_interval_steps` or more after the last position fix is a gap (its velocity correction relaxes)."""
+        of density `velocity_psd` [m^2/s^3] (docs/model.md "The autopilot's own gain") and whose position
+        variance stops at `hold_var` [m^2] in a gap (0: nowhere); a step `fix_interval_steps` or more after
+        the last position fix is a gap (its velocity correction relaxes)."""
         self.autopilot_velocity_psd = float(velocity_psd)
+        self.autopilot_hold_var = float(hold_var)
         autopilot_belief(self.autopilot_belief, self._sigma0_m, self.autopilot_velocity_psd)
         self._fix_interval_steps = self._steps_since_fix = max(int(fix_interval_steps), 1)
 
@@ -386,7 +389,8 @@ class AugmentedEstimator(Estimator):
                           wind_psd, self.wind_error_psd, lay.i_wind, lay.i_scale, lay.i_bias, lay.i_vel,
                           velocity_relax_factor(dt_s) if gap else 1.0, self._F, self._Q, self._fp, self._col)
         self._steps_since_fix += 1
-        autopilot_predict(self.autopilot_belief, self.autopilot_velocity_psd, dt_s)
+        autopilot_predict(self.autopilot_belief, self.autopilot_velocity_psd, dt_s,
+                          self.autopilot_hold_var if gap else 0.0)
 
     def range_bearing(self, tower_e_m: float, tower_n_m: float, range_sigma_m: float, bearing_sigma_rad: float,
                       range_m: float, bearing_rad: float) -> bool:

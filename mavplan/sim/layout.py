@@ -26,12 +26,13 @@ PHASE_LANDED = 2
 # C_WERR_SIG .. C_BETA_SIG: the airframe error sources (ModelParams.wind_error_sigma_mps,
 # wind_error_psd_m2_per_s3, airspeed_scale_sigma, heading_bias_sigma_rad), drawn by the truth, carried
 # by the augmented EKF.  C_MAX_FIX_ACC: ModelParams.max_fix_accuracy_m (gps_input fixes) [m].
-# C_AP_Q: ModelParams.autopilot_velocity_psd_m2_per_s3, the autopilot's own gain (0: the optimal one) [m^2/s^3].
+# C_AP_Q: ModelParams.autopilot_velocity_psd_m2_per_s3, the autopilot's own gain (0: the optimal one) [m^2/s^3];
+# C_AP_HOLD: ModelParams.autopilot_hold_var_m2, where its belief's position variance stops in a gap (0: none) [m^2].
 (C_V, C_UMAX, C_DT, C_GAIN, C_CARROT, C_QV, C_QW, C_SIG0, C_HSIG0, C_GOAL_E, C_GOAL_N, C_GOAL_R,
  C_BIAS, C_WIND_E, C_WIND_N, C_NOISE, C_LOITER_R, C_START_E, C_START_N, C_START_PSI,
  C_KWIND_E, C_KWIND_N, C_QWIND, C_L1_PERIOD, C_L1_DAMPING, C_L1_XTRACK_I, C_ROLL_LIMIT,
- C_WERR_SIG, C_WERR_Q, C_KSIG, C_BETA_SIG, C_MAX_FIX_ACC, C_AP_Q) = range(33)
-N_CFG = 33
+ C_WERR_SIG, C_WERR_Q, C_KSIG, C_BETA_SIG, C_MAX_FIX_ACC, C_AP_Q, C_AP_HOLD) = range(34)
+N_CFG = 34
 N_L1 = 4  # cfg[C_L1_PERIOD:C_L1_PERIOD + N_L1] is the guidance's l1_cfg
 # int config vector; I_CLIMB_PT: index of the climb-out point in the plan's path, or -1;
 # I_N_STATE .. I_I_BIAS, I_I_VEL: the augmented EKF's layout (mavplan.model.augmented.AugmentedLayout; 3 and

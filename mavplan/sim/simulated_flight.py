@@ -71,7 +71,7 @@ class SimulatedFlight:
                                      p.initial_heading_sigma_rad, p.wind_error_sigma_mps, p.airspeed_scale_sigma,
                                      p.heading_bias_sigma_rad)
             est.wind_error_psd = p.wind_error_psd_m2_per_s3
-            est.weigh_fixes_by_belief(p.autopilot_velocity_psd_m2_per_s3, p.fix_interval_steps)
+            est.weigh_fixes_by_belief(p.autopilot_velocity_psd_m2_per_s3, p.fix_interval_steps, p.autopilot_hold_var_m2)
             self.estimator = est
         else:
             self.estimator = Estimator(np.array(p.start, dtype=float),
