@@ -25,6 +25,7 @@ from mavplan.jobs.autopilot_belief import (
     NotFitted,
     aided_stretches,
     fit_autopilot_noise,
+    fit_gap_hold,
     replay_variance,
 )
 
@@ -217,3 +218,30 @@ def test_one_short_stretch_has_no_standard_error():
     fit = fit_autopilot_noise(pf)
     assert len(fit.stretches) == 1 and fit.samples < 10
     assert math.isnan(fit.se_mps_per_sqrt_s) and fit.as_dict()["se"] is None and "no SE" in fit.text()
+
+
+def test_the_belief_in_a_gap_is_the_smallest_logged_at_a_gaps_end():
+    """Fixes at 1 Hz with gaps of 100, 20 (too short) and 200 s, the last on the ground; the variance logged at
+    2 Hz: the key is the smallest sigma at the end of a long gap in the air, the short and the grounded ones
+    left out, a gap with no row inside it too."""
+    fix_t = np.concatenate([np.arange(0.0, 50.0), np.arange(150.0, 200.0), np.arange(220.0, 260.0),
+                            np.arange(460.0, 500.0)])
+    var_t = np.arange(0.0, 500.0, 0.5)
+    sigma = np.full(var_t.shape, 5.0)
+    sigma[(var_t > 49.0) & (var_t < 150.0)] = 40.0
+    sigma[(var_t > 120.0) & (var_t < 150.0)] = 22.0  # a reset in mid-gap: what the gap's end shows
+    sigma[(var_t > 259.0) & (var_t < 460.0)] = 9.0  # the grounded gap: smaller, not counted
+    fixes = PositionFixes(var_t, sigma ** 2, sigma ** 2, fix_t, np.full(fix_t.shape, 30.0))
+    airborne = (var_t < 300.0)
+    hold = fit_gap_hold(fixes, flying=(var_t, airborne))
+    assert hold.sigma_m == pytest.approx(22.0) and hold.gap_end_sigma_m == (pytest.approx(22.0),)
+    assert hold.gap_start_s == (49.0,) and hold.gap_s == (101.0,)
+    everywhere = fit_gap_hold(fixes)  # no flying mask: the grounded gap counts
+    assert everywhere.sigma_m == pytest.approx(9.0) and len(everywhere.gap_s) == 2
+    assert "the smallest of 2 gap ends (22.0, 9.0 m)" in everywhere.text()
+    with pytest.raises(NotFitted, match="no gap of 300 s or more"):
+        fit_gap_hold(fixes, min_gap_s=300.0)
+    sparse = PositionFixes(var_t[var_t < 40.0], (sigma ** 2)[var_t < 40.0], (sigma ** 2)[var_t < 40.0], fix_t,
+                           np.full(fix_t.shape, 30.0))
+    with pytest.raises(NotFitted, match="variance logged in it"):
+        fit_gap_hold(sparse)

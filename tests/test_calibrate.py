@@ -45,7 +45,7 @@ from mavplan.jobs.calibrate import (
 REPO = Path(__file__).resolve().parents[1]
 SPEC_KEYS = {"wind_error_sigma_mps", "wind_error_noise_mps_per_sqrt_s", "airspeed_scale_sigma",
              "heading_bias_sigma_deg", "speed_noise_m_per_sqrt_s", "gyro_noise_deg_per_sqrt_s",
-             "autopilot_velocity_noise_mps_per_sqrt_s", "fixes"}
+             "autopilot_velocity_noise_mps_per_sqrt_s", "autopilot_gap_sigma_m", "fixes"}
 ZIGZAG_DEG = (10.0, 110.0, 30.0, 130.0, 50.0)
 RATE_HZ = 10.0
 
@@ -121,12 +121,13 @@ def flight(k: float = 0.05, b_deg: float = -3.0, wind_en=(2.0, -3.0), headings=Z
 
 def write_dataflash(path, f: dict, *, sim: bool = True, gps2: bool = False, arsp: bool = True,
                     params: dict | None = None, belief_noise: float | None = None, gpa: bool = True,
-                    hacc_m: float = 20.0) -> None:
+                    hacc_m: float = 20.0, belief_hold_m: float | None = None) -> None:
     """The flight as a DataFlash log; without `sim` a second GPS (instance 1) carries the truth (`gps2`).
 
     With `belief_noise` [m/s/sqrt(s)] the autopilot's variance (XKV1, 2 Hz) is the fix belief (a position-velocity
     covariance whose velocity is a random walk of that density, in 2 x 2 matrices) run on its fixes (each aided
-    GPS row, accuracy `hacc_m`, in a GPA row beside it when `gpa`)."""
+    GPS row, accuracy `hacc_m`, in a GPA row beside it when `gpa`); `belief_hold_m` [m]: without fixes it
+    stops there, its velocity known (the model's belief in a gap)."""
     out = [_fmt(128, "FMT", "BBnNZ", "Type,Length,Name,Format,Columns")]
     belief = np.diag([25.0, 0.0])
     out += [_fmt(t, *v) for t, v in FORMATS.items()]
@@ -145,6 +146,8 @@ def write_dataflash(path, f: dict, *, sim: bool = True, gps2: bool = False, arsp
             dt = f["t"][i] - f["t"][i - 1] if i else 0.0
             F = np.array([[1.0, dt], [0.0, 1.0]])
             belief = F @ belief @ F.T + belief_noise ** 2 * np.array([[dt ** 3 / 3, dt ** 2 / 2], [dt ** 2 / 2, dt]])
+            if belief_hold_m is not None and not f["aided"][i] and belief[0, 0] > belief_hold_m ** 2:
+                belief = np.diag([belief_hold_m ** 2, 0.0])
         if i % 2 == 0:
             out.append(_row(133, us, 0, 3 if f["aided"][i] else 1, 0.0, 0.0))
             if belief_noise is not None and gpa:
@@ -381,6 +384,40 @@ def test_the_command_fits_the_autopilots_fix_belief_where_the_log_holds_it(tmp_p
         assert main(["calibrate", str(log), "-o", str(nav)]) == 0
     assert f"autopilot fix gain  {ap['estimate']:.2f}" in buf.getvalue()
     assert "replayed/logged sigma median" in buf.getvalue()
+
+
+def test_the_command_fits_the_belief_in_a_gap_where_the_log_shows_one(tmp_path):
+    """The log's belief stops at 35 m in each gap: the key is that, each gap's end beside it; a belief that grows
+    without limit gives the smallest of its gap ends, which is how far it grew in the shortest gap."""
+    f = flight(k=0.05, b_deg=-3.0)
+    log, nav = tmp_path / "f.BIN", tmp_path / "nav.yaml"
+    write_dataflash(log, f, belief_noise=0.8, belief_hold_m=35.0)
+    code, d = _json(["calibrate", str(log), "-o", str(nav), "--json"])
+    assert code == 0
+    hold = d["autopilot_gap_sigma_m"]
+    gaps = len(ZIGZAG_DEG) - 1  # the last window ends the flight: no fix after it
+    assert hold["fitted"] and hold["estimate"] == pytest.approx(35.0, abs=0.01) and len(hold["per_gap"]) == gaps
+    assert all(g["end_sigma_m"] == pytest.approx(35.0, abs=0.01) and g["gap_s"] >= 85.0 for g in hold["per_gap"])
+    block = yaml.safe_load(nav.read_text())["navigation"]
+    assert block["autopilot_gap_sigma_m"] == pytest.approx(35.0, abs=0.1) and block == d["navigation"]
+    assert "# autopilot's belief in a gap: 35.0 m, the smallest of 4 gap ends" in nav.read_text()
+    from mavplan.scenario.load import parse_scenario
+
+    scenario = yaml.safe_load((REPO / "missions" / "two_towns.yaml").read_text())
+    scenario["navigation"].update(block)
+    loaded = parse_scenario(yaml.safe_dump(scenario), "two_towns+nav.yaml").navigation
+    assert loaded.autopilot_gap_sigma_m == block["autopilot_gap_sigma_m"]
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        assert main(["calibrate", str(log), "-o", str(nav)]) == 0
+    assert "belief in a gap     35.0 m, the smallest of 4 gap ends" in buf.getvalue()
+    # unheld: each gap's end is the belief grown over the gap (85 s at 0.8 m/s/sqrt(s): ~380 m)
+    write_dataflash(log, f, belief_noise=0.8)
+    code, d = _json(["calibrate", str(log), "-o", str(nav), "--json"])
+    ends = [g["end_sigma_m"] for g in d["autopilot_gap_sigma_m"]["per_gap"]]
+    grown = math.sqrt(0.8 ** 2 * 85.0 ** 3 / 3.0)
+    assert code == 0 and len(ends) == gaps and all(0.9 * grown < e < 1.3 * grown for e in ends)
+    assert d["autopilot_gap_sigma_m"]["estimate"] == pytest.approx(min(ends), abs=0.01)
 
 
 @pytest.mark.parametrize("case, note", [

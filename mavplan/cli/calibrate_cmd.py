@@ -38,7 +38,9 @@ show.  One flight shows one value of k and b, the airframe's: the sigma
 written is |estimate| + 2 SE.  Where a DataFlash log holds EKF3's position
 variances (XKV1) and its fixes' accuracy (GPA HAcc), the autopilot's fix
 gain too: autopilot_velocity_noise_mps_per_sqrt_s (with fixes: gps_input),
-fitted in the aided stretches; else it is left out with a note.  The
+fitted in the aided stretches, and its belief in a gap:
+autopilot_gap_sigma_m (the smallest sigma it logged at a gap's end); else
+they are left out with a note.  The
 output is a navigation: block of the keys it fitted (docs/calibrate.md),
 written atomically; put them in a scenario's navigation: block (its bound
 and step stay the scenario's).
@@ -123,5 +125,10 @@ def _text(fit, out: str) -> str:
                      f"{ap.rms_log_ratio:.3f}")
     else:
         lines.append(f"  autopilot fix gain  not fitted: {fit.autopilot_noise_note}")
+    if fit.gap_hold is not None and ap is not None:
+        lines.append(f"  belief in a gap     {fit.gap_hold.text()} -> autopilot_gap_sigma_m "
+                     f"{fit.navigation()['autopilot_gap_sigma_m']:g}")
+    elif ap is not None:
+        lines.append(f"  belief in a gap     not fitted: {fit.gap_hold_note}")
     lines.append(f"  wrote               {quote_untrusted(out)}")
     return "\n".join(lines)

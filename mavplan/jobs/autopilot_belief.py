@@ -48,6 +48,16 @@ those fits over sqrt(n) is the standard error of their mean (n - 1 degrees
 of freedom, itself rough for few stretches).  The SE stated is the larger
 of the two.
 
+**The belief in a gap** (``navigation.autopilot_gap_sigma_m``, docs/model.md
+"The autopilot's belief in a gap"): where the fixes stop for `MIN_HOLD_GAP_S`
+or longer (in the air), the autopilot's logged sigma at the end of the gap
+(its last variance row before the fix that ends it) is what it believes as
+the fixes return.  EKF3's is not one number (it resets its covariance in
+mid-gap: 14-89 m at the ends of one route's gaps); the key is the smallest
+of the log's gap ends, the slowest recovery it showed (a smaller belief
+weighs the first fixes less: the model's error after the gap falls more
+slowly), with each gap's figure beside it.
+
 Everything here is a pure function of arrays
 (`mavplan.formats.flight_log.PositionFixes` holds them); what the log lacks
 is a `NotFitted` whose message says what.
@@ -76,6 +86,9 @@ BOOT_HALF_WIDTH = 3.0  # the bootstrap's grid: log(q_a) within this of the fit, 
 BOOT_STEP = 0.005
 EDGE = 0.01  # a fit within this of the range's ends (in log q_a) ran into them: not a fit
 MIN_BLOCKS = 2  # fewer blocks than this: no bootstrap SE
+
+
+MIN_HOLD_GAP_S = 30.0  # fixes this far apart or further: a gap whose end shows the autopilot's belief in a gap
 
 
 class NotFitted(Exception):
@@ -343,3 +356,60 @@ def _bootstrap_se(parts: list[_Part], x: float, rng: np.random.Generator) -> flo
 
 def _round(x: float, digits: int = 4) -> float | None:
     return round(float(x), digits) if math.isfinite(x) else None
+
+
+@dataclass(frozen=True)
+class GapHold:
+    """The fit of ``autopilot_gap_sigma_m`` to one log (the module docstring)."""
+
+    sigma_m: float  # the key: the smallest of the gap ends' sigmas
+    gap_end_sigma_m: tuple[float, ...]  # the autopilot's logged sigma at each gap's end, in time order
+    gap_start_s: tuple[float, ...]  # each gap's last fix before it
+    gap_s: tuple[float, ...]  # each gap's length
+
+    def text(self) -> str:
+        ends = ", ".join(f"{s:.1f}" for s in self.gap_end_sigma_m)
+        return f"{self.sigma_m:.1f} m, the smallest of {len(self.gap_s)} gap ends ({ends} m)"
+
+    def as_dict(self) -> dict:
+        return {"estimate": round(self.sigma_m, 2), "rule": "smallest gap end",
+                "per_gap": [{"start_s": round(t, 2), "gap_s": round(g, 2), "end_sigma_m": round(s, 2)}
+                            for t, g, s in zip(self.gap_start_s, self.gap_s, self.gap_end_sigma_m)]}
+
+
+def fit_gap_hold(fixes: PositionFixes, flying: tuple[np.ndarray, np.ndarray] | None = None,
+                 min_gap_s: float = MIN_HOLD_GAP_S) -> GapHold:
+    """Fit ``autopilot_gap_sigma_m`` to a log's variances and fixes (the module docstring): the smallest
+    sigma the autopilot logged at the end of a gap of `min_gap_s` or more between fixes with an accuracy.
+    `flying` as for `fit_autopilot_noise`: a gap counts when both its fixes are in the air."""
+    if not min_gap_s > 0:
+        raise ValueError(f"min_gap_s must be > 0, got {min_gap_s}")
+    if fixes.missing:
+        raise NotFitted(f"the log holds {fixes.missing}")
+    var = 0.5 * (fixes.var_n_m2 + fixes.var_e_m2)
+    good = np.isfinite(var) & (var >= 0)
+    t_var, var = fixes.var_time_s[good], var[good]
+    known = np.isfinite(fixes.fix_accuracy_m) & (fixes.fix_accuracy_m > 0)
+    t_fix = fixes.fix_time_s[known]
+    if flying is not None:
+        t_fly, airborne = flying
+        if t_fly.shape != airborne.shape or t_fly.ndim != 1:
+            raise ValueError(f"flying: time_s {t_fly.shape} and airborne {airborne.shape} must be the same (N,)")
+        in_air = hold_previous(t_fix, t_fly, np.asarray(airborne, dtype=bool), False)
+    else:
+        in_air = np.ones(t_fix.shape, dtype=bool)
+    starts, lengths, ends = [], [], []
+    for j in np.flatnonzero(np.diff(t_fix) >= min_gap_s):
+        if not (in_air[j] and in_air[j + 1]):
+            continue
+        row = int(np.searchsorted(t_var, t_fix[j + 1], side="left")) - 1  # the last row before the fix
+        if row < 0 or t_var[row] <= t_fix[j]:
+            continue  # no variance logged inside the gap
+        starts.append(float(t_fix[j]))
+        lengths.append(float(t_fix[j + 1] - t_fix[j]))
+        ends.append(math.sqrt(float(var[row])))
+    if not ends:
+        raise NotFitted(f"no gap of {min_gap_s:g} s or more between fixes in the air, with the autopilot's "
+                        "variance logged in it")
+    return GapHold(sigma_m=min(ends), gap_end_sigma_m=tuple(ends), gap_start_s=tuple(starts),
+                   gap_s=tuple(lengths))

@@ -69,7 +69,10 @@ fitted from the same log where it holds the autopilot's position variances
 and the fixes' accuracy (`mavplan.jobs.autopilot_belief`: in the aided
 stretches, not the windows); where it does not, the key is left out with a
 note, and the rest is fitted as ever.  With it the block says
-``fixes: gps_input``, which the key needs.
+``fixes: gps_input``, which the key needs.  Beside it, from the same rows,
+its belief in a gap (`autopilot_gap_sigma_m`: the smallest sigma the
+autopilot logged at the end of a gap in the fixes; left out, with a note,
+where the log has no such gap).
 
 Everything here is a pure function of a `mavplan.formats.flight_log.FlightLog`;
 the errors are `CalibrationError` (exit 3: the log does not hold what the
@@ -90,7 +93,7 @@ from ..common.textfile import quote_untrusted
 from ..formats.dataflash import read_dataflash_flight
 from ..formats.flight_log import FlightLog
 from ..formats.tlog import read_tlog_flight
-from .autopilot_belief import BeliefFit, NotFitted, fit_autopilot_noise
+from .autopilot_belief import BeliefFit, GapHold, NotFitted, fit_autopilot_noise, fit_gap_hold
 
 SAMPLE_S = 1.0  # the fit's samples: block means over this many seconds
 MIN_WINDOW_S = 30.0  # a window without aiding shorter than this is not used
@@ -177,6 +180,9 @@ class Calibration:
     # the autopilot's fix gain (mavplan.jobs.autopilot_belief), or None and why not
     autopilot_noise: BeliefFit | None = None
     autopilot_noise_note: str = ""
+    # its belief in a gap (mavplan.jobs.autopilot_belief.fit_gap_hold), or None and why not
+    gap_hold: GapHold | None = None
+    gap_hold_note: str = ""
 
     def navigation(self) -> dict[str, float | str]:
         """The scenario's ``navigation:`` keys this fit sets (the model's key names), sigmas rounded up; the
@@ -194,6 +200,8 @@ class Calibration:
             out["gyro_noise_deg_per_sqrt_s"] = _ceil(self.gyro_noise.value, 4)
         if self.autopilot_noise is not None:
             out["autopilot_velocity_noise_mps_per_sqrt_s"] = round(self.autopilot_noise.noise_mps_per_sqrt_s, 3)
+            if self.gap_hold is not None:  # rounded down: a smaller hold is the cautious side
+                out["autopilot_gap_sigma_m"] = max(math.floor(self.gap_hold.sigma_m * 10.0) / 10.0, 0.1)
             out.setdefault("fixes", "gps_input")
         return out
 
@@ -223,6 +231,8 @@ class Calibration:
             "residual_rms_mps": _round(self.residual_rms_mps, 3),
             "autopilot_velocity_noise_mps_per_sqrt_s": dict(self.autopilot_noise.as_dict(), fitted=True)
             if self.autopilot_noise is not None else {"fitted": False, "note": self.autopilot_noise_note},
+            "autopilot_gap_sigma_m": dict(self.gap_hold.as_dict(), fitted=True)
+            if self.gap_hold is not None else {"fitted": False, "note": self.gap_hold_note},
             "navigation": self.navigation(),
         }
 
@@ -265,6 +275,10 @@ def navigation_yaml(cal: Calibration) -> str:
                      f"rms log ratio {ap.rms_log_ratio:.3f}")
     else:
         lines.append(f"# autopilot_velocity_noise_mps_per_sqrt_s: not fitted: {cal.autopilot_noise_note}")
+    if cal.gap_hold is not None:
+        lines.append(f"# autopilot's belief in a gap: {cal.gap_hold.text()}")
+    elif ap is not None:
+        lines.append(f"# autopilot_gap_sigma_m: not fitted: {cal.gap_hold_note}")
     lines.append("# Put these keys in a scenario's navigation: block; its other keys (the bound, dt_s, ...) stay.")
     lines.append("navigation:")
     lines += [f"  {key}: {value:g}" if isinstance(value, float) else f"  {key}: {value}"
@@ -351,6 +365,7 @@ def calibrate(log: FlightLog, min_window_s: float = MIN_WINDOW_S) -> Calibration
     speed = float(np.mean(np.hypot(samples.air_vel[:, 0], samples.air_vel[:, 1])))
     walk, speed_noise, gyro = random_walks(resid, samples.air_vel, samples.leg_of, speed)
     belief, belief_note = autopilot_belief(log)
+    hold, hold_note = gap_hold(log)
     return Calibration(
         log=log.path, reference=log.reference, aiding=log.aiding, windows=tuple(windows),
         legs=tuple(samples.legs), samples=int(samples.ref_vel.shape[0]),
@@ -360,7 +375,7 @@ def calibrate(log: FlightLog, min_window_s: float = MIN_WINDOW_S) -> Calibration
         wind_error=wind_error, wind_error_noise=walk, speed_noise=speed_noise, gyro_noise=gyro,
         residual_rms_mps=math.sqrt(float(np.mean(resid ** 2))), airspeed_mps=speed,
         logged_heading_bias_deg=logged_heading_bias_deg(log, samples.legs),
-        autopilot_noise=belief, autopilot_noise_note=belief_note)
+        autopilot_noise=belief, autopilot_noise_note=belief_note, gap_hold=hold, gap_hold_note=hold_note)
 
 
 def autopilot_belief(log: FlightLog) -> tuple[BeliefFit | None, str]:
@@ -370,6 +385,17 @@ def autopilot_belief(log: FlightLog) -> tuple[BeliefFit | None, str]:
                       "DataFlash log)")
     try:
         return fit_autopilot_noise(log.fixes, flying=(log.time_s, airborne_mask(log.airspeed_mps))), ""
+    except NotFitted as exc:
+        return None, str(exc)
+
+
+def gap_hold(log: FlightLog) -> tuple[GapHold | None, str]:
+    """The autopilot's belief in a gap fitted to `log` (mavplan.jobs.autopilot_belief.fit_gap_hold), or
+    (None, why not)."""
+    if log.fixes is None:
+        return None, "a telemetry log holds no autopilot position variances in m^2"
+    try:
+        return fit_gap_hold(log.fixes, flying=(log.time_s, airborne_mask(log.airspeed_mps))), ""
     except NotFitted as exc:
         return None, str(exc)
 
