@@ -13,7 +13,8 @@ sources: the best path's max sigma, and for an infeasible one the smallest
 bound a path is known to meet (the certificate's figure).  With a block that
 has ``fixes`` and ``autopilot_velocity_noise_mps_per_sqrt_s`` (calibrate
 writes both) one more column: the fixes as the autopilot gets them, weighed
-by its own gain (docs/model.md "The autopilot's own gain").  No flight here: the flown errors
+by its own gain (docs/model.md "The autopilot's own gain"; with
+``autopilot_gap_sigma_m`` its belief held in a gap too).  No flight here: the flown errors
 are benchmarks/bench_denied.py's.
 """
 
@@ -41,7 +42,7 @@ SOURCES = (("wind error", ("wind_error_sigma_mps", "wind_error_noise_mps_per_sqr
            ("airspeed scale", ("airspeed_scale_sigma",)), ("heading bias", ("heading_bias_sigma_deg",)),
            # the fixes the autopilot gets (one GPS_INPUT position a step) and its own gain on them: a block
            # without these keys leaves the column at the paper model's
-           ("gps_input + gain", ("fixes", "autopilot_velocity_noise_mps_per_sqrt_s")))
+           ("gps_input + gain", ("fixes", "autopilot_velocity_noise_mps_per_sqrt_s", "autopilot_gap_sigma_m")))
 BUNDLED = ("two_towns", "latlon", "cell_route", "tower_chain")
 
 

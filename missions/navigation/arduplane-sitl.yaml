@@ -5,6 +5,9 @@
 # "The autopilot's own gain"; docs/calibrate.md):
 #   true wind 0.08 m/s; airspeed scale k = -0.0024 +- 0.0044 (SE); heading bias -0.22 +- 0.25 deg;
 #   wind-estimate error 0.131 m/s rms per axis; autopilot fix gain 0.531 +- 0.250 m/s/sqrt(s).
+# autopilot_gap_sigma_m: its belief in a gap, fitted 2026-12-21 on a second such zig-zag (the same SITL,
+# parameters and mission; its other keys differ from the first flight's within their SEs and are not used):
+#   EKF3's sigma at the end of its 4 gaps 21.6, 29.2, 30.7, 29.4 m: the smallest is the key.
 # A scenario flown by that SITL takes these keys in its navigation: block (benchmarks/bench_fitted.py,
 # tests/test_arduplane_fitted.py); its other keys (the bound, dt_s, ...) stay.  A real aircraft needs its
 # own calibration flight.
@@ -15,4 +18,5 @@ navigation:
   heading_bias_sigma_deg: 0.73
   gyro_noise_deg_per_sqrt_s: 0.0598
   autopilot_velocity_noise_mps_per_sqrt_s: 0.531
+  autopilot_gap_sigma_m: 21.6
   fixes: gps_input
