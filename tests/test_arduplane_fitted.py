@@ -3,17 +3,18 @@
 cell_route (which the calibration zig-zag never flew) takes ArduPlane SITL's
 fitted navigation block (missions/navigation/arduplane-sitl.yaml: what
 `mavplan calibrate` fitted on the zig-zag, the fixes as the autopilot gets
-them, its own gain), is planned at the smallest bound a path meets under
-that model (rounded up to 10 m), and is flown by ArduPlane with its
-airspeed sensor calibrated (missions/arduplane-sitl-airspeed.parm) on
-mavplan's tower fixes alone.  The plan's sigma(t) is the promise: the
-autopilot's true error beyond 3 sigma for at most 1% of the flight
-(BENCHMARKS.md "The autopilot's own velocity": 0.23% and 0.30% in the
-flights before this test).  At arrival the autopilot is on its final
-loiter's circle around G, so the truth is within that circle's radius plus
-3 sigma of G; inside the goal ball is reported (calm flights: 129-148 m of
-150), not asserted, since the circle flown (120 m x EAS2TAS^2 = 133 m)
-leaves less than 3 sigma of the ball.
+them, its own gain and its belief in a gap), is planned at the smallest
+bound a path meets under that model (rounded up to 10 m: 120 m), and is
+flown by ArduPlane with its airspeed sensor calibrated
+(missions/arduplane-sitl-airspeed.parm) on mavplan's tower fixes alone.
+The plan's sigma(t) is the promise: the autopilot's true error beyond 3
+sigma for at most 1% of the flight (BENCHMARKS.md "The autopilot's belief
+in a gap": 0.16%, 0.19% and 0.53% in the flights before this test).  At
+arrival the autopilot is on its final loiter's circle around G, so the
+truth is within that circle's radius plus 3 sigma of G; inside the goal
+ball is reported (calm flights: 129-148 m of 150), not asserted, since the
+circle flown (120 m x EAS2TAS^2 = 133 m) leaves less than 3 sigma of the
+ball.
 """
 
 from __future__ import annotations
