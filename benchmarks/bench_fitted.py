@@ -1,7 +1,7 @@
 """A plan made with the fitted airframe model, flown GPS-denied by ArduPlane SITL: does its sigma hold?
 
     python benchmarks/bench_fitted.py [--scenario two_towns] [--nav NAV.yaml] [--fixes gps_input]
-        [--bound-m auto] [--parm EXTRA.parm] [--eas2tas 1.052] [--repeat 1] [--keep DIR]
+        [--bound-m auto] [--parm EXTRA.parm] [--eas2tas calibrated|F] [--repeat 1] [--keep DIR]
 
 The scenario (a bundled one, which the calibration zig-zag never flew) is
 copied for ArduPlane SITL (`testkit.arduplane_flights.bundled_copy`, calm),
@@ -16,9 +16,10 @@ is infeasible), rounded up to the next 10 m.  The plan is flown by the
 suite's GPS-denied driver (`testkit.arduplane_flights.fly_denied`: ``mavplan
 fly --tower-fixes``, ArduPlane loaded with missions/arduplane-gps-denied.parm
 and ``--parm``; ``--eas2tas``: the TAS/EAS the plan flies with, when the
-parameters change it, e.g. an airspeed sensor calibrated with ARSPD_RATIO,
-with which ArduPlane SITL flies the standard atmosphere's 1.052 instead of
-its own 1.107), and the flight's report printed: the share of the flight
+parameters change it, e.g. an airspeed sensor calibrated with ARSPD_RATIO:
+``calibrated`` takes the one ArduPlane SITL flies at the scenario's
+altitude with ``--parm``'s ARSPD_RATIO, `testkit.arduplane_flights.calibrated_eas2tas`,
+1.039 for latlon and cell_route), and the flight's report printed: the share of the flight
 over 1, 2, 3 x the plan's sigma (the promise: at most 1% over 3 sigma), the
 largest ratio, the true miss against the goal radius.  ``--keep DIR``: the
 scenario, the mission, each flight's report (JSON), track (``mavplan fly
@@ -69,7 +70,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fixes", default="gps_input", choices=("gps_input", "range_bearing"))
     ap.add_argument("--bound-m", default="auto")
     ap.add_argument("--parm", default=None, help="parameters loaded after missions/arduplane-gps-denied.parm")
-    ap.add_argument("--eas2tas", type=float, default=None, help="the plan's TAS/EAS (default: the SITL's own)")
+    ap.add_argument("--eas2tas", default=None,
+                    help="the plan's TAS/EAS: a number, or 'calibrated' (with --parm's ARSPD_RATIO; default: the SITL's own)")
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--keep", default=None, help="write the scenario, mission, reports and tracks here")
     ap.add_argument("--verify-runs", type=int, default=200, help="mavplan verify's flights of the same plan (0: none)")
@@ -78,6 +80,13 @@ def main(argv: list[str] | None = None) -> int:
     if why:
         print(f"bench_fitted: cannot run ArduPlane SITL: {why}", file=sys.stderr)
         return 1
+    if a.eas2tas == "calibrated":
+        if a.parm is None:
+            print("bench_fitted: --eas2tas calibrated needs --parm (its ARSPD_RATIO)", file=sys.stderr)
+            return 2
+        a.eas2tas = arduplane_flights.calibrated_eas2tas(a.scenario, Path(a.parm))
+    elif a.eas2tas is not None:
+        a.eas2tas = float(a.eas2tas)
     nav_path = arduplane_flights.SITL_NAVIGATION if a.nav is None else Path(a.nav)
     nav = yaml.safe_load(nav_path.read_text())["navigation"]
     with tempfile.TemporaryDirectory(prefix="bench-fitted-") as tmp:

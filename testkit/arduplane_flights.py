@@ -94,7 +94,24 @@ def bundled_copy(src: Path, out_dir: Path, case: str, bound_m: float | None) -> 
 # ArduPlane SITL's fitted navigation block and its airspeed calibration (missions/: what they were fitted on)
 SITL_NAVIGATION = arduplane.REPO / "missions" / "navigation" / "arduplane-sitl.yaml"
 SITL_AIRSPEED_PARM = arduplane.REPO / "missions" / "arduplane-sitl-airspeed.parm"
-CALIBRATED_EAS2TAS = 1.052  # the TAS/EAS ArduPlane SITL flies with its airspeed sensor calibrated (standard)
+SIM_ARSPD_RATIO = 1.99  # the simulated pitot's ratio (plane.parm), against the autopilot's ARSPD_RATIO
+
+
+def calibrated_eas2tas(name: str, parm: Path = SITL_AIRSPEED_PARM) -> float:
+    """The TAS/EAS to plan bundled scenario `name` with for ArduPlane SITL loaded with `parm` (its ARSPD_RATIO):
+    the plane flies TAS = EAS x EAS2TAS^2 (`sitl_eas2tas`) and its pitot reads EAS x sqrt(ARSPD_RATIO /
+    SIM_ARSPD_RATIO) (`expected_scale_error`), so a plan whose airspeed item asks for speed / this factor
+    flies its speed: 1.049 at the calibration zig-zag's 1040 m, 1.039 at latlon's and cell_route's 942 m,
+    1.020 at tower_chain's 760 m (a constant 1.052 flew tower_chain 2.8% slow: 21.39 m/s of 22)."""
+    import dataclasses
+
+    from mavplan.formats.param_files import read_parameter_file
+    from mavplan.scenario.load import load_scenario
+
+    ratio = read_parameter_file(parm).values["ARSPD_RATIO"] / SIM_ARSPD_RATIO
+    sc = load_scenario(arduplane.REPO / "missions" / f"{name}.yaml")
+    standard = sitl_eas2tas(dataclasses.replace(sc, vehicle=dataclasses.replace(sc.vehicle, eas2tas=None)))
+    return round(standard / math.sqrt(ratio), 4)
 
 
 def fitted_copy(name: str, out: Path, nav: dict, fixes: str, bound_m: float | None,
