@@ -502,14 +502,22 @@ _BATCH = ["batch", str(ROOT / "missions" / "two_towns.yaml"), "--runs", "1000000
 
 
 def _terminate_batch(tmp_path: Path, delay_s: float, prelude: str = "") -> tuple[int, str, float]:
-    """Start `mavplan batch` (10 million Monte Carlo runs: it is still running), SIGTERM it after `delay_s`;
-    (exit code, stderr, seconds from the signal to the exit)."""
+    """Start `mavplan batch` (10 million Monte Carlo runs: it is still running), SIGTERM it `delay_s` after the
+    console script's `main` is called (a marker file written just before: before it the interpreter itself
+    may still be starting, which no program can answer, and on a loaded machine that takes longer than
+    0.05 s); (exit code, stderr, seconds from the signal to the exit)."""
+    marker = tmp_path / "main-called"
     code = (f"{prelude}\nimport sys\nfrom mavplan._console import main\n"
+            f"open({str(marker)!r}, 'w').close()\n"
             f"sys.exit(main({[*_BATCH, '--out', str(tmp_path / 'out')]!r}))")
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     proc = subprocess.Popen([sys.executable, "-c", code], cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
+        deadline = time.monotonic() + 60.0
+        while not marker.exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.005)
+        assert marker.exists(), "the console script never started"
         time.sleep(delay_s)
         proc.send_signal(signal.SIGTERM)
         sent = time.monotonic()
