@@ -63,6 +63,19 @@ def monte_carlo(scenario: Path, waypoints: Path, runs: int) -> dict:
             "goal_miss_p99_m": d.get("goal_miss_p99_m")}
 
 
+def eas2tas_arg(text: str) -> str | float:
+    """--eas2tas: 'calibrated' or a number > 0."""
+    if text == "calibrated":
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected 'calibrated' or a number > 0, got {text!r}")
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="two_towns")
@@ -70,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fixes", default="gps_input", choices=("gps_input", "range_bearing"))
     ap.add_argument("--bound-m", default="auto")
     ap.add_argument("--parm", default=None, help="parameters loaded after missions/arduplane-gps-denied.parm")
-    ap.add_argument("--eas2tas", default=None,
+    ap.add_argument("--eas2tas", type=eas2tas_arg, default=None,
                     help="the plan's TAS/EAS: a number, or 'calibrated' (with --parm's ARSPD_RATIO; default: the SITL's own)")
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--keep", default=None, help="write the scenario, mission, reports and tracks here")
@@ -85,8 +98,6 @@ def main(argv: list[str] | None = None) -> int:
             print("bench_fitted: --eas2tas calibrated needs --parm (its ARSPD_RATIO)", file=sys.stderr)
             return 2
         a.eas2tas = arduplane_flights.calibrated_eas2tas(a.scenario, Path(a.parm))
-    elif a.eas2tas is not None:
-        a.eas2tas = float(a.eas2tas)
     nav_path = arduplane_flights.SITL_NAVIGATION if a.nav is None else Path(a.nav)
     nav = yaml.safe_load(nav_path.read_text())["navigation"]
     with tempfile.TemporaryDirectory(prefix="bench-fitted-") as tmp:

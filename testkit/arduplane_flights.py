@@ -78,15 +78,20 @@ def sitl_eas2tas(scenario) -> float:
     return round(eas2tas(scenario) ** 2, 4)  # scenario without vehicle.eas2tas: the standard factor
 
 
-def bundled_copy(src: Path, out_dir: Path, case: str, bound_m: float | None) -> Path:
-    """`scenario_copy` of any bundled scenario for case "calm" or "wind" (`WIND`), with the EAS2TAS the SITL
-    flies at that scenario's altitude (`sitl_eas2tas`)."""
+def standard_sitl_eas2tas(src: Path) -> float:
+    """`sitl_eas2tas` of the scenario file `src` at its altitude, whatever its own vehicle.eas2tas says."""
     import dataclasses
 
     from mavplan.scenario.load import load_scenario
 
     sc = load_scenario(src)
-    standard = sitl_eas2tas(dataclasses.replace(sc, vehicle=dataclasses.replace(sc.vehicle, eas2tas=None)))
+    return sitl_eas2tas(dataclasses.replace(sc, vehicle=dataclasses.replace(sc.vehicle, eas2tas=None)))
+
+
+def bundled_copy(src: Path, out_dir: Path, case: str, bound_m: float | None) -> Path:
+    """`scenario_copy` of any bundled scenario for case "calm" or "wind" (`WIND`), with the EAS2TAS the SITL
+    flies at that scenario's altitude (`sitl_eas2tas`)."""
+    standard = standard_sitl_eas2tas(src)
     return scenario_copy(out_dir, f"{Path(src).stem}_{case}", WIND if case == "wind" else None, bound_m, src=src,
                          eas2tas=standard)
 
@@ -103,15 +108,10 @@ def calibrated_eas2tas(name: str, parm: Path = SITL_AIRSPEED_PARM) -> float:
     SIM_ARSPD_RATIO) (`expected_scale_error`), so a plan whose airspeed item asks for speed / this factor
     flies its speed: 1.049 at the calibration zig-zag's 1040 m, 1.039 at latlon's and cell_route's 942 m,
     1.020 at tower_chain's 760 m (a constant 1.052 flew tower_chain 2.8% slow: 21.39 m/s of 22)."""
-    import dataclasses
-
     from mavplan.formats.param_files import read_parameter_file
-    from mavplan.scenario.load import load_scenario
 
     ratio = read_parameter_file(parm).values["ARSPD_RATIO"] / SIM_ARSPD_RATIO
-    sc = load_scenario(arduplane.REPO / "missions" / f"{name}.yaml")
-    standard = sitl_eas2tas(dataclasses.replace(sc, vehicle=dataclasses.replace(sc.vehicle, eas2tas=None)))
-    return round(standard / math.sqrt(ratio), 4)
+    return round(standard_sitl_eas2tas(arduplane.REPO / "missions" / f"{name}.yaml") / math.sqrt(ratio), 4)
 
 
 def fitted_copy(name: str, out: Path, nav: dict, fixes: str, bound_m: float | None,
@@ -328,7 +328,7 @@ def expected_scale_error(params: dict[str, float], cruise_alt_amsl_m: float) -> 
     from mavplan.scenario.atmosphere import eas2tas
 
     e2t = eas2tas(cruise_alt_amsl_m)
-    ratio = params.get("ARSPD_RATIO", 2.0) / params.get("SIM_ARSPD_RATIO", 1.99)
+    ratio = params.get("ARSPD_RATIO", 2.0) / params.get("SIM_ARSPD_RATIO", SIM_ARSPD_RATIO)
     return e2t / math.sqrt(ratio) - 1.0
 
 

@@ -291,11 +291,7 @@ def fit_autopilot_noise(fixes: PositionFixes, skip_s: float = SKIP_S, rng: np.ra
     if not skip_s >= 0:
         raise ValueError(f"skip_s must be >= 0, got {skip_s}")
     if flying is not None:
-        t_fly, airborne = flying
-        if t_fly.shape != airborne.shape or t_fly.ndim != 1:
-            raise ValueError(f"flying: time_s {t_fly.shape} and airborne {airborne.shape} must be the same (N,)")
-        in_air = hold_previous(fixes.fix_time_s, t_fly, np.asarray(airborne, dtype=bool), False)
-        acc = np.where(in_air, fixes.fix_accuracy_m, np.nan)  # a fix on the ground: a break, as an unknown one
+        acc = np.where(_in_the_air(fixes.fix_time_s, flying), fixes.fix_accuracy_m, np.nan)  # a fix on the ground: a break, as an unknown one
         fixes = PositionFixes(fixes.var_time_s, fixes.var_n_m2, fixes.var_e_m2, fixes.fix_time_s, acc,
                               fixes.missing)
     if fixes.missing:
@@ -330,6 +326,17 @@ def fit_autopilot_noise(fixes: PositionFixes, skip_s: float = SKIP_S, rng: np.ra
                      samples=int(r.size), rms_log_ratio=math.sqrt(float(np.mean(r ** 2))),
                      median_sigma_ratio=float(np.median(np.exp(r))),
                      logged_sigma_p50_m=float(np.median(logged_sigma)), skip_s=float(skip_s))
+
+
+def _in_the_air(t_s: np.ndarray, flying: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray:
+    """Whether the aircraft flew at each of the instants `t_s`, by `flying` (time_s (N,) increasing, airborne
+    (N,) bool: the last row at or before each instant; before the first, not); all True without it."""
+    if flying is None:
+        return np.ones(np.shape(t_s), dtype=bool)
+    t_fly, airborne = flying
+    if t_fly.shape != airborne.shape or t_fly.ndim != 1:
+        raise ValueError(f"flying: time_s {t_fly.shape} and airborne {airborne.shape} must be the same (N,)")
+    return hold_previous(t_s, t_fly, np.asarray(airborne, dtype=bool), False)
 
 
 def _bootstrap_se(parts: list[_Part], x: float, rng: np.random.Generator) -> float:
@@ -391,13 +398,7 @@ def fit_gap_hold(fixes: PositionFixes, flying: tuple[np.ndarray, np.ndarray] | N
     t_var, var = fixes.var_time_s[good], var[good]
     known = np.isfinite(fixes.fix_accuracy_m) & (fixes.fix_accuracy_m > 0)
     t_fix = fixes.fix_time_s[known]
-    if flying is not None:
-        t_fly, airborne = flying
-        if t_fly.shape != airborne.shape or t_fly.ndim != 1:
-            raise ValueError(f"flying: time_s {t_fly.shape} and airborne {airborne.shape} must be the same (N,)")
-        in_air = hold_previous(t_fix, t_fly, np.asarray(airborne, dtype=bool), False)
-    else:
-        in_air = np.ones(t_fix.shape, dtype=bool)
+    in_air = _in_the_air(t_fix, flying)
     starts, lengths, ends = [], [], []
     for j in np.flatnonzero(np.diff(t_fix) >= min_gap_s):
         if not (in_air[j] and in_air[j + 1]):

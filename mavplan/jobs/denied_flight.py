@@ -312,15 +312,15 @@ def denied_flight_report(scenario, outcome: FlightOutcome, log: FeedLog, source:
     t_rel = t_est - start
     sigma_plan = np.interp(t_rel, planned.t_s, planned.sigma_m)
     ok = np.isfinite(err)
-    nees = position_nees(t_rel[ok], np.column_stack([te - ee, tn - en])[ok], planned.t_s,
-                         planned.covariance[:, :2, :2])
+    error_en = np.column_stack([te - ee, tn - en])[ok]
+    nees = position_nees(t_rel[ok], error_en, planned.t_s, planned.covariance[:, :2, :2])
     vs_plan = error_against_sigma(t_rel[ok], err[ok], sigma_plan[ok], nees)
     # the same against the plan's sigma where the aircraft is along the route (not when)
     t_prog = plan_time_by_progress(np.column_stack([te, tn])[ok], np.column_stack([planned.east_m, planned.north_m]),
                                    planned.t_s)
     vs_progress = error_against_sigma(
         t_rel[ok], err[ok], np.interp(t_prog, planned.t_s, planned.sigma_m),
-        position_nees(t_prog, np.column_stack([te - ee, tn - en])[ok], planned.t_s, planned.covariance[:, :2, :2]))
+        position_nees(t_prog, error_en, planned.t_s, planned.covariance[:, :2, :2]))
     g_e, g_n = scenario.goal_east_m, scenario.goal_north_m
     miss = math.nan
     if math.isfinite(end) and tt.size >= 2:
